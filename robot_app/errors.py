@@ -1,0 +1,27 @@
+"""Re-export of the project's exception tree (defined in ``drivers.errors``)."""
+
+from drivers.errors import (
+    ConfigError,
+    DriverError,
+    FrameLogError,
+    ModelError,
+    ModelFileError,
+    ProtocolError,
+    RobotError,
+    SensorDisconnected,
+    SensorTimeout,
+    SimError,
+)
+
+__all__ = [
+    "ConfigError",
+    "DriverError",
+    "FrameLogError",
+    "ModelError",
+    "ModelFileError",
+    "ProtocolError",
+    "RobotError",
+    "SensorDisconnected",
+    "SensorTimeout",
+    "SimError",
+]
