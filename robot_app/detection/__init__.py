@@ -3,3 +3,27 @@
 Pure computation: imports numpy, scipy and scikit-learn, and ``drivers.errors`` for the
 exception tree; no I/O module, no clock. See ``SurfaceModel`` for the entry point.
 """
+
+from .ambient import ambient_level
+from .baselines import DistanceModel, PeakModel
+from .detector import MixtureDetector
+from .mixture import SphericalMixture
+from .peaks import spline_peak_bins
+from .preprocess import preprocess
+from .ranges import bin_to_range, range_to_bin, trim_for_range, trim_range_m
+from .surface_model import SurfaceModel
+
+__all__ = [
+    "DistanceModel",
+    "MixtureDetector",
+    "PeakModel",
+    "SphericalMixture",
+    "SurfaceModel",
+    "ambient_level",
+    "bin_to_range",
+    "preprocess",
+    "range_to_bin",
+    "spline_peak_bins",
+    "trim_for_range",
+    "trim_range_m",
+]

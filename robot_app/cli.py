@@ -1,0 +1,62 @@
+"""``robot-app``: the command line. The only module that prints."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from drivers.errors import RobotError
+from robot_app import __version__
+
+EPILOG = """\
+examples:
+  robot-app demo                      fit on real captures at 0.20 m, score all the others
+  robot-app demo --distance 0.28      the paper's top-down height
+  robot-app demo --save-model m.npz   also save the fitted model
+"""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="robot-app",
+        description=(
+            "Obstacle and cliff detection from raw TMF8820 transient histograms "
+            "(Sifferman et al., 'Using a Distance Sensor to Detect Deviations in a Planar "
+            "Surface')."
+        ),
+        epilog=EPILOG,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--version", action="version", version=f"robot-app {__version__}")
+    parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    from robot_app.commands import demo
+
+    demo.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.WARNING - 10 * min(args.verbose, 2),
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(args.run(args) or 0)
+    except RobotError as err:
+        print(f"robot-app: error: {err}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("robot-app: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

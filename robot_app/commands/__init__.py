@@ -1,0 +1,1 @@
+"""One module per ``robot-app`` subcommand: ``add_parser(sub)`` and ``run(args)``."""

@@ -1,0 +1,1 @@
+"""The paper's experiments: datasets, metrics, reports. May import drivers, sim and detection."""
