@@ -159,6 +159,7 @@ class MixtureDetector:
 
     def planar_p_value(self, x: np.ndarray) -> np.ndarray:
         """Rank of each frame's log-likelihood among the calibration frames', ``(n,)``."""
+        self._check_fitted()
         return _p_value(self.calibration_log_likelihood_, self.log_likelihood(x))
 
     def deviation_probability(self, x: np.ndarray) -> np.ndarray:
@@ -171,6 +172,7 @@ class MixtureDetector:
 
     def zone_deviation_probability(self, x: np.ndarray) -> np.ndarray:
         """Per-zone ``1 - p-value`` against the zones' calibration scores, ``(n, zones)``."""
+        self._check_fitted()
         ref = self.calibration_zone_log_likelihood_
         zone = self.zone_log_likelihood(x)
         return 1.0 - np.stack([_p_value(ref[:, z], zone[:, z]) for z in range(ref.shape[1])], 1)

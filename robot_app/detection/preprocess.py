@@ -7,6 +7,13 @@ offered (``norm="raw"`` or ``norm="ambient_removed"``); the default is the text'
 surface's albedo and the ambient level (with the raw norm a brighter room shrinks every
 normalised bin). A histogram whose norm is zero (the sensor's all-zero zone quirk) is
 left as zeros rather than divided by zero.
+
+Where the norm is taken: the paper normalises the whole histogram and trims afterwards
+(``norm_range="histogram"``, the default). Then anything beyond the trim window still
+changes the norm, so an object at 1.2 m shrinks every kept bin and is detected although it
+lies outside the configured range. ``norm_range="trim"`` takes the norm over the kept bins
+only, which makes the trim window a true detection range (what the avoidance application
+needs when it sets a buffer distance).
 """
 
 from __future__ import annotations
@@ -18,6 +25,7 @@ from drivers.errors import ModelError
 from .ambient import ambient_level
 
 NORMS = ("ambient_removed", "raw")
+NORM_RANGES = ("histogram", "trim")
 
 
 def check_trim(trim: tuple[int, int], n_bins: int) -> tuple[int, int]:
@@ -54,6 +62,7 @@ def preprocess(
     ambient: bool = True,
     normalize: bool = True,
     norm: str = "ambient_removed",
+    norm_range: str = "histogram",
 ) -> np.ndarray:
     """Pre-process raw histograms as in the paper.
 
@@ -69,6 +78,8 @@ def preprocess(
         Switches for the ablation study (ambient correction, normalisation).
     norm : "ambient_removed" or "raw"
         Which L1 norm divides the histogram (see the module docstring).
+    norm_range : "histogram" or "trim"
+        Whether that norm is taken over all bins (the paper) or over the trim window.
 
     Returns
     -------
@@ -76,16 +87,20 @@ def preprocess(
     """
     if norm not in NORMS:
         raise ModelError(f"norm must be one of {NORMS}, got {norm!r}")
+    if norm_range not in NORM_RANGES:
+        raise ModelError(f"norm_range must be one of {NORM_RANGES}, got {norm_range!r}")
     h = as_histograms(histograms)
     if h.ndim < 1:
         raise ModelError("histograms must have a bins axis")
     if trim is not None:
         trim = check_trim(trim, h.shape[-1])
     out = h - ambient_level(h, sigma)[..., None] if ambient else h.copy()
+    kept = slice(None) if trim is None else slice(trim[0], trim[1])
     if normalize:
-        l1 = np.abs(out if norm == "ambient_removed" else h).sum(axis=-1, keepdims=True)
+        basis = out if norm == "ambient_removed" else h
+        if norm_range == "trim":
+            basis = basis[..., kept]
+        l1 = np.abs(basis).sum(axis=-1, keepdims=True)
         np.divide(out, l1, out=out, where=l1 > 0)
         out[np.broadcast_to(l1 == 0, out.shape)] = 0.0
-    if trim is not None:
-        out = out[..., trim[0] : trim[1]]
-    return out
+    return out[..., kept]

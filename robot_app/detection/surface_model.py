@@ -9,7 +9,7 @@ import numpy as np
 from drivers.errors import ModelError
 
 from .detector import MixtureDetector
-from .preprocess import NORMS, check_trim, preprocess
+from .preprocess import NORM_RANGES, NORMS, check_trim, preprocess
 
 
 class SurfaceModel(MixtureDetector):
@@ -28,8 +28,9 @@ class SurfaceModel(MixtureDetector):
         False-positive rate ``is_deviation`` aims for on planar frames.
     random_state : int or None
         Seed of scikit-learn's EM initialisation: a given seed gives the same model.
-    ambient, normalize, norm
-        Pre-processing switches (see ``robot_app.detection.preprocess``).
+    ambient, normalize, norm, norm_range
+        Pre-processing switches (see ``robot_app.detection.preprocess``). Use
+        ``norm_range="trim"`` when the trim window must bound the detection range.
     n_folds, reg_covar, n_init, max_iter
         Calibration folds and scikit-learn ``GaussianMixture`` settings (its defaults).
 
@@ -46,6 +47,7 @@ class SurfaceModel(MixtureDetector):
         "ambient",
         "normalize",
         "norm",
+        "norm_range",
         *MixtureDetector._param_names,
     )
 
@@ -60,6 +62,7 @@ class SurfaceModel(MixtureDetector):
         ambient: bool = True,
         normalize: bool = True,
         norm: str = "ambient_removed",
+        norm_range: str = "histogram",
         n_folds: int = 5,
         reg_covar: float = 1e-6,
         n_init: int = 1,
@@ -79,6 +82,7 @@ class SurfaceModel(MixtureDetector):
         self.ambient = ambient
         self.normalize = normalize
         self.norm = norm
+        self.norm_range = norm_range
 
     def _features(self, x: np.ndarray, *, fitting: bool) -> np.ndarray:
         h = np.asarray(x)
@@ -88,6 +92,10 @@ class SurfaceModel(MixtureDetector):
         if fitting:
             if self.norm not in NORMS:
                 raise ModelError(f"norm must be one of {NORMS}, got {self.norm!r}")
+            if self.norm_range not in NORM_RANGES:
+                raise ModelError(
+                    f"norm_range must be one of {NORM_RANGES}, got {self.norm_range!r}"
+                )
             if not float(self.sigma) > 0:
                 raise ModelError(f"sigma must be > 0 counts, got {self.sigma!r}")
             self.trim = check_trim(self.trim, h.shape[2])
@@ -104,5 +112,6 @@ class SurfaceModel(MixtureDetector):
             ambient=bool(self.ambient),
             normalize=bool(self.normalize),
             norm=self.norm,
+            norm_range=self.norm_range,
         )
         return p.reshape(p.shape[0], -1)

@@ -1,0 +1,36 @@
+"""The command line as a user runs it: a real subprocess, real output."""
+
+import subprocess
+import sys
+
+import robot_app
+
+
+def run(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "robot_app.cli", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+def test_version_and_help():
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"robot-app {robot_app.__version__}"
+    r = run("--help")
+    assert r.returncode == 0 and "demo" in r.stdout and "examples:" in r.stdout
+    r = run()
+    assert r.returncode == 2 and "usage:" in r.stdout
+
+
+def test_demo_prints_the_auroc_table_and_saves_a_model(tmp_path):
+    r = run("demo", "--save-model", str(tmp_path / "m.npz"))
+    assert r.returncode == 0, r.stderr
+    assert "histograms (ours)" in r.stdout and "on-sensor distances" in r.stdout
+    ours = next(line for line in r.stdout.splitlines() if line.startswith("histograms (ours)"))
+    assert float(ours.split()[-1]) >= 0.99
+    assert (tmp_path / "m.npz").is_file()
+
+
+def test_demo_with_a_distance_outside_the_data_is_a_clear_error():
+    r = run("demo", "--distance", "3.0")
+    assert r.returncode == 1
+    assert "robot-app: error:" in r.stderr and "--distance 3.0" in r.stderr

@@ -1,0 +1,79 @@
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+
+from drivers.errors import ModelError
+from robot_app.detection import ambient_level
+from robot_app.detection.ambient import kde_density
+
+
+def brute_force_mode(h: np.ndarray, sigma: float = 5.0) -> float:
+    """Exact density on a 0.25-count grid around every value, then a bounded 1-D search."""
+    grid = np.unique(
+        np.concatenate([np.arange(v - 6 * sigma, v + 6 * sigma, 0.25) for v in np.unique(h)])
+    )
+    f = kde_density(h, grid, sigma)
+    best_x, best_f = None, -np.inf
+    for i in np.argsort(f)[-8:]:
+        r = minimize_scalar(
+            lambda x: -kde_density(h, np.array([x]), sigma)[0],
+            bounds=(grid[i] - 0.5, grid[i] + 0.5),
+            method="bounded",
+            options={"xatol": 1e-7},
+        )
+        if -r.fun > best_f:
+            best_x, best_f = r.x, -r.fun
+    return best_x
+
+
+def test_matches_brute_force_on_real_histograms(sweep):
+    rng = np.random.default_rng(0)
+    rows = sweep.histograms.reshape(-1, 128)[rng.choice(159 * 9, 120, replace=False)]
+    ours = ambient_level(rows)
+    truth = np.array([brute_force_mode(r.astype(float)) for r in rows])
+    assert np.max(np.abs(ours - truth)) < 0.1
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_matches_brute_force_on_bumpy_synthetic(seed):
+    # High ambient (sunlight) gives many near-equal local modes: the hard case.
+    rng = np.random.default_rng(seed)
+    rows = []
+    for _ in range(150):
+        h = rng.poisson(rng.uniform(0, 3000), 128).astype(float)
+        pk = rng.integers(15, 100)
+        n = len(h[pk : pk + 40])
+        h[pk : pk + 40] += rng.uniform(0, 5e4) * np.exp(-np.arange(n) / rng.uniform(1, 20))
+        rows.append(h)
+    rows = np.array(rows)
+    ours = ambient_level(rows)
+    truth = np.array([brute_force_mode(r) for r in rows])
+    assert np.max(np.abs(ours - truth)) < 0.1
+
+
+def test_bimodal_picks_the_denser_cluster():
+    h = np.r_[np.full(40, 100.0), np.full(41, 300.0), np.linspace(1000, 9000, 47)]
+    assert ambient_level(h) == pytest.approx(300.0, abs=1e-3)
+
+
+def test_constant_and_zero_histograms():
+    assert ambient_level(np.full(128, 7.0)) == pytest.approx(7.0, abs=1e-6)
+    assert ambient_level(np.zeros(128)) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_shift_equivariant_and_leading_shape():
+    rng = np.random.default_rng(3)
+    h = rng.poisson(180, (2, 3, 128)).astype(float)
+    h[..., 30:40] += 5e4
+    a = ambient_level(h)
+    assert a.shape == (2, 3)
+    np.testing.assert_allclose(ambient_level(h + 1000.0), a + 1000.0, atol=1e-3)
+
+
+def test_bad_input_is_refused():
+    with pytest.raises(ModelError, match="NaN"):
+        ambient_level(np.array([1.0, np.nan, 3.0]))
+    with pytest.raises(ModelError, match="sigma"):
+        ambient_level(np.ones(128), sigma=0.0)
+    with pytest.raises(ModelError, match="bins axis"):
+        ambient_level(np.float64(3.0))
