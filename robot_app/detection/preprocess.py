@@ -101,6 +101,6 @@ def preprocess(
         if norm_range == "trim":
             basis = basis[..., kept]
         l1 = np.abs(basis).sum(axis=-1, keepdims=True)
+        # Where the norm is zero every value of ``out`` already is (all bins equal).
         np.divide(out, l1, out=out, where=l1 > 0)
-        out[np.broadcast_to(l1 == 0, out.shape)] = 0.0
     return out[..., kept]
