@@ -26,6 +26,10 @@ class SensorDisconnected(DriverError):
     """The sensor's port vanished (unplugged cable, closed device)."""
 
 
+class EndOfStream(DriverError):
+    """A finite source (a replayed log) has no more frames."""
+
+
 class FrameLogError(RobotError):
     """A frame log or imported capture file is unreadable or malformed."""
 

@@ -3,6 +3,7 @@
 from drivers.errors import (
     ConfigError,
     DriverError,
+    EndOfStream,
     FrameLogError,
     ModelError,
     ModelFileError,
@@ -16,6 +17,7 @@ from drivers.errors import (
 __all__ = [
     "ConfigError",
     "DriverError",
+    "EndOfStream",
     "FrameLogError",
     "ModelError",
     "ModelFileError",

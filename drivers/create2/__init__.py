@@ -1,0 +1,1 @@
+"""iRobot Create 2 over its Open Interface: ``protocol`` (bytes), ``device``, ``fake``."""

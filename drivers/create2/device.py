@@ -1,0 +1,102 @@
+"""``Create2``: the drive base over the Open Interface, with a command deadline.
+
+Opening sends Start then Safe with a pause after each (``mode_pause_s``; the OI needs
+time to change mode, 0.1 s is a conservative choice). No wheel moves until ``drive``.
+A watchdog thread sends zero wheel speeds if no command arrived within ``deadline_s``
+(default 0.3 s): a hung controller cannot leave the robot driving. ``close()`` sends zero
+speeds, then Stop, and closes the port, on every path.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import serial
+
+from drivers.base import DriveBase, wheel_speeds
+from drivers.create2 import protocol as oi
+from drivers.errors import DriverError
+
+log = logging.getLogger(__name__)
+
+
+class Create2(DriveBase):
+    def __init__(
+        self,
+        port: str,
+        *,
+        wheel_base_m: float = 0.235,
+        baudrate: int = 115200,
+        deadline_s: float = 0.3,
+        mode_pause_s: float = 0.1,
+        full_mode: bool = False,
+        transport: serial.SerialBase | None = None,
+    ) -> None:
+        super().__init__()
+        if not wheel_base_m > 0:
+            raise DriverError(f"wheel_base_m must be > 0, got {wheel_base_m}")
+        self.port = port
+        self.wheel_base_m = wheel_base_m
+        self.deadline_s = deadline_s
+        self._lock = threading.Lock()
+        try:
+            self._serial = transport or serial.serial_for_url(port, baudrate=baudrate, timeout=0.1)
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise DriverError(f"Create 2: cannot open {port}: {err}") from err
+        self._write(bytes([oi.START]))
+        time.sleep(mode_pause_s)
+        self._write(bytes([oi.FULL if full_mode else oi.SAFE]))
+        time.sleep(mode_pause_s)
+        self._last_command = time.monotonic()
+        self._zeroed = True
+        self.deadline_stops = 0
+        self._stop_watchdog = threading.Event()
+        self._watchdog = threading.Thread(target=self._watch, name="create2-deadline", daemon=True)
+        self._watchdog.start()
+
+    def _write(self, data: bytes) -> None:
+        try:
+            with self._lock:
+                self._serial.write(data)
+                self._serial.flush()
+        except (serial.SerialException, OSError) as err:
+            raise DriverError(f"Create 2: write to {self.port} failed: {err}") from err
+
+    def drive(self, v_mps: float, omega_radps: float) -> None:
+        if self._closed:
+            raise DriverError("Create 2 is closed")
+        w = wheel_speeds(v_mps, omega_radps, self.wheel_base_m)
+        left, right = oi.clamp_wheels(w.left_mps, w.right_mps)
+        self._write(oi.drive_direct(left, right))
+        self._last_command = time.monotonic()
+        self._zeroed = left == 0 and right == 0
+
+    def _watch(self) -> None:
+        period = min(0.05, self.deadline_s / 4)
+        while not self._stop_watchdog.wait(period):
+            if not self._zeroed and time.monotonic() - self._last_command > self.deadline_s:
+                log.warning("Create 2: no command for %.2f s, stopping the wheels", self.deadline_s)
+                try:
+                    self._write(oi.drive_direct(0, 0))
+                    self._zeroed = True
+                    self.deadline_stops += 1
+                except DriverError as err:
+                    log.error("%s", err)
+
+    def _stop_for_close(self) -> None:
+        self._stop_watchdog.set()
+        try:
+            self._write(oi.drive_direct(0, 0))
+            self._write(bytes([oi.STOP]))
+        except DriverError as err:
+            log.error("Create 2: could not stop the wheels on close: %s", err)
+
+    def _close(self) -> None:
+        if self._watchdog.is_alive():
+            self._watchdog.join(timeout=1.0)
+        try:
+            self._serial.close()
+        except (serial.SerialException, OSError):
+            pass

@@ -1,0 +1,83 @@
+"""The one interface every range-sensor backend implements (hardware, simulator, replay).
+
+Like python-can's bus: the base class owns the public contract (lifecycle, context
+manager, iteration, statistics); a backend fills ``_read_frame`` and ``_close``.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+from drivers.tmf8820.frame import Frame
+
+
+@dataclass
+class SensorStats:
+    frames: int = 0
+    frames_dropped: int = 0
+    bad_lines: int = 0
+    resyncs: int = 0
+    err_lines: int = 0
+    info_lines: int = 0
+    overlong_lines: int = 0
+    bytes_read: int = 0
+    reconnects: int = 0
+
+
+class RangeSensor(abc.ABC):
+    """A source of ``Frame`` records for one named sensor."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self._closed = False
+
+    @property
+    @abc.abstractmethod
+    def stats(self) -> SensorStats: ...
+
+    def read_frame(self, timeout_s: float = 1.0) -> Frame:
+        """The next complete frame.
+
+        Raises ``SensorTimeout``, ``SensorDisconnected``, or ``EndOfStream`` (a finite
+        source such as a replayed log has ended).
+        """
+        if self._closed:
+            from drivers.errors import SensorDisconnected
+
+            raise SensorDisconnected(f"{self.name}: sensor is closed")
+        return self._read_frame(timeout_s)
+
+    @abc.abstractmethod
+    def _read_frame(self, timeout_s: float) -> Frame: ...
+
+    def _close(self) -> None:  # noqa: B027 - optional hook
+        """Release the backend's resources (called once)."""
+
+    def close(self) -> None:
+        """Idempotent."""
+        if not self._closed:
+            self._closed = True
+            self._close()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def __iter__(self) -> Iterator[Frame]:
+        """Frames until the backend ends (replay: end of log); other errors propagate."""
+        from drivers.errors import EndOfStream
+
+        while True:
+            try:
+                frame = self.read_frame()
+            except EndOfStream:
+                return
+            yield frame
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,123 @@
+"""``TMF8820``: the sensor behind the lab firmware on a serial port.
+
+The transport is a pyserial object from ``serial.serial_for_url`` (a real port such as
+``/dev/ttyACM0``, a pty path, ``loop://``), opened here or injected. The protocol layer
+does all parsing; this class only moves bytes, keeps time and maps errors:
+
+- no complete frame within the timeout -> ``SensorTimeout``;
+- the port vanishes (unplugged cable; pyserial raises ``SerialException``, the OS
+  ``OSError``) -> ``SensorDisconnected``, and ``reconnect()`` tries to open it again.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+
+import serial
+
+from drivers.errors import SensorDisconnected, SensorTimeout
+from drivers.sensor import RangeSensor, SensorStats
+from drivers.tmf8820.frame import Frame
+from drivers.tmf8820.protocol import FrameAssembler, LineSplitter, ParserStats
+
+log = logging.getLogger(__name__)
+
+_POLL_S = 0.02  # serial read timeout: the granularity of our own timeout
+_READ_CHUNK = 16384
+
+
+class TMF8820(RangeSensor):
+    """One TMF8820 on one serial port. Identify sensors by port: all report address 65."""
+
+    def __init__(
+        self,
+        port: str,
+        *,
+        name: str = "s0",
+        baudrate: int = 1_000_000,
+        transport: serial.SerialBase | None = None,
+        clock=time.monotonic,
+    ) -> None:
+        super().__init__(name)
+        self.port = port
+        self.baudrate = baudrate
+        self._clock = clock
+        self._parser_stats = ParserStats()
+        self._splitter = LineSplitter(self._parser_stats)
+        self._assembler = FrameAssembler(name, self._parser_stats)
+        self._ready: deque[Frame] = deque()
+        self._bytes = 0
+        self._reconnects = 0
+        self._serial = transport if transport is not None else self._open()
+
+    def _open(self) -> serial.SerialBase:
+        try:
+            return serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=_POLL_S)
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise SensorDisconnected(f"{self.name}: cannot open {self.port}: {err}") from err
+
+    @property
+    def stats(self) -> SensorStats:
+        p = self._parser_stats
+        return SensorStats(
+            frames=p.frames,
+            frames_dropped=p.frames_dropped,
+            bad_lines=p.bad_lines,
+            resyncs=p.resyncs,
+            err_lines=p.err_lines,
+            info_lines=p.info_lines,
+            overlong_lines=p.overlong_lines,
+            bytes_read=self._bytes,
+            reconnects=self._reconnects,
+        )
+
+    def _read_frame(self, timeout_s: float) -> Frame:
+        deadline = self._clock() + timeout_s
+        while not self._ready:
+            if self._serial is None:
+                raise SensorDisconnected(f"{self.name}: {self.port} is disconnected")
+            try:
+                data = self._serial.read(max(1, min(self._serial.in_waiting, _READ_CHUNK)))
+            except (serial.SerialException, OSError, TypeError, AttributeError) as err:
+                # TypeError/AttributeError: pyserial's internals after the fd vanished.
+                self._lost(err)
+            if data:
+                self._bytes += len(data)
+                now = self._clock()
+                for line in self._splitter.feed(data):
+                    frame = self._assembler.feed(line, now)
+                    if frame is not None:
+                        self._ready.append(frame)
+            if not self._ready and self._clock() >= deadline:
+                raise SensorTimeout(
+                    f"{self.name}: no complete frame within {timeout_s:.2f} s on {self.port}"
+                )
+        return self._ready.popleft()
+
+    def _lost(self, err: Exception) -> None:
+        log.error("%s: %s disconnected: %s", self.name, self.port, err)
+        self._drop_transport()
+        raise SensorDisconnected(f"{self.name}: {self.port} disconnected: {err}") from err
+
+    def _drop_transport(self) -> None:
+        if self._serial is not None:
+            try:
+                self._serial.close()
+            except (serial.SerialException, OSError):
+                pass
+        self._serial = None
+
+    def reconnect(self) -> None:
+        """Close the port and open it again; raises ``SensorDisconnected`` if it is gone."""
+        self._drop_transport()
+        self._splitter.reset()
+        self._assembler.reset()
+        self._ready.clear()
+        self._serial = self._open()
+        self._reconnects += 1
+        log.info("%s: reconnected to %s", self.name, self.port)
+
+    def _close(self) -> None:
+        self._drop_transport()

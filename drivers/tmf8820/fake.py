@@ -1,0 +1,168 @@
+"""A fake TMF8820 + lab firmware on a pty: the exact text stream, at a frame rate.
+
+Frames come from a list (a log, an import) or a callable ``frame_source(i) -> Frame``
+(for example the simulator's emulator). Fault knobs, seeded and counted:
+``garbage_rate`` (random bytes between lines), ``truncate_rate`` (a line cut short),
+``drop_subpacket_rate`` (a sub-packet left out); and on demand ``stall(seconds)``,
+``inject(bytes)``, ``unplug()``. ``baud`` paces the bytes like the real 1 Mbaud link
+(``None``: as fast as the reader takes them).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from drivers.pty_device import PtyDevice
+from drivers.tmf8820.frame import Frame
+from drivers.tmf8820.protocol import STARTUP_LINES, encode_frame
+
+log = logging.getLogger(__name__)
+
+
+class FakeTMF8820:
+    def __init__(
+        self,
+        frames: Sequence[Frame] | Callable[[int], Frame | None],
+        *,
+        fps: float | None = 4.0,
+        baud: int | None = None,
+        startup: bool = True,
+        loop: bool = False,
+        garbage_rate: float = 0.0,
+        truncate_rate: float = 0.0,
+        drop_subpacket_rate: float = 0.0,
+        seed: int = 0,
+    ) -> None:
+        self._source = frames
+        self.fps = fps
+        self.baud = baud
+        self.startup = startup
+        self.loop = loop
+        self.garbage_rate = garbage_rate
+        self.truncate_rate = truncate_rate
+        self.drop_subpacket_rate = drop_subpacket_rate
+        self._rng = np.random.default_rng(seed)
+        self._pty = PtyDevice()
+        self.port = self._pty.port
+        self._stop = threading.Event()
+        self._stall_until = 0.0
+        self._inject: list[bytes] = []
+        self._lock = threading.Lock()
+        self.frames_sent = 0
+        self.faults = {"garbage": 0, "truncated": 0, "dropped_subpacket": 0}
+        self.finished = threading.Event()
+        self._thread = threading.Thread(
+            target=self._run, name=f"fake-tmf8820-{self.port}", daemon=True
+        )
+
+    # -- control ---------------------------------------------------------------------
+    def start(self) -> FakeTMF8820:
+        self._thread.start()
+        return self
+
+    def stall(self, seconds: float) -> None:
+        """Send nothing for ``seconds`` (a hung microcontroller)."""
+        self._stall_until = time.monotonic() + seconds
+
+    def inject(self, data: bytes) -> None:
+        """Send ``data`` before the next frame."""
+        with self._lock:
+            self._inject.append(data)
+
+    def unplug(self) -> None:
+        self._pty.unplug()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+        self._pty.close()
+
+    def __enter__(self) -> FakeTMF8820:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # -- the firmware ----------------------------------------------------------------
+    def _frame(self, i: int) -> Frame | None:
+        if callable(self._source):
+            return self._source(i)
+        if not self._source:
+            return None
+        if i >= len(self._source):
+            if not self.loop:
+                return None
+            i %= len(self._source)
+        return self._source[i]
+
+    def _send(self, data: bytes) -> bool:
+        if self.baud:
+            ok = True
+            step = 512
+            for k in range(0, len(data), step):
+                part = data[k : k + step]
+                ok = self._pty.write(part, self._stop)
+                if not ok:
+                    return False
+                time.sleep(len(part) * 10 / self.baud)  # 8N1: 10 bits a byte
+            return ok
+        return self._pty.write(data, self._stop)
+
+    def _lines(self, frame: Frame) -> list[bytes]:
+        out = []
+        lines = encode_frame(frame)
+        drop = -1
+        if self.drop_subpacket_rate and self._rng.random() < self.drop_subpacket_rate:
+            drop = int(self._rng.integers(0, 30))
+            self.faults["dropped_subpacket"] += 1
+        for k, line in enumerate(lines):
+            if k == drop:
+                continue
+            b = line.encode("ascii")
+            if self.truncate_rate and self._rng.random() < self.truncate_rate:
+                b = b[: int(self._rng.integers(0, len(b)))]
+                self.faults["truncated"] += 1
+            if self.garbage_rate and self._rng.random() < self.garbage_rate:
+                n = int(self._rng.integers(1, 64))
+                b = self._rng.integers(0, 256, n, dtype=np.uint8).tobytes() + b
+                self.faults["garbage"] += 1
+            out.append(b + b"\n")
+        return out
+
+    def _run(self) -> None:
+        try:
+            if self.startup:
+                if not self._send(("\n".join(STARTUP_LINES) + "\n").encode()):
+                    return
+            i = 0
+            next_t = time.monotonic()
+            while not self._stop.is_set():
+                while time.monotonic() < self._stall_until and not self._stop.is_set():
+                    time.sleep(0.01)
+                with self._lock:
+                    pending, self._inject = self._inject, []
+                for data in pending:
+                    if not self._send(data):
+                        return
+                frame = self._frame(i)
+                if frame is None:
+                    break
+                if not self._send(b"".join(self._lines(frame))):
+                    return
+                self.frames_sent += 1
+                i += 1
+                if self.fps:
+                    next_t += 1.0 / self.fps
+                    delay = next_t - time.monotonic()
+                    if delay > 0:
+                        self._stop.wait(delay)
+                    else:
+                        next_t = time.monotonic()
+        finally:
+            self.finished.set()
