@@ -46,10 +46,10 @@ class DriveBase(abc.ABC):
     def close(self) -> None:
         if self._closed:
             return
-        self._closed = True
         try:
             self._stop_for_close()
         finally:
+            self._closed = True
             self._close()
 
     def _stop_for_close(self) -> None:

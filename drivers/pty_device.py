@@ -3,29 +3,61 @@
 The emulator writes to the master side; the code under test opens ``port`` (the slave's
 path) with pyserial exactly as it would open ``/dev/ttyACM0``. Closing the master is what
 a USB unplug looks like to the reader (pyserial raises ``SerialException``).
+
+The emulator keeps no slave descriptor of its own, so it can tell whether a reader has the
+port open (the master reports POLLHUP while nobody does). ``wait_for_reader`` waits for one
+and then a little longer, because pyserial flushes the input buffer while it opens a port
+and would throw away what was sent in that instant.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import select
 import threading
+import time
 import tty
+
+_SETTLE_S = 0.05
 
 
 class PtyDevice:
-    """Owns a pty pair. ``write`` blocks politely (select with a stop check)."""
-
     def __init__(self) -> None:
-        self._master, self._slave = os.openpty()
-        tty.setraw(self._slave)
+        self._master, slave = os.openpty()
+        tty.setraw(slave)
         tty.setraw(self._master)
-        self.port = os.ttyname(self._slave)
+        os.set_blocking(self._master, False)  # a write must never block while locked
+        self.port = os.ttyname(slave)
+        os.close(slave)
         self._lock = threading.Lock()
+        self._poll = select.poll()
+        self._poll.register(self._master, select.POLLHUP | select.POLLOUT)
         self.unplugged = False
 
+    def reader_present(self) -> bool:
+        if self.unplugged:
+            return False
+        try:
+            events = dict(self._poll.poll(0)).get(self._master, 0)
+        except OSError:
+            return False
+        return not events & select.POLLHUP
+
+    def wait_for_reader(self, stop: threading.Event, timeout_s: float | None = None) -> bool:
+        """Block until someone opens the port (then settle); False if stopped or timed out."""
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while not self.reader_present():
+            if stop.is_set() or self.unplugged:
+                return False
+            if deadline is not None and time.monotonic() > deadline:
+                return False
+            time.sleep(0.005)
+        stop.wait(_SETTLE_S)
+        return not stop.is_set()
+
     def write(self, data: bytes, stop: threading.Event) -> bool:
-        """Write all of ``data``; False if stopped or unplugged first."""
+        """Write all of ``data``, waiting for a reader if there is none; False if stopped."""
         view = memoryview(data)
         while view:
             if stop.is_set() or self.unplugged:
@@ -38,7 +70,14 @@ class PtyDevice:
                     if self.unplugged:
                         return False
                     n = os.write(self._master, view[:4096])
-            except OSError:
+            except BlockingIOError:
+                continue
+            except OSError as err:
+                if err.errno == errno.EIO and not self.unplugged:
+                    # the reader closed the port; a real device keeps going, so do we
+                    if not self.wait_for_reader(stop):
+                        return False
+                    continue
                 return False
             view = view[n:]
         return True
@@ -51,6 +90,7 @@ class PtyDevice:
             r, _, _ = select.select([self._master], [], [], timeout_s)
             return os.read(self._master, 4096) if r else b""
         except OSError:
+            time.sleep(timeout_s)  # EIO: nobody has the port open yet
             return b""
 
     def unplug(self) -> None:
@@ -62,7 +102,3 @@ class PtyDevice:
 
     def close(self) -> None:
         self.unplug()
-        try:
-            os.close(self._slave)
-        except OSError:
-            pass

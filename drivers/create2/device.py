@@ -78,10 +78,10 @@ class Create2(DriveBase):
         while not self._stop_watchdog.wait(period):
             if not self._zeroed and time.monotonic() - self._last_command > self.deadline_s:
                 log.warning("Create 2: no command for %.2f s, stopping the wheels", self.deadline_s)
+                self._zeroed = True
+                self.deadline_stops += 1
                 try:
                     self._write(oi.drive_direct(0, 0))
-                    self._zeroed = True
-                    self.deadline_stops += 1
                 except DriverError as err:
                     log.error("%s", err)
 

@@ -5,7 +5,9 @@ Frames come from a list (a log, an import) or a callable ``frame_source(i) -> Fr
 ``garbage_rate`` (random bytes between lines), ``truncate_rate`` (a line cut short),
 ``drop_subpacket_rate`` (a sub-packet left out); and on demand ``stall(seconds)``,
 ``inject(bytes)``, ``unplug()``. ``baud`` paces the bytes like the real 1 Mbaud link
-(``None``: as fast as the reader takes them).
+(``None``: as fast as the reader takes them). With ``wait_for_reader`` (default) the
+firmware starts when a reader opens the port, so tests see every byte; without it, it
+starts at once, like a board that was already running (the reader then resyncs).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ class FakeTMF8820:
         baud: int | None = None,
         startup: bool = True,
         loop: bool = False,
+        wait_for_reader: bool = True,
         garbage_rate: float = 0.0,
         truncate_rate: float = 0.0,
         drop_subpacket_rate: float = 0.0,
@@ -43,6 +46,7 @@ class FakeTMF8820:
         self.baud = baud
         self.startup = startup
         self.loop = loop
+        self.wait_for_reader = wait_for_reader
         self.garbage_rate = garbage_rate
         self.truncate_rate = truncate_rate
         self.drop_subpacket_rate = drop_subpacket_rate
@@ -137,6 +141,8 @@ class FakeTMF8820:
 
     def _run(self) -> None:
         try:
+            if self.wait_for_reader and not self._pty.wait_for_reader(self._stop):
+                return
             if self.startup:
                 if not self._send(("\n".join(STARTUP_LINES) + "\n").encode()):
                     return
