@@ -1,0 +1,245 @@
+"""What a TMF8820 would measure: rays -> transient histograms, noise, on-sensor distances.
+
+Per zone, stratified rays over the zone's real angular extent (``sim.zones``) are cast
+into the scene (``sim.geometry``). Each hit returns
+
+    gain_z * omega * emitter(angle) * (albedo * cos(incidence) + specular) / r^2 * near_z(r)
+
+where ``near_z(r) = r^2 / (r^2 + NEAR_M_z^2)`` is the emitter/receiver overlap fitted to
+the real captures and ``specular = ks * cos(incidence)^n`` (a Phong lobe; the sensor is
+monostatic). Its time of flight puts it at bin ``ZERO_BIN_z + BINS_PER_M_z * k_z * r``
+(linear interpolation between bins); the impulses are convolved with the real reference
+pulse. Then: cover-glass crosstalk, the ambient level (light x albedo in view, shaded near
+the sensor), saturation ``sat * (1 - exp(-x / sat))``, Poisson noise, the reference
+channel, and the on-sensor distance and confidence per zone from an emulated peak finder.
+Everything is numpy, deterministic for a seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.tmf8820.frame import Frame
+from sim import zones
+from sim.geometry import Scene
+from sim.materials import Texture, get_material
+
+SATURATION_COUNTS = 2.0e7  # real peaks up to 1.2 M counts show no compression
+CROSSTALK_COUNTS = 150.0  # cover-glass return at zero distance, per zone (real: ~100-200)
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A sensor's pose in the world: ``position (3,)`` metres, ``rotation (3, 3)`` whose
+    columns are the sensor's x (forward), y (left), z (up) axes in world coordinates."""
+
+    position: np.ndarray
+    rotation: np.ndarray
+
+
+def rotation_ypr(yaw: float, pitch_down: float, roll: float = 0.0) -> np.ndarray:
+    """Rotation of a sensor yawed (left +), pitched down (+) and rolled, in radians."""
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    cp, sp = np.cos(pitch_down), np.sin(pitch_down)
+    cr, sr = np.cos(roll), np.sin(roll)
+    rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1.0]])
+    ry = np.array([[cp, 0, sp], [0, 1.0, 0], [-sp, 0, cp]])  # +pitch tips x down
+    rx = np.array([[1.0, 0, 0], [0, cr, -sr], [0, sr, cr]])
+    return rz @ ry @ rx
+
+
+class TMF8820Emulator:
+    """Renders frames of one or more sensors in a scene.
+
+    Parameters
+    ----------
+    scene : Scene
+    rays_per_zone : int
+        A square number; 256 by default.
+    ambient : float
+        Room light relative to the real captures' (1.0 ~ 183 counts/bin on white).
+    seed : int
+        Seeds textures and noise: the same seed gives the same frames.
+    """
+
+    def __init__(
+        self, scene: Scene, *, rays_per_zone: int = 256, ambient: float = 1.0, seed: int = 0
+    ) -> None:
+        self.scene = scene
+        self.rays_per_zone = rays_per_zone
+        self.ambient = ambient
+        self.rng = np.random.default_rng(seed)
+        self._textures = [
+            Texture(get_material(name), seed=seed * 1000 + i)
+            for i, name in enumerate(scene.materials)
+        ]
+        self._pulse = zones.pulse_matrix()
+        _, self._omega = zones.stratified_directions(rays_per_zone)
+        centre, _ = zones.stratified_directions(rays_per_zone)
+        # k_z: makes a plane square to the sensor land where the real zone put it
+        self._k = 1.0 / np.mean(1.0 / centre[:, :, 0], axis=1)
+        self._emitter = np.log(2) / np.radians(zones.EMITTER_FWHM_DEG / 2) ** 2
+        self._frames = 0
+
+    def retexture(self) -> None:
+        """Refresh textures after materials were added to the scene."""
+        for i in range(len(self._textures), len(self.scene.materials)):
+            self._textures.append(Texture(get_material(self.scene.materials[i]), seed=i))
+
+    # -- expected counts ---------------------------------------------------------------
+    def expected(self, poses: list[Pose]) -> tuple[np.ndarray, np.ndarray]:
+        """Noise-free histograms ``(s, 9, 128)`` and the ambient level ``(s, 9)``."""
+        self.retexture()
+        n_s, n_r = len(poses), self.rays_per_zone
+        dirs_s, _ = zones.stratified_directions(n_r, self.rng)  # (9, r, 3), jittered
+        rot = np.stack([p.rotation for p in poses])  # (s, 3, 3)
+        d = np.einsum("sij,zrj->szri", rot, dirs_s).reshape(-1, 3)
+        o = np.repeat(np.stack([p.position for p in poses]), 9 * n_r, axis=0)
+        hits = self.scene.cast(o, d)
+        t, mat = hits.t, hits.material
+        hit = np.isfinite(t) & (mat >= 0)
+        p = o + np.where(hit, t, 0.0)[:, None] * d
+        cos_i = np.abs(np.einsum("nk,nk->n", hits.normal, d))
+        albedo = np.zeros(t.shape)
+        spec = np.zeros(t.shape)
+        for m, tex in enumerate(self._textures):
+            sel = hit & (mat == m)
+            if sel.any():
+                albedo[sel] = tex.albedo(p[sel, :2])
+                if tex.m.specular > 0:
+                    spec[sel] = tex.m.specular * cos_i[sel] ** tex.m.specular_exp
+        zone = np.tile(np.repeat(np.arange(9), n_r), n_s)
+        sensor = np.repeat(np.arange(n_s), 9 * n_r)
+        tz = np.where(hit, t, 1.0)
+        alpha2 = np.arccos(np.clip(dirs_s[..., 0], -1, 1)).ravel() ** 2
+        emit = np.tile(np.exp(-self._emitter * alpha2), n_s)
+        near = tz**2 / (tz**2 + zones.NEAR_M[zone] ** 2)
+        omega = np.tile(self._omega.ravel(), n_s)
+        w = zones.GAIN[zone] * omega * emit * (albedo * cos_i + spec) / tz**2 * near
+        w = np.where(hit, w, 0.0)
+        b = zones.ZERO_BIN[zone] + zones.BINS_PER_M[zone] * self._k[zone] * tz
+        ok = hit & (b >= 0) & (b < zones.N_BINS - 1)
+        b0 = np.floor(np.where(ok, b, 0)).astype(np.int64)
+        frac = np.where(ok, b, 0) - b0
+        row = (sensor * 9 + zone) * zones.N_BINS
+        size = n_s * 9 * zones.N_BINS
+        imp = np.bincount(row + b0, np.where(ok, w * (1 - frac), 0.0), minlength=size)
+        imp += np.bincount(row + b0 + 1, np.where(ok, w * frac, 0.0), minlength=size)
+        hist = imp.reshape(n_s, 9, zones.N_BINS) @ self._pulse
+        # ambient: room light reflected by what the zone sees, shaded near the sensor
+        s3 = zones.AMBIENT_SHADE_M**3
+        lit = np.where(hit, albedo * tz**3 / (tz**3 + s3), 0.0)
+        amb = np.bincount(sensor * 9 + zone, lit, minlength=n_s * 9).reshape(n_s, 9) / n_r
+        amb = amb * zones.AMBIENT * zones.AMBIENT_WHITE_COUNTS * self.ambient + 1.0
+        hist += amb[..., None]
+        hist += CROSSTALK_COUNTS * self._pulse[13][None, None, :]
+        if SATURATION_COUNTS:
+            hist = -SATURATION_COUNTS * np.expm1(-hist / SATURATION_COUNTS)
+        return hist, amb
+
+    # -- frames ------------------------------------------------------------------------
+    def render(self, poses: list[Pose], *, names: list[str], t_s: float = 0.0) -> list[Frame]:
+        """One noisy ``Frame`` per pose."""
+        lam, amb = self.expected(poses)
+        counts = self.rng.poisson(lam).astype(np.uint32)
+        frames = []
+        for i, name in enumerate(names):
+            ref = self.rng.poisson(zones.REFERENCE).astype(np.uint32)
+            d1, c1, d2, c2 = onsensor_distances(counts[i], amb[i])
+            frames.append(
+                Frame(
+                    sensor=name,
+                    t_s=t_s,
+                    histograms=counts[i],
+                    reference=ref,
+                    distances_mm=d1,
+                    confidences=c1,
+                    distances2_mm=d2,
+                    confidences2=c2,
+                    measurement_num=self._frames % 256,
+                    temperature_c=24,
+                    systick=int(t_s * 1e6) % 2**32,
+                    n_valid=int((c1 > 0).sum() + (c2 > 0).sum()),
+                )
+            )
+            self._frames += 1
+        return frames
+
+
+def onsensor_distances(counts: np.ndarray, ambient: np.ndarray):
+    """An emulated on-sensor peak finder: the two strongest returns per zone.
+
+    Ambient is taken from the tail of the histogram; a peak must rise 8 Poisson sigmas
+    above it beyond the crosstalk bins; its position is refined by a parabola; the
+    distance carries the real sensor's bias; confidence grows with the peak's SNR.
+    """
+    h = counts.astype(np.float64)
+    base = np.median(h[:, 100:], axis=1, keepdims=True)
+    sig = h - base
+    noise = np.sqrt(np.maximum(base, 1.0))
+    d1 = np.zeros(9, np.uint16)
+    c1 = np.zeros(9, np.uint8)
+    d2 = np.zeros(9, np.uint16)
+    c2 = np.zeros(9, np.uint8)
+    lo = int(np.ceil(zones.ZERO_BIN.max())) + 3
+    inner = sig[:, lo:-1]
+    peak = (inner > sig[:, lo - 1 : -2]) & (inner >= sig[:, lo + 1 :]) & (inner > 8 * noise)
+    for z in range(9):
+        idx = np.flatnonzero(peak[z]) + lo
+        if idx.size == 0:
+            continue
+        idx = idx[np.argsort(-sig[z, idx])]
+        kept = [idx[0]] + [i for i in idx[1:] if abs(i - idx[0]) >= 6][:1]
+        for k, i in enumerate(kept):
+            y0, y1, y2 = sig[z, i - 1], sig[z, i], sig[z, i + 1]
+            den = y0 - 2 * y1 + y2
+            off = 0.5 * (y0 - y2) / den if den < 0 else 0.0
+            r_m = (i + off - zones.ZERO_BIN[z]) / zones.BINS_PER_M[z]
+            mm = int(np.clip(round(r_m * 1000 + zones.ONSENSOR_BIAS_MM), 1, 65535))
+            conf = int(np.clip(30 * np.log2(1 + y1 / (8 * noise[z, 0])), 1, 255))
+            if k == 0:
+                d1[z], c1[z] = mm, conf
+            else:
+                d2[z], c2[z] = mm, conf
+    return d1, c1, d2, c2
+
+
+def plane_scene(distance_m: float, incidence_deg: float, material: str) -> Scene:
+    """An infinite plane ``distance_m`` ahead of a sensor at the origin looking along +x,
+    tilted by ``incidence_deg`` about the sensor's horizontal (y) axis."""
+    scene = Scene()
+    a = np.radians(incidence_deg)
+    normal = np.array([-np.cos(a), 0.0, np.sin(a)])
+    scene.planes.append((np.array([distance_m, 0.0, 0.0]), normal, scene.material_index(material)))
+    return scene
+
+
+def emulate_plane(
+    distance_m: float,
+    *,
+    incidence_deg: float = 0.0,
+    material: str = "white",
+    n: int = 1,
+    seed: int = 0,
+    ambient: float = 1.0,
+    rays_per_zone: int = 256,
+) -> np.ndarray:
+    """Histograms ``(n, 9, 128)`` uint32 of a sensor square to (or tilted against) a plane.
+
+    The plane is infinite and ``distance_m`` away along the sensor's axis. The texture is
+    anchored to the plane, so ``n`` frames differ by noise and ray jitter only.
+    """
+    get_material(material)
+    emu = TMF8820Emulator(
+        plane_scene(distance_m, incidence_deg, material),
+        rays_per_zone=rays_per_zone,
+        ambient=ambient,
+        seed=seed,
+    )
+    pose = Pose(np.zeros(3), np.eye(3))
+    out = np.empty((n, 9, zones.N_BINS), np.uint32)
+    for i in range(n):
+        out[i] = emu.render([pose], names=["plane"])[0].histograms
+    return out
