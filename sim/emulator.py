@@ -176,7 +176,8 @@ def onsensor_distances(counts: np.ndarray, ambient: np.ndarray):
     distance carries the real sensor's bias; confidence grows with the peak's SNR.
     """
     h = counts.astype(np.float64)
-    base = np.median(h[:, 100:], axis=1, keepdims=True)
+    tail = np.sort(h[:, 100:], axis=1)
+    base = tail[:, tail.shape[1] // 2 : tail.shape[1] // 2 + 1]  # median (cheaper than np's)
     sig = h - base
     noise = np.sqrt(np.maximum(base, 1.0))
     d1 = np.zeros(9, np.uint16)

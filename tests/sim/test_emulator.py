@@ -1,0 +1,103 @@
+"""The emulator against the real sensor, and physics it must get right."""
+
+import numpy as np
+import pytest
+
+from robot_app.detection import ambient_level
+from sim import emulate_plane
+from sim.emulator import Pose, TMF8820Emulator, rotation_ypr
+from sim.geometry import Scene
+from tests.sim.compare import compare, table
+
+
+@pytest.fixture(scope="module")
+def rows(sweep):
+    out = compare(sweep)
+    print("\n" + table(out))
+    return out
+
+
+def test_peak_bin_within_one_bin_from_5_to_40_cm(rows):
+    for r in rows:
+        assert r["peak_err_bins"].max() <= 1.0, r["d_m"]
+
+
+def test_total_counts_within_a_factor_1_5_from_10_to_40_cm(rows):
+    for r in rows:
+        if r["d_m"] >= 0.10 - 1e-9:
+            assert 1 / 1.5 <= r["count_ratio"].min() and r["count_ratio"].max() <= 1.5, r["d_m"]
+
+
+def test_normalised_shape_l1_at_most_0_25_in_every_zone_from_10_to_40_cm(rows):
+    for r in rows:
+        if r["d_m"] >= 0.10 - 1e-9:
+            assert r["l1"].max() <= 0.25, r["d_m"]
+
+
+def test_emulate_plane_contract():
+    h = emulate_plane(0.2, n=3, seed=4)
+    assert h.shape == (3, 9, 128) and h.dtype == np.uint32
+    np.testing.assert_array_equal(h, emulate_plane(0.2, n=3, seed=4))
+    assert not np.array_equal(h, emulate_plane(0.2, n=3, seed=5))
+    assert not np.array_equal(h[0], h[1])  # noise between frames
+
+
+def test_tilted_plane_spreads_the_return_across_zone_rows():
+    flat = emulate_plane(0.3, n=1, seed=0)[0].astype(float)
+    tilt = emulate_plane(0.3, incidence_deg=40, n=1, seed=0)[0].astype(float)
+    peak = lambda h: np.argmax(h - ambient_level(h)[:, None], axis=1)  # noqa: E731
+    # tilted about the horizontal axis: the top row sees the plane farther than the bottom
+    assert peak(tilt)[1] > peak(tilt)[7] and abs(int(peak(flat)[1]) - int(peak(flat)[7])) <= 1
+
+
+def test_darker_material_lowers_the_counts_and_ambient_doubles_the_floor():
+    white = emulate_plane(0.25, material="white", seed=0)[0].astype(float)
+    dark = emulate_plane(0.25, material="dark_floor", seed=0)[0].astype(float)
+    assert (dark - ambient_level(dark)[:, None]).sum() < 0.2 * (
+        white - ambient_level(white)[:, None]
+    ).sum()
+    bright = emulate_plane(0.25, ambient=2.0, seed=0)[0].astype(float)
+    ratio = ambient_level(bright) / ambient_level(white)
+    assert np.all((ratio > 1.8) & (ratio < 2.2))
+
+
+def _floor_scene(edge_x=None, box=None):
+    s = Scene()
+    far = 5.0 if edge_x is None else edge_x
+    s.regions.append(
+        (
+            0.0,
+            np.array([[-1, -3], [far, -3], [far, 3], [-1, 3]], float),
+            s.material_index("solid_carpet"),
+        )
+    )
+    if box is not None:
+        s.boxes.append((*box, s.material_index("plastic")))
+    return s
+
+
+def _centre_pose():
+    return Pose(np.array([0.0, 0.0, 0.10]), rotation_ypr(0.0, np.radians(17.1)))
+
+
+def test_a_cliff_empties_the_far_bins():
+    lam_floor, amb_f = TMF8820Emulator(_floor_scene(), seed=0).expected([_centre_pose()])
+    lam_cliff, amb_c = TMF8820Emulator(_floor_scene(edge_x=0.30), seed=0).expected([_centre_pose()])
+    far = slice(40, 120)  # beyond ~0.38 m of range
+    top = slice(0, 3)  # the top row looks past the edge; the bottom row sees near floor
+    sig_f = (lam_floor[0] - amb_f[0][:, None])[top, far].sum()
+    sig_c = (lam_cliff[0] - amb_c[0][:, None])[top, far].sum()
+    assert sig_f > 1000 and sig_c < 0.01 * sig_f
+
+
+def test_a_taller_object_returns_earlier():
+    # The paper's top-down setup: 28 cm above the floor, looking straight down.
+    down = Pose(np.array([0.0, 0.0, 0.28]), rotation_ypr(0.0, np.radians(90.0)))
+
+    def peak_bin(height):
+        lam, amb = TMF8820Emulator(
+            _floor_scene(box=(0.0, 0.0, 0.0, 0.1, 0.1, 0.0, height)), seed=0
+        ).expected([down])
+        return float(np.argmax(lam[0, 4] - amb[0, 4]))  # the centre zone sees the box top
+
+    assert peak_bin(0.15) < peak_bin(0.08) < peak_bin(0.02)
