@@ -11,17 +11,13 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 from drivers.tmf8820.frame import Frame
+from drivers.tmf8820.protocol import ParserStats
 
 
 @dataclass
-class SensorStats:
-    frames: int = 0
-    frames_dropped: int = 0
-    bad_lines: int = 0
-    resyncs: int = 0
-    err_lines: int = 0
-    info_lines: int = 0
-    overlong_lines: int = 0
+class SensorStats(ParserStats):
+    """The parser's counts plus what the device itself sees."""
+
     bytes_read: int = 0
     reconnects: int = 0
 

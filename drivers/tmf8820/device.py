@@ -11,6 +11,7 @@ does all parsing; this class only moves bytes, keeps time and maps errors:
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections import deque
@@ -60,18 +61,8 @@ class TMF8820(RangeSensor):
 
     @property
     def stats(self) -> SensorStats:
-        p = self._parser_stats
-        return SensorStats(
-            frames=p.frames,
-            frames_dropped=p.frames_dropped,
-            bad_lines=p.bad_lines,
-            resyncs=p.resyncs,
-            err_lines=p.err_lines,
-            info_lines=p.info_lines,
-            overlong_lines=p.overlong_lines,
-            bytes_read=self._bytes,
-            reconnects=self._reconnects,
-        )
+        parsed = dataclasses.asdict(self._parser_stats)
+        return SensorStats(**parsed, bytes_read=self._bytes, reconnects=self._reconnects)
 
     def _read_frame(self, timeout_s: float) -> Frame:
         deadline = self._clock() + timeout_s

@@ -61,14 +61,7 @@ class PeakModel(MixtureDetector):
 
     def _features(self, x: np.ndarray, *, fitting: bool) -> np.ndarray:
         h = as_histograms(x)
-        if h.ndim != 3:
-            raise ModelError(f"expected histograms of shape (n, zones, bins), got {h.shape}")
+        self._histogram_shape(h, fitting=fitting)
         if fitting:
             self.window = check_trim(self.window, h.shape[2])
-            self.n_zones_, self.n_bins_ = int(h.shape[1]), int(h.shape[2])
-        elif h.shape[1:] != (self.n_zones_, self.n_bins_):
-            raise ModelError(
-                f"model was fitted on (n, {self.n_zones_}, {self.n_bins_}) histograms, "
-                f"got {h.shape}"
-            )
         return bin_to_range(spline_peak_bins(h, tuple(self.window)))

@@ -70,6 +70,19 @@ class MixtureDetector:
         """Input -> feature matrix ``(n, n_zones_ * per_zone)``; validates the input."""
         raise NotImplementedError
 
+    def _histogram_shape(self, h: np.ndarray, *, fitting: bool) -> None:
+        """Check ``h (n, zones, bins)``; remember the shape when fitting, else compare."""
+        if h.ndim != 3:
+            hint = " (one frame? pass H[None])" if h.ndim == 2 else ""
+            raise ModelError(f"expected histograms of shape (n, zones, bins), got {h.shape}{hint}")
+        if fitting:
+            self.n_zones_, self.n_bins_ = int(h.shape[1]), int(h.shape[2])
+        elif h.shape[1:] != (self.n_zones_, self.n_bins_):
+            raise ModelError(
+                f"model was fitted on (n, {self.n_zones_}, {self.n_bins_}) histograms, "
+                f"got {h.shape}"
+            )
+
     # -- fitting -------------------------------------------------------------------
     def fit(self, x: np.ndarray) -> MixtureDetector:
         """Fit the surface model to frames of a deviation-free plane; returns ``self``."""

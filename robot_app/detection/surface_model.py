@@ -86,9 +86,7 @@ class SurfaceModel(MixtureDetector):
 
     def _features(self, x: np.ndarray, *, fitting: bool) -> np.ndarray:
         h = np.asarray(x)
-        if h.ndim != 3:
-            hint = " (one frame? pass H[None])" if h.ndim == 2 else ""
-            raise ModelError(f"expected histograms of shape (n, zones, bins), got {h.shape}{hint}")
+        self._histogram_shape(h, fitting=fitting)
         if fitting:
             if self.norm not in NORMS:
                 raise ModelError(f"norm must be one of {NORMS}, got {self.norm!r}")
@@ -99,12 +97,6 @@ class SurfaceModel(MixtureDetector):
             if not float(self.sigma) > 0:
                 raise ModelError(f"sigma must be > 0 counts, got {self.sigma!r}")
             self.trim = check_trim(self.trim, h.shape[2])
-            self.n_zones_, self.n_bins_ = int(h.shape[1]), int(h.shape[2])
-        elif h.shape[1:] != (self.n_zones_, self.n_bins_):
-            raise ModelError(
-                f"model was fitted on (n, {self.n_zones_}, {self.n_bins_}) histograms, "
-                f"got {h.shape}"
-            )
         p = preprocess(
             h,
             sigma=float(self.sigma),
