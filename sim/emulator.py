@@ -97,7 +97,8 @@ class TMF8820Emulator:
         rot = np.stack([p.rotation for p in poses])  # (s, 3, 3)
         d = np.einsum("sij,zrj->szri", rot, dirs_s).reshape(-1, 3)
         o = np.repeat(np.stack([p.position for p in poses]), 9 * n_r, axis=0)
-        hits = self.scene.cast(o, d)
+        per_sensor = [slice(k * 9 * n_r, (k + 1) * 9 * n_r) for k in range(n_s)]
+        hits = self.scene.cast(o, d, groups=per_sensor)
         t, mat = hits.t, hits.material
         hit = np.isfinite(t) & (mat >= 0)
         p = o + np.where(hit, t, 0.0)[:, None] * d
@@ -173,38 +174,36 @@ def onsensor_distances(counts: np.ndarray, ambient: np.ndarray):
 
     Ambient is taken from the tail of the histogram; a peak must rise 8 Poisson sigmas
     above it beyond the crosstalk bins; its position is refined by a parabola; the
-    distance carries the real sensor's bias; confidence grows with the peak's SNR.
+    distance carries the real sensor's bias; confidence grows with the peak's SNR. The
+    second object is the strongest other peak at least 6 bins away. ``ambient`` is unused
+    by the sensor (it sees only counts) and kept for the caller's symmetry.
     """
     h = counts.astype(np.float64)
     tail = np.sort(h[:, 100:], axis=1)
     base = tail[:, tail.shape[1] // 2 : tail.shape[1] // 2 + 1]  # median (cheaper than np's)
     sig = h - base
     noise = np.sqrt(np.maximum(base, 1.0))
-    d1 = np.zeros(9, np.uint16)
-    c1 = np.zeros(9, np.uint8)
-    d2 = np.zeros(9, np.uint16)
-    c2 = np.zeros(9, np.uint8)
     lo = int(np.ceil(zones.ZERO_BIN.max())) + 3
     inner = sig[:, lo:-1]
     peak = (inner > sig[:, lo - 1 : -2]) & (inner >= sig[:, lo + 1 :]) & (inner > 8 * noise)
-    for z in range(9):
-        idx = np.flatnonzero(peak[z]) + lo
-        if idx.size == 0:
-            continue
-        idx = idx[np.argsort(-sig[z, idx])]
-        kept = [idx[0]] + [i for i in idx[1:] if abs(i - idx[0]) >= 6][:1]
-        for k, i in enumerate(kept):
-            y0, y1, y2 = sig[z, i - 1], sig[z, i], sig[z, i + 1]
-            den = y0 - 2 * y1 + y2
-            off = 0.5 * (y0 - y2) / den if den < 0 else 0.0
-            r_m = (i + off - zones.ZERO_BIN[z]) / zones.BINS_PER_M[z]
-            mm = int(np.clip(round(r_m * 1000 + zones.ONSENSOR_BIAS_MM), 1, 65535))
-            conf = int(np.clip(30 * np.log2(1 + y1 / (8 * noise[z, 0])), 1, 255))
-            if k == 0:
-                d1[z], c1[z] = mm, conf
-            else:
-                d2[z], c2[z] = mm, conf
-    return d1, c1, d2, c2
+    score = np.where(peak, inner, -np.inf)
+    rows = np.arange(score.shape[0])
+    first = np.argmax(score, axis=1)
+    away = np.abs(np.arange(score.shape[1]) - first[:, None]) >= 6
+    second = np.argmax(np.where(away, score, -np.inf), axis=1)
+    out = []
+    for k in (first, second):
+        found = np.isfinite(score[rows, k])
+        i = np.clip(k + lo, 1, h.shape[1] - 2)
+        y0, y1, y2 = sig[rows, i - 1], sig[rows, i], sig[rows, i + 1]
+        den = y0 - 2 * y1 + y2
+        with np.errstate(divide="ignore", invalid="ignore"):
+            off = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
+        r_m = (i + off - zones.ZERO_BIN) / zones.BINS_PER_M
+        mm = np.clip(np.round(r_m * 1000 + zones.ONSENSOR_BIAS_MM), 1, 65535)
+        conf = np.clip(30 * np.log2(1 + np.maximum(y1, 0) / (8 * noise[:, 0])), 1, 255)
+        out += [np.where(found, mm, 0).astype(np.uint16), np.where(found, conf, 0).astype(np.uint8)]
+    return tuple(out)
 
 
 def plane_scene(distance_m: float, incidence_deg: float, material: str) -> Scene:

@@ -64,22 +64,76 @@ class Scene:
         return self.materials.index(name)
 
     # -- casting -----------------------------------------------------------------------
-    def cast(self, o: np.ndarray, d: np.ndarray) -> Hits:
-        """First hits of rays ``o + t d`` (``o``, ``d``: ``(n, 3)``, ``d`` unit), ``t > 0``."""
+    def cast(self, o: np.ndarray, d: np.ndarray, groups: list[slice] | None = None) -> Hits:
+        """First hits of rays ``o + t d`` (``o``, ``d``: ``(n, 3)``, ``d`` unit), ``t > 0``.
+
+        ``groups``: slices of rays that share one origin (one sensor each). Within a group,
+        solids whose bounding sphere no ray meets are skipped; the result is the same
+        (a test checks), only faster. (Far solids are kept: beyond the last bin they add
+        no counts, but they still reflect ambient light into the zone.)
+        """
+        if groups is None:
+            return self._cast(o, d, None)
+        hits = Hits.empty(o.shape[0])
+        for g in groups:
+            sub = self._cast(o[g], d[g], o[g][0])
+            hits.t[g], hits.normal[g], hits.material[g] = sub.t, sub.normal, sub.material
+        return hits
+
+    def _cast(self, o: np.ndarray, d: np.ndarray, origin: np.ndarray | None) -> Hits:
         hits = Hits.empty(o.shape[0])
         if self.regions or self.below is not None:
             hits.merge(*self._floor(o, d))
         for p, nrm, m in self.planes:
             hits.merge(*_plane(o, d, p, nrm, m))
-        if self.boxes:
-            hits.merge(*_boxes(o, d, np.array(self.boxes, dtype=np.float64)))
-        if self.cylinders:
-            hits.merge(*_cylinders(o, d, np.array(self.cylinders, dtype=np.float64)))
-        if self.spheres:
-            hits.merge(*_spheres(o, d, np.array(self.spheres, dtype=np.float64)))
-        for a, b, r, m in self.capsules:
-            hits.merge(*_capsule(o, d, a, b, r, m))
+        arrays = self._arrays()
+        for kind, fn in (("boxes", _boxes), ("cylinders", _cylinders), ("spheres", _spheres)):
+            prims, centres, radii = arrays[kind]
+            if origin is not None and len(prims):
+                prims = prims[_reachable(d, centres - origin, radii)]
+            if len(prims):
+                hits.merge(*fn(o, d, prims))
+        prims, centres, radii = arrays["capsules"]
+        if origin is not None and len(prims):
+            prims = prims[_reachable(d, centres - origin, radii)]
+        if len(prims):
+            hits.merge(*_capsules(o, d, prims))
         return hits
+
+    def _arrays(self) -> dict:
+        """Primitive arrays with bounding spheres, cached until the scene changes."""
+        key = (len(self.boxes), len(self.cylinders), len(self.spheres), len(self.capsules))
+        if getattr(self, "_cache_key", None) != key:
+            boxes = np.array(self.boxes, dtype=np.float64).reshape(-1, 8)
+            cyl = np.array(self.cylinders, dtype=np.float64).reshape(-1, 6)
+            sph = np.array(self.spheres, dtype=np.float64).reshape(-1, 5)
+            caps = np.array(
+                [[*a, *b, r, m] for a, b, r, m in self.capsules], dtype=np.float64
+            ).reshape(-1, 8)
+            self._cache = {
+                "boxes": (
+                    boxes,
+                    np.stack([boxes[:, 0], boxes[:, 1], 0.5 * (boxes[:, 5] + boxes[:, 6])], 1),
+                    np.sqrt(
+                        boxes[:, 3] ** 2
+                        + boxes[:, 4] ** 2
+                        + (0.5 * (boxes[:, 6] - boxes[:, 5])) ** 2
+                    ),
+                ),
+                "cylinders": (
+                    cyl,
+                    np.stack([cyl[:, 0], cyl[:, 1], 0.5 * (cyl[:, 3] + cyl[:, 4])], 1),
+                    np.sqrt(cyl[:, 2] ** 2 + (0.5 * (cyl[:, 4] - cyl[:, 3])) ** 2),
+                ),
+                "spheres": (sph, sph[:, :3], sph[:, 3]),
+                "capsules": (
+                    caps,
+                    0.5 * (caps[:, 0:3] + caps[:, 3:6]),
+                    0.5 * np.linalg.norm(caps[:, 3:6] - caps[:, 0:3], axis=1) + caps[:, 6],
+                ),
+            }
+            self._cache_key = key
+        return self._cache
 
     def top_region(self, xy: np.ndarray) -> np.ndarray:
         """Index of the topmost (last listed) region containing each point, -1 if none."""
@@ -95,34 +149,54 @@ class Scene:
         return zs[top]
 
     def _floor(self, o, d):
+        """Floor hits: one plane per distinct height; a hit counts where the topmost region
+        under it (or no region, for the ``below`` plane) is at that height."""
         n = o.shape[0]
         best_t = np.full(n, np.inf)
         best_m = np.full(n, -1, dtype=np.int64)
         down = d[:, 2] < -_EPS
-        levels = [(z, i, m) for i, (z, _, m) in enumerate(self.regions)]
-        if self.below is not None:
-            levels.append((self.below[0], -1, self.below[1]))
+        region_z = np.array([z for z, _, _ in self.regions] + [np.nan])
+        region_m = np.array([m for _, _, m in self.regions] + [-1], dtype=np.int64)
+        levels = sorted({z for z, _, _ in self.regions})
+        below = self.below
+        if below is not None:
+            levels.append(below[0])
         with np.errstate(divide="ignore", invalid="ignore"):
-            for z, idx, m in levels:
+            for z in levels:
                 t = np.where(down, (z - o[:, 2]) / d[:, 2], np.inf)
                 t = np.where(t > _EPS, t, np.inf)
-                p = o[:, :2] + t[:, None] * d[:, :2]
-                finite = np.isfinite(t)
-                valid = np.zeros(n, dtype=bool)
-                if finite.any():
-                    valid[finite] = self.top_region(p[finite]) == idx
-                t = np.where(valid, t, np.inf)
-                closer = t < best_t
-                best_t = np.where(closer, t, best_t)
-                best_m = np.where(closer, m, best_m)
+                rows = np.flatnonzero(np.isfinite(t) & (t < best_t))
+                if rows.size == 0:
+                    continue
+                p = o[rows, :2] + t[rows, None] * d[rows, :2]
+                top = self.top_region(p)
+                is_below = below is not None and z == below[0]
+                ok = region_z[top] == z
+                if is_below:
+                    ok |= top < 0
+                mats = np.where(top >= 0, region_m[top], below[1] if below else -1)
+                rows, t_ok, mats = rows[ok], t[rows][ok], mats[ok]
+                best_t[rows] = t_ok
+                best_m[rows] = mats
         normal = np.zeros((n, 3))
         normal[:, 2] = 1.0
         return best_t, normal, best_m
 
 
+def _reachable(d: np.ndarray, oc: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Which spheres (centres ``oc`` relative to the rays' common origin) some ray meets."""
+    along = d @ oc.T  # (n, p)
+    miss2 = (oc * oc).sum(axis=1) - along * along
+    near = (miss2 <= radii**2) & (along >= -radii)
+    return near.any(axis=0)
+
+
 def point_in_polygon(xy: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """Crossing-number test of points ``(n, 2)`` against a polygon ``(k, 2)``."""
     x, y = xy[:, 0], xy[:, 1]
+    if _is_rect(poly):  # most regions: four comparisons instead of the general test
+        lo, hi = poly.min(axis=0), poly.max(axis=0)
+        return (x >= lo[0]) & (x < hi[0]) & (y >= lo[1]) & (y < hi[1])
     inside = np.zeros(xy.shape[0], dtype=bool)
     px, py = poly[:, 0], poly[:, 1]
     qx, qy = np.roll(px, -1), np.roll(py, -1)
@@ -132,6 +206,13 @@ def point_in_polygon(xy: np.ndarray, poly: np.ndarray) -> np.ndarray:
             xc = ax + (y - ay) * (bx - ax) / (by - ay)
         inside ^= crosses & (x < xc)
     return inside
+
+
+def _is_rect(poly: np.ndarray) -> bool:
+    if poly.shape[0] != 4:
+        return False
+    xs, ys = np.unique(poly[:, 0]), np.unique(poly[:, 1])
+    return xs.size == 2 and ys.size == 2 and len({(x, y) for x, y in poly.tolist()}) == 4
 
 
 def _plane(o, d, p, nrm, m):
@@ -144,128 +225,131 @@ def _plane(o, d, p, nrm, m):
     return t, normal, np.full(n, m, dtype=np.int64)
 
 
-def _first(t: np.ndarray, normals: np.ndarray, mats: np.ndarray):
-    """Per ray, the nearest of ``t (n, p)`` with its normal ``(n, p, 3)``."""
+def _nearest(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per ray, the nearest of ``t (n, p)``: ``(rows, j, t_min)``."""
     j = np.argmin(t, axis=1)
     r = np.arange(t.shape[0])
-    return t[r, j], normals[r, j], np.where(np.isfinite(t[r, j]), mats[j], -1)
+    return r, j, t[r, j]
 
 
 def _boxes(o, d, b):
     cx, cy, yaw, hx, hy, z0, z1, mat = (b[:, i] for i in range(8))
     c, s = np.cos(yaw), np.sin(yaw)
-    # ray in each box's frame: (n, p)
+    # the ray in each box's frame, (n, p); normals are built for the nearest hit only
     ox, oy = o[:, 0:1] - cx, o[:, 1:2] - cy
-    lox, loy = c * ox + s * oy, -s * ox + c * oy
-    ldx, ldy = c * d[:, 0:1] + s * d[:, 1:2], -s * d[:, 0:1] + c * d[:, 1:2]
-    loz, ldz = o[:, 2:3] - 0.5 * (z0 + z1), np.broadcast_to(d[:, 2:3], lox.shape)
-    hz = 0.5 * (z1 - z0)
-    t_near = np.full(lox.shape, -np.inf)
-    t_far = np.full(lox.shape, np.inf)
-    axis = np.zeros(lox.shape, dtype=np.int64)
-    sign = np.zeros(lox.shape)
+    lo = (c * ox + s * oy, -s * ox + c * oy, o[:, 2:3] - 0.5 * (z0 + z1))
+    ld = (
+        c * d[:, 0:1] + s * d[:, 1:2],
+        -s * d[:, 0:1] + c * d[:, 1:2],
+        np.broadcast_to(d[:, 2:3], ox.shape),
+    )
+    half = (hx, hy, 0.5 * (z1 - z0))
+    t_near = np.full(ox.shape, -np.inf)
+    t_far = np.full(ox.shape, np.inf)
+    axis = np.zeros(ox.shape, dtype=np.int8)
     with np.errstate(divide="ignore", invalid="ignore"):
-        for k, (lo, ld, h) in enumerate(((lox, ldx, hx), (loy, ldy, hy), (loz, ldz, hz))):
-            inv = 1.0 / ld
-            t1, t2 = (-h - lo) * inv, (h - lo) * inv
+        for k in range(3):
+            inv = 1.0 / ld[k]
+            t1, t2 = (-half[k] - lo[k]) * inv, (half[k] - lo[k]) * inv
             ta, tb = np.minimum(t1, t2), np.maximum(t1, t2)
-            parallel = np.abs(ld) < _EPS
-            outside = parallel & (np.abs(lo) > h)
-            ta = np.where(parallel, np.where(outside, np.inf, -np.inf), ta)
-            tb = np.where(parallel, np.where(outside, -np.inf, np.inf), tb)
-            nearer = ta > t_near
-            axis = np.where(nearer, k, axis)
-            sign = np.where(nearer, -np.sign(ld), sign)
+            # a ray parallel to a slab: inside it always, or never
+            par = ~np.isfinite(inv)
+            out = par & (np.abs(lo[k]) > half[k])
+            ta = np.where(par, np.where(out, np.inf, -np.inf), ta)
+            tb = np.where(par, np.where(out, -np.inf, np.inf), tb)
+            axis = np.where(ta > t_near, k, axis)
             t_near = np.maximum(t_near, ta)
             t_far = np.minimum(t_far, tb)
-    hit = (t_near <= t_far) & (t_near > _EPS)
-    t = np.where(hit, t_near, np.inf)
-    # normal in world: local axis x/y rotated by yaw, z unchanged
-    nx_l = np.where(axis == 0, sign, 0.0)
-    ny_l = np.where(axis == 1, sign, 0.0)
-    nz = np.where(axis == 2, sign, 0.0)
-    normals = np.stack([c * nx_l - s * ny_l, s * nx_l + c * ny_l, nz], axis=-1)
-    return _first(t, normals, mat.astype(np.int64))
+    t = np.where((t_near <= t_far) & (t_near > _EPS), t_near, np.inf)
+    r, j, tb = _nearest(t)
+    ax = axis[r, j]
+    ld_hit = np.stack([ld[0][r, j], ld[1][r, j], ld[2][r, j]], 1)
+    nl = np.zeros((r.size, 3))
+    nl[r, ax] = -np.sign(ld_hit[r, ax])
+    cj, sj = c[j], s[j]
+    normal = np.stack([cj * nl[:, 0] - sj * nl[:, 1], sj * nl[:, 0] + cj * nl[:, 1], nl[:, 2]], 1)
+    return tb, normal, np.where(np.isfinite(tb), mat[j].astype(np.int64), -1)
 
 
 def _cylinders(o, d, cyl):
-    cx, cy, r, z0, z1, mat = (cyl[:, i] for i in range(6))
+    cx, cy, rad, z0, z1, mat = (cyl[:, i] for i in range(6))
     ox, oy = o[:, 0:1] - cx, o[:, 1:2] - cy
     dx, dy, dz = d[:, 0:1], d[:, 1:2], d[:, 2:3]
     a = dx * dx + dy * dy
-    bq = 2 * (ox * dx + oy * dy)
-    cq = ox * ox + oy * oy - r * r
-    disc = bq * bq - 4 * a * cq
+    bq = ox * dx + oy * dy
+    cq = ox * ox + oy * oy - rad * rad
+    disc = bq * bq - a * cq
     with np.errstate(divide="ignore", invalid="ignore"):
-        sq = np.sqrt(np.maximum(disc, 0))
-        t_side = (-bq - sq) / (2 * a)
-    z_side = o[:, 2:3] + t_side * dz
-    ok = (disc >= 0) & (a > _EPS) & (t_side > _EPS) & (z_side >= z0) & (z_side <= z1)
-    t_side = np.where(ok, t_side, np.inf)
-    ts = [t_side]
-    ns = [np.stack([ox + t_side * dx, oy + t_side * dy, np.zeros_like(t_side)], -1) / r[:, None]]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for zc, nz in ((z1, 1.0), (z0, -1.0)):
-            t_cap = (zc - o[:, 2:3]) / dz
-            px, py = ox + t_cap * dx, oy + t_cap * dy
-            ok = (t_cap > _EPS) & (px * px + py * py <= r * r) & (np.sign(-dz) == nz)
-            ts.append(np.where(ok, t_cap, np.inf))
-            ns.append(np.broadcast_to(np.array([0.0, 0.0, nz]), (*t_cap.shape, 3)))
-    t = np.stack(ts, -1)  # (n, p, 3)
-    k = np.argmin(t, axis=-1)
-    t_best = np.take_along_axis(t, k[..., None], -1)[..., 0]
-    normals = np.stack(ns, -2)  # (n, p, 3 faces, 3)
-    n_best = np.take_along_axis(normals, k[..., None, None], -2)[..., 0, :]
-    n_best = np.nan_to_num(n_best)
-    return _first(t_best, n_best, mat.astype(np.int64))
+        t_side = (-bq - np.sqrt(np.maximum(disc, 0))) / a
+        z_side = o[:, 2:3] + t_side * dz
+        t_side = np.where(
+            (disc >= 0) & (a > _EPS) & (t_side > _EPS) & (z_side >= z0) & (z_side <= z1),
+            t_side,
+            np.inf,
+        )
+        # the cap a ray can enter: the top going down, the bottom going up
+        zc = np.where(dz < 0, z1, z0)
+        t_cap = (zc - o[:, 2:3]) / dz
+        px, py = ox + t_cap * dx, oy + t_cap * dy
+        t_cap = np.where((t_cap > _EPS) & (px * px + py * py <= rad * rad), t_cap, np.inf)
+    cap = t_cap < t_side
+    t = np.where(cap, t_cap, t_side)
+    r, j, tb = _nearest(t)
+    on_cap = cap[r, j]
+    with np.errstate(invalid="ignore"):
+        hx = ox[r, j] + tb * dx[:, 0]
+        hy = oy[r, j] + tb * dy[:, 0]
+        side_n = np.stack([hx / rad[j], hy / rad[j], np.zeros(r.size)], 1)
+    cap_n = np.zeros((r.size, 3))
+    cap_n[:, 2] = -np.sign(dz[:, 0])
+    normal = np.where(on_cap[:, None], cap_n, np.nan_to_num(side_n))
+    return tb, normal, np.where(np.isfinite(tb), mat[j].astype(np.int64), -1)
 
 
 def _spheres(o, d, sph):
     c = sph[:, :3]
-    r = sph[:, 3]
+    rad = sph[:, 3]
     oc = o[:, None, :] - c[None]  # (n, p, 3)
     b = np.einsum("nk,npk->np", d, oc)
-    cq = np.einsum("npk,npk->np", oc, oc) - r * r
+    cq = np.einsum("npk,npk->np", oc, oc) - rad * rad
     disc = b * b - cq
     t = -b - np.sqrt(np.maximum(disc, 0))
     t = np.where((disc >= 0) & (t > _EPS), t, np.inf)
+    r, j, tb = _nearest(t)
     with np.errstate(invalid="ignore"):
-        normals = (oc + t[..., None] * d[:, None, :]) / r[:, None]
-    return _first(t, np.nan_to_num(normals), sph[:, 4].astype(np.int64))
+        normal = (oc[r, j] + tb[:, None] * d) / rad[j, None]
+    mat = sph[:, 4].astype(np.int64)
+    return tb, np.nan_to_num(normal), np.where(np.isfinite(tb), mat[j], -1)
 
 
-def _capsule(o, d, a, b, r, m):
-    """Ray against a capsule of radius ``r`` around segment ``a``-``b`` (3D points)."""
-    n = o.shape[0]
-    ba = b - a
-    L2 = float(ba @ ba)
-    oa = o - a
-    baba, bard = L2, d @ ba
-    baoa = oa @ ba
-    rdoa = np.einsum("nk,nk->n", d, oa)
-    oaoa = np.einsum("nk,nk->n", oa, oa)
+def _capsules(o, d, caps):
+    """Rays against capsules ``(p, 8)``: segment ends a, b (3D), radius, material."""
+    a, b, rad, mat = caps[:, 0:3], caps[:, 3:6], caps[:, 6], caps[:, 7].astype(np.int64)
+    ba = b - a  # (p, 3)
+    baba = (ba * ba).sum(1)  # (p,)
+    oa = o[:, None, :] - a[None]  # (n, p, 3)
+    bard = d @ ba.T  # (n, p)
+    baoa = np.einsum("npk,pk->np", oa, ba)
+    rdoa = np.einsum("nk,npk->np", d, oa)
+    oaoa = np.einsum("npk,npk->np", oa, oa)
     qa = baba - bard * bard
     qb = baba * rdoa - baoa * bard
-    qc = baba * oaoa - baoa * baoa - r * r * baba
+    qc = baba * oaoa - baoa * baoa - rad * rad * baba
     h = qb * qb - qa * qc
-    t = np.full(n, np.inf)
-    normal = np.zeros((n, 3))
     with np.errstate(divide="ignore", invalid="ignore"):
         tc = (-qb - np.sqrt(np.maximum(h, 0))) / qa
     y = baoa + tc * bard
-    body = (h >= 0) & (qa > _EPS) & (y > 0) & (y < baba) & (tc > _EPS)
-    t = np.where(body, tc, t)
-    # end spheres
-    for end in (a, b):
-        oc = o - end
-        bb = np.einsum("nk,nk->n", d, oc)
-        cc = np.einsum("nk,nk->n", oc, oc) - r * r
+    t = np.where((h >= 0) & (qa > _EPS) & (y > 0) & (y < baba) & (tc > _EPS), tc, np.inf)
+    for end in (a, b):  # the end caps are spheres
+        oc = o[:, None, :] - end[None]
+        bb = np.einsum("nk,npk->np", d, oc)
+        cc = np.einsum("npk,npk->np", oc, oc) - rad * rad
         disc = bb * bb - cc
         ts = -bb - np.sqrt(np.maximum(disc, 0))
-        ok = (disc >= 0) & (ts > _EPS) & (ts < t)
-        t = np.where(ok, ts, t)
-    p = o + np.where(np.isfinite(t), t, 0.0)[:, None] * d
-    u = np.clip(((p - a) @ ba) / max(L2, _EPS), 0.0, 1.0)
-    axis_pt = a + u[:, None] * ba
-    normal = (p - axis_pt) / r
-    return t, np.where(np.isfinite(t)[:, None], normal, 0.0), np.full(n, m, dtype=np.int64)
+        t = np.where((disc >= 0) & (ts > _EPS) & (ts < t), ts, t)
+    _, j, tb = _nearest(t)
+    p = o + np.where(np.isfinite(tb), tb, 0.0)[:, None] * d
+    u = np.clip(((p - a[j]) * ba[j]).sum(1) / np.maximum(baba[j], _EPS), 0.0, 1.0)
+    normal = (p - (a[j] + u[:, None] * ba[j])) / rad[j, None]
+    hit = np.isfinite(tb)
+    return tb, np.where(hit[:, None], normal, 0.0), np.where(hit, mat[j], -1)

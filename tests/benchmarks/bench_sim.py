@@ -60,9 +60,10 @@ def main() -> None:
     d = np.concatenate([np.einsum("ij,zrj->zri", p.rotation, dirs).reshape(-1, 3) for p in poses])
     o = np.concatenate([np.repeat(p.position[None], 9 * args.rays, 0) for p in poses])
     scene = world.scene()
+    groups = [slice(k * 9 * args.rays, (k + 1) * 9 * args.rays) for k in range(len(poses))]
     t = time.perf_counter()
     for _ in range(10):
-        scene.cast(o, d)
+        scene.cast(o, d, groups=groups)
     ours_cast_ms = 1e3 * (time.perf_counter() - t) / 10
     space = pymunk.Space()
     for ob in world.obstacles:

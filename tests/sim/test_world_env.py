@@ -154,3 +154,24 @@ def test_the_real_driver_reads_the_simulator_through_a_pty():
     assert all(g.same_measurement(s) for g, s in zip(got, feed.sent[:5]))
     with pytest.raises(KeyError, match="no sensor 'rear'"):
         FirmwareFeed(env, "rear")
+
+
+def test_culling_by_sensor_never_changes_a_hit():
+    w = load_world("configs/worlds/floors.yaml")  # scattered objects, a divot, five floors
+    env = SimEnv(w, rays_per_zone=64, seed=1)
+    scene = w.scene()
+    from sim import zones
+
+    dirs, _ = zones.stratified_directions(64, np.random.default_rng(0))
+    for x in (0.0, 1.5, 3.0, 4.5):
+        env.robot.place(x, 0.0, 0.0)
+        poses = [env.sensor_pose(m, jitter=False) for m in w.sensors]
+        d = np.concatenate(
+            [np.einsum("ij,zrj->zri", p.rotation, dirs).reshape(-1, 3) for p in poses]
+        )
+        o = np.concatenate([np.repeat(p.position[None], 9 * 64, 0) for p in poses])
+        groups = [slice(k * 576, (k + 1) * 576) for k in range(3)]
+        a, b = scene.cast(o, d), scene.cast(o, d, groups=groups)
+        np.testing.assert_array_equal(a.t, b.t)
+        np.testing.assert_array_equal(a.material, b.material)
+        np.testing.assert_allclose(a.normal, b.normal)
