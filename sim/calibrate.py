@@ -80,7 +80,11 @@ def fit(path: str) -> dict[str, np.ndarray | float]:
             bounds=([0, 0], [1e9, 1.0]),
         )
         scale[z], near[z] = a, np.sqrt(c)
+    # the on-sensor distance's bias per zone (what it reports minus the true distance)
+    onsensor = np.stack([c.frame.distances_mm for c in caps]).astype(np.float64)
+    bias = np.median(onsensor[sel] - 1000.0 * d[sel, None], axis=0)
     return {
+        "onsensor_bias": bias,
         "pulse": pulse,
         "pulse_peak": PULSE_PEAK,
         "reference": reference,
@@ -108,6 +112,7 @@ def _block(values: dict) -> str:
         f"GAIN = {arr(values['gain'])}\n"
         f"NEAR_M = {arr(values['near'])}\n"
         f"AMBIENT = {arr(values['ambient'])}\n"
+        f"ONSENSOR_BIAS_MM = {arr(values['onsensor_bias'], '{:.1f}')}\n"
         f"AMBIENT_SHADE_M = {values['shade']:.5g}\n"
         f"AMBIENT_WHITE_COUNTS = {values['white']:.5g}\n"
         f"PULSE = np.array([{pulse}])\n"
@@ -169,6 +174,7 @@ def _apply(zones, v: dict) -> None:
     zones.AMBIENT_SHADE_M, zones.AMBIENT_WHITE_COUNTS = v["shade"], v["white"]
     zones.PULSE, zones.PULSE_PEAK = v["pulse"], v["pulse_peak"]
     zones.REFERENCE = v["reference"]
+    zones.ONSENSOR_BIAS_MM = v["onsensor_bias"]
 
 
 if __name__ == "__main__":

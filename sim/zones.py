@@ -12,6 +12,7 @@ below are its output):
 - ``GAIN``, ``NEAR_M``: per-zone gain and near-field overlap: a zone's return from a plane
   at ``d`` follows ``gain / (d^2 + near^2)`` (emitter/receiver parallax), which the real
   totals obey to a few per cent from 8 to 40 cm;
+- ``ONSENSOR_BIAS_MM``: per zone, what the on-sensor distance reads minus the truth;
 - ``AMBIENT``: per-zone ambient factor; ``AMBIENT_SHADE_M``: ambient light on surfaces
   near the sensor is shaded, ``r^3 / (r^3 + s^3)``;
 - ``PULSE``: the zones' impulse response: real returns from the plane at 15-35 cm,
@@ -29,7 +30,6 @@ TOP_EDGE_DEG = float(V_EDGES_DEG[-1])
 N_ZONES = 9
 N_BINS = 128
 EMITTER_FWHM_DEG = 63.0
-ONSENSOR_BIAS_MM = -22.0  # the on-sensor distance reads this much short (real sweep)
 
 # --- fitted by sim/calibrate.py (do not edit by hand) ---------------------------------
 ZERO_BIN = np.array([12.416, 12.155, 12.17, 12.694, 12.565, 12.909, 12.758, 13.234, 13.169])
@@ -51,6 +51,7 @@ NEAR_M = np.array(
     [0.053108, 0.081925, 0.082811, 0.077292, 0.12062, 0.1159, 0.058713, 0.092802, 0.09329]
 )
 AMBIENT = np.array([1.1335, 0.9395, 1.1808, 1.1532, 1.0182, 1.221, 1.2555, 0.9263, 1.1286])
+ONSENSOR_BIAS_MM = np.array([-16.0, -22.5, -20.5, -12.5, -19.0, -13.0, -10.0, -7.0, -6.0])
 AMBIENT_SHADE_M = 0.1286
 AMBIENT_WHITE_COUNTS = 183
 PULSE = np.array(

@@ -5,7 +5,7 @@ import pytest
 
 from robot_app.detection import ambient_level
 from sim import emulate_plane
-from sim.emulator import Pose, TMF8820Emulator, rotation_ypr
+from sim.emulator import Pose, TMF8820Emulator, plane_scene, rotation_ypr
 from sim.geometry import Scene
 from tests.sim.compare import compare, table
 
@@ -101,3 +101,14 @@ def test_a_taller_object_returns_earlier():
         return float(np.argmax(lam[0, 4] - amb[0, 4]))  # the centre zone sees the box top
 
     assert peak_bin(0.15) < peak_bin(0.08) < peak_bin(0.02)
+
+
+def test_onsensor_distances_match_the_real_sensor(sweep):
+    # the paper's distance baseline reads these; the real ones carry a per-zone bias
+    for d in (0.10, 0.20, 0.30, 0.40):
+        i = int(np.argmin(np.abs(sweep.dist_to_plane_m - d)))
+        emu = TMF8820Emulator(plane_scene(float(sweep.dist_to_plane_m[i]), 0.0, "white"), seed=0)
+        frame = emu.render([Pose(np.zeros(3), np.eye(3))], names=["s"])[0]
+        diff = frame.distances_mm.astype(int) - sweep.distances_mm[i].astype(int)
+        assert np.abs(diff).max() <= 10, (d, diff)
+        assert (frame.confidences > 0).all()
