@@ -95,7 +95,7 @@ class TMF8820Emulator:
         n_s, n_r = len(poses), self.rays_per_zone
         dirs_s, _ = zones.stratified_directions(n_r, self.rng)  # (9, r, 3), jittered
         rot = np.stack([p.rotation for p in poses])  # (s, 3, 3)
-        d = np.einsum("sij,zrj->szri", rot, dirs_s).reshape(-1, 3)
+        d = (dirs_s.reshape(-1, 3) @ rot.transpose(0, 2, 1)).reshape(-1, 3)  # (s*9*r, 3)
         o = np.repeat(np.stack([p.position for p in poses]), 9 * n_r, axis=0)
         per_sensor = [slice(k * 9 * n_r, (k + 1) * 9 * n_r) for k in range(n_s)]
         hits = self.scene.cast(o, d, groups=per_sensor)

@@ -137,9 +137,21 @@ class Scene:
 
     def top_region(self, xy: np.ndarray) -> np.ndarray:
         """Index of the topmost (last listed) region containing each point, -1 if none."""
+        if getattr(self, "_rect_key", None) != len(self.regions):
+            self._rects = [
+                (poly.min(axis=0), poly.max(axis=0)) if _is_rect(poly) else None
+                for _, poly, _ in self.regions
+            ]
+            self._rect_key = len(self.regions)
         out = np.full(xy.shape[0], -1, dtype=np.int64)
-        for i, (_, poly, _) in enumerate(self.regions):
-            out = np.where(point_in_polygon(xy, poly), i, out)
+        x, y = xy[:, 0], xy[:, 1]
+        for i, ((_, poly, _), rect) in enumerate(zip(self.regions, self._rects, strict=True)):
+            if rect is None:
+                inside = point_in_polygon(xy, poly)
+            else:  # most regions: four comparisons instead of the general test
+                lo, hi = rect
+                inside = (x >= lo[0]) & (x < hi[0]) & (y >= lo[1]) & (y < hi[1])
+            out[inside] = i
         return out
 
     def surface_z(self, xy: np.ndarray) -> np.ndarray:
@@ -194,9 +206,6 @@ def _reachable(d: np.ndarray, oc: np.ndarray, radii: np.ndarray) -> np.ndarray:
 def point_in_polygon(xy: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """Crossing-number test of points ``(n, 2)`` against a polygon ``(k, 2)``."""
     x, y = xy[:, 0], xy[:, 1]
-    if _is_rect(poly):  # most regions: four comparisons instead of the general test
-        lo, hi = poly.min(axis=0), poly.max(axis=0)
-        return (x >= lo[0]) & (x < hi[0]) & (y >= lo[1]) & (y < hi[1])
     inside = np.zeros(xy.shape[0], dtype=bool)
     px, py = poly[:, 0], poly[:, 1]
     qx, qy = np.roll(px, -1), np.roll(py, -1)

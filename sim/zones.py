@@ -251,18 +251,18 @@ def stratified_directions(
     g = round(np.sqrt(rays_per_zone))
     if g * g != rays_per_zone:
         raise ValueError(f"rays_per_zone must be a square number, got {rays_per_zone}")
-    dirs = np.empty((N_ZONES, g * g, 3))
-    omega = np.empty((N_ZONES, g * g))
-    cells = (np.arange(g * g) % g, np.arange(g * g) // g)
-    for z in range(N_ZONES):
-        az0, az1, el0, el1 = np.radians(zone_extent_deg(z))
-        ju = rng.random(g * g) if rng is not None else np.full(g * g, 0.5)
-        jv = rng.random(g * g) if rng is not None else np.full(g * g, 0.5)
-        az = az0 + (cells[0] + ju) * (az1 - az0) / g
-        el = el0 + (cells[1] + jv) * (el1 - el0) / g
-        dirs[z] = np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], -1)
-        omega[z] = np.cos(el) * (az1 - az0) * (el1 - el0) / (g * g)
-    return dirs, omega
+    ext = np.radians(np.array([zone_extent_deg(z) for z in range(N_ZONES)]))  # (9, 4)
+    cell = np.arange(g * g)
+    if rng is not None:
+        ju, jv = rng.random((2, N_ZONES, g * g))
+    else:
+        ju = jv = np.full((N_ZONES, g * g), 0.5)
+    daz, delv = (ext[:, 1] - ext[:, 0])[:, None], (ext[:, 3] - ext[:, 2])[:, None]
+    az = ext[:, 0:1] + (cell % g + ju) * daz / g
+    el = ext[:, 2:3] + (cell // g + jv) * delv / g
+    ce = np.cos(el)
+    dirs = np.stack([ce * np.cos(az), ce * np.sin(az), np.sin(el)], -1)
+    return dirs, ce * daz * delv / (g * g)
 
 
 def pulse_matrix() -> np.ndarray:
