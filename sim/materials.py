@@ -89,8 +89,10 @@ class Texture:
         rng = np.random.default_rng(seed)
         angles = rng.uniform(0, np.pi, self.N_WAVES)
         freqs = rng.uniform(0.5, 1.5, self.N_WAVES) / max(material.texture_scale_m, 1e-6)
-        self._k = np.stack([np.cos(angles), np.sin(angles)], 1) * freqs[:, None] * 2 * np.pi
-        self._phase = rng.uniform(0, 2 * np.pi, self.N_WAVES)
+        k = np.stack([np.cos(angles), np.sin(angles)], 1) * freqs[:, None] * 2 * np.pi
+        # float32: a texture needs no more, and sin is twice as fast
+        self._k = k.T.astype(np.float32)
+        self._phase = rng.uniform(0, 2 * np.pi, self.N_WAVES).astype(np.float32)
         self._plank_seed = int(rng.integers(0, 2**31))
 
     def albedo(self, xy: np.ndarray) -> np.ndarray:
@@ -98,7 +100,8 @@ class Texture:
         m = self.m
         out = np.full(xy.shape[0], m.albedo)
         if m.texture_sd > 0:
-            field = np.sin(xy @ self._k.T + self._phase).sum(axis=1) * np.sqrt(2.0 / self.N_WAVES)
+            waves = np.sin(xy.astype(np.float32) @ self._k + self._phase)
+            field = waves.sum(axis=1, dtype=np.float64) * np.sqrt(2.0 / self.N_WAVES)
             out *= np.exp(m.texture_sd * field - 0.5 * m.texture_sd**2)
         if m.plank_width_m > 0:
             plank = np.floor(xy[:, 1] / m.plank_width_m).astype(np.int64)
