@@ -14,6 +14,7 @@ examples:
   robot-app demo                      fit on real captures at 0.20 m, score all the others
   robot-app demo --distance 0.28      the paper's top-down height
   robot-app demo --save-model m.npz   also save the fitted model
+  robot-app calibrate-emulator robot_app/data/tmf8820-plane-sweep.json.gz --dry-run
 """
 
 
@@ -32,9 +33,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    from robot_app.commands import demo
+    from robot_app.commands import calibrate_emulator, demo
 
     demo.add_parser(sub)
+    calibrate_emulator.add_parser(sub)
     return parser
 
 

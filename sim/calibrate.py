@@ -1,4 +1,4 @@
-"""Fit the emulator's optics to real captures of a plane: ``python -m sim.calibrate FILE``.
+"""Fit the emulator's optics to real captures of a plane (``robot-app calibrate-emulator``).
 
 FILE is a lab JSON capture of a plane square to the sensor at known distances (the
 vendored ``robot_app/data/tmf8820-plane-sweep.json.gz``). The fit rewrites the marked
@@ -13,9 +13,8 @@ ambient factors against the emulator's ambient model.
 
 from __future__ import annotations
 
-import argparse
+import logging
 import re
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +22,10 @@ from scipy.optimize import curve_fit
 
 from drivers.labjson import read_lab_json
 
+log = logging.getLogger(__name__)
 ZONES_PY = Path(__file__).with_name("zones.py")
+AMBIENT_SHADE_M = 0.1286  # fitted by hand to the real ambient against distance, r^3 law
+AMBIENT_WHITE = 183.0  # counts per bin on the white plane at 40 cm, indoor light
 FIT_RANGE_M = (0.08, 0.40)
 PULSE_PEAK = 4
 PULSE_LEN = 40
@@ -129,17 +131,14 @@ def _write(block: str) -> None:
     ZONES_PY.write_text(pattern.sub(lambda m: m.group(1) + block + m.group(3), src, count=1))
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("file", help="lab JSON capture of a plane at known distances")
-    args = ap.parse_args(argv)
+def calibrate(path: str, *, write: bool = True) -> str:
+    """Fit the emulator to the captures in ``path``; returns the constants block and,
+    with ``write``, rewrites the marked block of ``sim/zones.py``."""
     from sim import emulator, zones
 
-    v = fit(args.file)
-    white = 183.0
-    shade = 0.1286
+    v = fit(path)
     # First pass: the measured map and a unit gain, then scale gains and ambient factors.
-    v.update(gain=np.ones(9), ambient=np.ones(9), shade=shade, white=white)
+    v.update(gain=np.ones(9), ambient=np.ones(9), shade=AMBIENT_SHADE_M, white=AMBIENT_WHITE)
     _apply(zones, v)
     ref_d = np.array([0.1, 0.2, 0.3, 0.4])
     emu_tot, emu_amb = [], []
@@ -162,10 +161,10 @@ def main(argv: list[str] | None = None) -> int:
     v["ambient"] = np.mean(real_amb / emu_amb[1:], axis=0)
     _apply(zones, v)
     block = _block(v)
-    _write(block)
-    print(block)
-    print(f"wrote {ZONES_PY}", file=sys.stderr)
-    return 0
+    if write:
+        _write(block)
+        log.info("wrote %s", ZONES_PY)
+    return block
 
 
 def _apply(zones, v: dict) -> None:
@@ -175,7 +174,3 @@ def _apply(zones, v: dict) -> None:
     zones.PULSE, zones.PULSE_PEAK = v["pulse"], v["pulse_peak"]
     zones.REFERENCE = v["reference"]
     zones.ONSENSOR_BIAS_MM = v["onsensor_bias"]
-
-
-if __name__ == "__main__":
-    sys.exit(main())
