@@ -71,22 +71,21 @@ class TMF8820Emulator:
         self.rays_per_zone = rays_per_zone
         self.ambient = ambient
         self.rng = np.random.default_rng(seed)
-        self._textures = [
-            Texture(get_material(name), seed=seed * 1000 + i)
-            for i, name in enumerate(scene.materials)
-        ]
+        self._seed = seed
+        self._textures: list[Texture] = []
+        self.retexture()
         self._pulse = zones.pulse_matrix()
-        _, self._omega = zones.stratified_directions(rays_per_zone)
-        centre, _ = zones.stratified_directions(rays_per_zone)
+        centre, self._omega = zones.stratified_directions(rays_per_zone)
         # k_z: makes a plane square to the sensor land where the real zone put it
         self._k = 1.0 / np.mean(1.0 / centre[:, :, 0], axis=1)
         self._emitter = np.log(2) / np.radians(zones.EMITTER_FWHM_DEG / 2) ** 2
         self._frames = 0
 
     def retexture(self) -> None:
-        """Refresh textures after materials were added to the scene."""
+        """Give every material of the scene its texture (new ones since the last call)."""
         for i in range(len(self._textures), len(self.scene.materials)):
-            self._textures.append(Texture(get_material(self.scene.materials[i]), seed=i))
+            name = self.scene.materials[i]
+            self._textures.append(Texture(get_material(name), seed=self._seed * 1000 + i))
 
     # -- expected counts ---------------------------------------------------------------
     def expected(self, poses: list[Pose]) -> tuple[np.ndarray, np.ndarray]:
