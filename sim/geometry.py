@@ -68,7 +68,8 @@ class Scene:
         """First hits of rays ``o + t d`` (``o``, ``d``: ``(n, 3)``, ``d`` unit), ``t > 0``.
 
         ``groups``: slices of rays that share one origin (one sensor each). Within a group,
-        solids whose bounding sphere no ray meets are skipped; the result is the same
+        only rays that meet a solid's bounding sphere are tested against it, and solids no
+        ray meets are skipped; the result is the same
         (a test checks), only faster. (Far solids are kept: beyond the last bin they add
         no counts, but they still reflect ambient light into the zone.)
         """
@@ -87,17 +88,31 @@ class Scene:
         for p, nrm, m in self.planes:
             hits.merge(*_plane(o, d, p, nrm, m))
         arrays = self._arrays()
-        for kind, fn in (("boxes", _boxes), ("cylinders", _cylinders), ("spheres", _spheres)):
+        kinds = (
+            ("boxes", _boxes),
+            ("cylinders", _cylinders),
+            ("spheres", _spheres),
+            ("capsules", _capsules),
+        )
+        for kind, fn in kinds:
             prims, centres, radii = arrays[kind]
-            if origin is not None and len(prims):
-                prims = prims[_reachable(d, centres - origin, radii)]
-            if len(prims):
+            if not len(prims):
+                continue
+            if origin is None:
                 hits.merge(*fn(o, d, prims))
-        prims, centres, radii = arrays["capsules"]
-        if origin is not None and len(prims):
-            prims = prims[_reachable(d, centres - origin, radii)]
-        if len(prims):
-            hits.merge(*_capsules(o, d, prims))
+                continue
+            near = _near(d, centres - origin, radii)  # (n, p): ray may meet the solid
+            keep = near.any(axis=0)
+            rows = np.flatnonzero(near[:, keep].any(axis=1))
+            if rows.size:
+                t, normal, mat = fn(o[rows], d[rows], prims[keep])
+                closer = t < hits.t[rows]
+                sel = rows[closer]
+                hits.t[sel], hits.normal[sel], hits.material[sel] = (
+                    t[closer],
+                    normal[closer],
+                    mat[closer],
+                )
         return hits
 
     def _arrays(self) -> dict:
@@ -195,12 +210,12 @@ class Scene:
         return best_t, normal, best_m
 
 
-def _reachable(d: np.ndarray, oc: np.ndarray, radii: np.ndarray) -> np.ndarray:
-    """Which spheres (centres ``oc`` relative to the rays' common origin) some ray meets."""
-    along = d @ oc.T  # (n, p)
+def _near(d: np.ndarray, oc: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """``(n, p)``: whether each ray (from the common origin) meets each bounding sphere
+    (centres ``oc`` relative to that origin)."""
+    along = d @ oc.T
     miss2 = (oc * oc).sum(axis=1) - along * along
-    near = (miss2 <= radii**2) & (along >= -radii)
-    return near.any(axis=0)
+    return (miss2 <= radii**2) & (along >= -radii)
 
 
 def point_in_polygon(xy: np.ndarray, poly: np.ndarray) -> np.ndarray:
