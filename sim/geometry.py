@@ -73,38 +73,32 @@ class Scene:
         (a test checks), only faster. (Far solids are kept: beyond the last bin they add
         no counts, but they still reflect ambient light into the zone.)
         """
-        if groups is None:
-            return self._cast(o, d, None)
-        hits = Hits.empty(o.shape[0])
-        for g in groups:
-            sub = self._cast(o[g], d[g], o[g][0])
-            hits.t[g], hits.normal[g], hits.material[g] = sub.t, sub.normal, sub.material
-        return hits
-
-    def _cast(self, o: np.ndarray, d: np.ndarray, origin: np.ndarray | None) -> Hits:
         hits = Hits.empty(o.shape[0])
         if self.regions or self.below is not None:
             hits.merge(*self._floor(o, d))
         for p, nrm, m in self.planes:
             hits.merge(*_plane(o, d, p, nrm, m))
         arrays = self._arrays()
-        kinds = (
-            ("boxes", _boxes),
-            ("cylinders", _cylinders),
-            ("spheres", _spheres),
-            ("capsules", _capsules),
-        )
-        for kind, fn in kinds:
-            prims, centres, radii = arrays[kind]
-            if not len(prims):
-                continue
-            if origin is None:
+        kinds = [(fn, *arrays[name]) for name, fn in _SOLIDS if len(arrays[name][0])]
+        if not kinds:
+            return hits
+        if groups is None:
+            for fn, prims, _, _ in kinds:
                 hits.merge(*fn(o, d, prims))
-                continue
-            near = _near(d, centres - origin, radii)  # (n, p): ray may meet the solid
-            keep = near.any(axis=0)
-            rows = np.flatnonzero(near[:, keep].any(axis=1))
-            if rows.size:
+            return hits
+        # one bounding-sphere test per sensor for all solids, then each kind on its rays
+        centres = np.concatenate([k[2] for k in kinds])
+        radii = np.concatenate([k[3] for k in kinds])
+        edges = np.cumsum([0] + [len(k[1]) for k in kinds])
+        index = np.arange(o.shape[0])
+        for g in groups:
+            near = _near(d[g], centres - o[g][0], radii)  # (n_g, solids)
+            for (fn, prims, _, _), lo, hi in zip(kinds, edges[:-1], edges[1:], strict=True):
+                part = near[:, lo:hi]
+                keep = part.any(axis=0)
+                if not keep.any():
+                    continue
+                rows = index[g][part[:, keep].any(axis=1)]
                 t, normal, mat = fn(o[rows], d[rows], prims[keep])
                 closer = t < hits.t[rows]
                 sel = rows[closer]
@@ -377,3 +371,11 @@ def _capsules(o, d, caps):
     normal = (p - (a[j] + u[:, None] * ba[j])) / rad[j, None]
     hit = np.isfinite(tb)
     return tb, np.where(hit[:, None], normal, 0.0), np.where(hit, mat[j], -1)
+
+
+_SOLIDS = (
+    ("boxes", _boxes),
+    ("cylinders", _cylinders),
+    ("spheres", _spheres),
+    ("capsules", _capsules),
+)
