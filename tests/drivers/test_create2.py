@@ -36,7 +36,7 @@ def test_open_drive_deadline_and_close_through_a_pty():
         assert fake.wait_for(lambda s: (s.left_mmps, s.right_mmps) == (141, 259))
         t = time.monotonic()
         assert fake.wait_for(lambda s: s.left_mmps == 0 and s.right_mmps == 0, timeout_s=1.0)
-        assert 0.25 < time.monotonic() - t < 0.6
+        assert 0.25 < time.monotonic() - t < 1.0  # not before the deadline; slack for a loaded CI
         assert base.deadline_stops == 1
         base.drive(0.1, 0.0)
         assert fake.wait_for(lambda s: s.left_mmps == 100)

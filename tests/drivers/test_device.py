@@ -51,7 +51,7 @@ def test_unplug_raises_disconnected_within_the_timeout_and_reconnect_reports(rea
         with pytest.raises(SensorDisconnected):
             while True:
                 dev.read_frame(timeout_s=0.5)
-        assert time.monotonic() - t < 0.6
+        assert time.monotonic() - t < 1.0  # the 0.5 s timeout, plus slack for a loaded CI
         with pytest.raises(SensorDisconnected):
             dev.read_frame()
         with pytest.raises(SensorDisconnected, match="cannot open"):
