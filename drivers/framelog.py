@@ -107,9 +107,7 @@ def _frame(body: bytes) -> Frame:
 @dataclass
 class ScanResult:
     metadata: dict
-    data_start: int
     good_end: int  # offset just after the last complete record
-    records: int
     torn_tail: bool
 
 
@@ -189,14 +187,13 @@ def scan(path: str | os.PathLike) -> ScanResult:
     size = path.stat().st_size
     with open(path, "rb") as f:
         meta, start = _read_header(f, path)
-        good, n, torn = start, 0, False
+        good, torn = start, False
         for _pos, body in _records(f, path, start, size):
             if body is None:
                 torn = True
                 break
-            n += 1
             good = f.tell()
-    return ScanResult(meta, start, good, n, torn)
+    return ScanResult(meta, good, torn)
 
 
 class FrameLogWriter:

@@ -96,9 +96,6 @@ def fit(path: str) -> dict[str, np.ndarray | float]:
         "near": near,
         "d": d,
         "amb": amb,
-        "sel": sel,
-        "totals": totals,
-        "peaks": peaks,
     }
 
 

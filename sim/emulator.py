@@ -142,12 +142,12 @@ class TMF8820Emulator:
     # -- frames ------------------------------------------------------------------------
     def render(self, poses: list[Pose], *, names: list[str], t_s: float = 0.0) -> list[Frame]:
         """One noisy ``Frame`` per pose."""
-        lam, amb = self.expected(poses)
+        lam, _ = self.expected(poses)
         counts = self.rng.poisson(lam).astype(np.uint32)
         frames = []
         for i, name in enumerate(names):
             ref = self.rng.poisson(zones.REFERENCE).astype(np.uint32)
-            d1, c1, d2, c2 = onsensor_distances(counts[i], amb[i])
+            d1, c1, d2, c2 = onsensor_distances(counts[i])
             frames.append(
                 Frame(
                     sensor=name,
@@ -168,14 +168,13 @@ class TMF8820Emulator:
         return frames
 
 
-def onsensor_distances(counts: np.ndarray, ambient: np.ndarray):
+def onsensor_distances(counts: np.ndarray):
     """An emulated on-sensor peak finder: the two strongest returns per zone.
 
     Ambient is taken from the tail of the histogram; a peak must rise 8 Poisson sigmas
     above it beyond the crosstalk bins; its position is refined by a parabola; the
     distance carries the real sensor's bias; confidence grows with the peak's SNR. The
-    second object is the strongest other peak at least 6 bins away. ``ambient`` is unused
-    by the sensor (it sees only counts) and kept for the caller's symmetry.
+    second object is the strongest other peak at least 6 bins away.
     """
     h = counts.astype(np.float64)
     tail = np.sort(h[:, 100:], axis=1)

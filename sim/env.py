@@ -42,7 +42,6 @@ class SimEnv:
         self.max_time_s = max_time_s
         self._seed = seed
         self.scene = world.scene()
-        self.sensor_names = [m.name for m in world.sensors]
         self.reset(seed=seed)
 
     def reset(self, seed: int | None = None) -> tuple[dict, dict]:

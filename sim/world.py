@@ -274,12 +274,11 @@ def _region(r: Reader) -> Region:
 
 def _obstacle(r: Reader, i: int) -> Obstacle:
     kind = r.string("type", choices=("box", "cylinder", "sphere", "cable", "wall", "object"))
-    name = r.string("name", f"{kind}{i}")
-    if kind == "object":
-        obj = r.string("kind", choices=OBJECT_KINDS)
+    obj = r.string("kind", choices=OBJECT_KINDS) if kind == "object" else None
+    name = r.string("name", f"{obj or kind}{i}")
+    if obj is not None:
         x, y, yaw = _at(r, yaw=True)
         parts = paper_object(obj, x, y, yaw)
-        name = r.data.get("name", f"{obj}{i}")
     elif kind == "box":
         x, y, yaw = _at(r, yaw=True)
         length, width, height = r.vector("size", 3)

@@ -47,8 +47,9 @@ def run(args: argparse.Namespace) -> int:
         f"fit on {len(fit_i)} captures within {args.band * 1000:.1f} mm of "
         f"{args.distance:.3f} m; {len(held_i)} held out as planar"
     )
+    surface = SurfaceModel()
     methods = {
-        "histograms (ours)": (SurfaceModel(), sweep.histograms),
+        "histograms (ours)": (surface, sweep.histograms),
         "histogram peaks": (PeakModel(), sweep.histograms),
         "on-sensor distances": (DistanceModel(), sweep.distances_mm),
     }
@@ -60,8 +61,7 @@ def run(args: argparse.Namespace) -> int:
         table[name] = [
             auroc(score[held_i], score[(off >= lo - 1e-9) & (off < hi)]) for lo, hi in BANDS_M
         ]
-        if name.startswith("histograms"):
-            surface, surface_score = model, model.score(x)
+    surface_score = surface.score(sweep.histograms)
     heads = [f"{lo * 100:.2g}-{hi * 100:.2g} cm off" for lo, hi in BANDS_M]
     print("\nAUROC, held-out planar captures vs planes at another distance")
     print(f"{'method':<22}" + "".join(f"{h:>16}" for h in heads))

@@ -29,6 +29,7 @@ import numpy as np
 from drivers.errors import ModelError
 
 from .mixture import SphericalMixture, aic, fit_spherical
+from .persistence import load_detector, save_detector
 
 log = logging.getLogger(__name__)
 
@@ -186,16 +187,13 @@ class MixtureDetector:
     def zone_deviation_probability(self, x: np.ndarray) -> np.ndarray:
         """Per-zone ``1 - p-value`` against the zones' calibration scores, ``(n, zones)``."""
         self._check_fitted()
-        ref = self.calibration_zone_log_likelihood_
-        zone = self.zone_log_likelihood(x)
-        return 1.0 - np.stack([_p_value(ref[:, z], zone[:, z]) for z in range(ref.shape[1])], 1)
+        return 1.0 - self._zone_p_values(self.zone_log_likelihood(x))
 
     def score(self, x: np.ndarray) -> dict[str, np.ndarray]:
         """Everything the runner needs for a batch in one pass over the features."""
         zone, joint = self._scores(x)
         p = _p_value(self.calibration_log_likelihood_, joint)
-        ref = self.calibration_zone_log_likelihood_
-        zone_p = np.stack([_p_value(ref[:, z], zone[:, z]) for z in range(ref.shape[1])], 1)
+        zone_p = self._zone_p_values(zone)
         return {
             "log_likelihood": joint,
             "zone_log_likelihood": zone,
@@ -203,6 +201,11 @@ class MixtureDetector:
             "is_deviation": p <= self.target_fpr,
             "zone_deviation_probability": 1.0 - zone_p,
         }
+
+    def _zone_p_values(self, zone: np.ndarray) -> np.ndarray:
+        """Each zone's score ranked among that zone's calibration scores, ``(n, zones)``."""
+        ref = self.calibration_zone_log_likelihood_
+        return np.stack([_p_value(ref[:, z], zone[:, z]) for z in range(ref.shape[1])], axis=1)
 
     # -- persistence ---------------------------------------------------------------
     def get_params(self) -> dict:
@@ -214,16 +217,12 @@ class MixtureDetector:
 
     def save(self, path) -> None:
         """Write the fitted model to ``path`` (``.npz`` arrays + JSON metadata, no pickle)."""
-        from .persistence import save_detector
-
         self._check_fitted()
         save_detector(self, path)
 
     @classmethod
     def load(cls, path):
         """Read a model written by ``save``; refuses other classes, versions or damage."""
-        from .persistence import load_detector
-
         return load_detector(path, cls)
 
 
