@@ -3,20 +3,26 @@
 The paper (Eq. 1) takes ``a = argmax_x sum_h N(x; h, sigma)`` over the histogram's own bin
 values. A grid search is either slow or coarse, so this module finds the mode exactly:
 
-1. Find the fullest window of +-sigma (a sort and one searchsorted for all rows), and a
-   second one at least 16 sigma away if it holds 60% as many values (a second cluster).
-2. Around each, compute a linearly binned KDE on cells of sigma/4 over +-16 sigma
-   (one matrix product); it is within about 1% of the exact density.
-3. Its local maxima within 3% of the row's best are the contenders. Around each,
-   evaluate the exact density on a grid of +-sigma/4 (step sigma/32), then take a
-   Newton step that may not leave that fine cell, and keep the contender of highest
-   exact density (separated modes can tie closely). A plain ascent is not enough: real
-   histograms have broad, locally convex tops where mean-shift crawls and Newton
-   diverges.
+1. Sort each row and count the values in every window ``[v, v + 2 sigma]`` that starts
+   at a value (one searchsorted for all rows). The fullest window centres a region; so
+   does the fullest window of each 16-sigma bucket farther away that holds at least half
+   as many values (a second cluster, or a bumpy density when sigma is small against the
+   spread of the values).
+2. Around each, a linearly binned density on cells of sigma/5 over +-8 sigma (values
+   within another 8 sigma are binned too): one matrix product gives the density every
+   two cells. Counts are integers, so with sigma = 5 every value sits on a cell and the
+   binned density *is* the exact one; otherwise it is within 0.5%.
+3. Its local maxima within 3% of the row's best are the contenders. Around each, one more
+   product evaluates the density on a 1/16-cell grid over +-2 cells, and the vertex of
+   the parabola through the best three points is the contender's mode. When some value
+   sits between cells (not integer counts, or another sigma), two exact Newton steps on
+   the raw values follow (only where the density is concave, each at most a cell). The
+   contender of highest density wins: separated modes can tie to a fraction of a per
+   cent. A plain ascent from one start is not enough: real histograms have broad,
+   locally convex tops where mean-shift crawls and Newton diverges.
 
-Everything is vectorised over any leading shape; the cost is a sort plus a few passes of
-``(rows, candidates, bins)`` arithmetic. The accuracy test compares against a brute-force
-evaluation of the density (error far below 0.1 count).
+Everything is vectorised over any leading shape. The accuracy test compares against a
+brute-force evaluation of the density (error far below 0.1 count).
 """
 
 from __future__ import annotations
@@ -25,18 +31,36 @@ import numpy as np
 
 from drivers.errors import ModelError
 
-_CELLS_PER_SIGMA = 4  # binned-density cells per sigma
-_REGION_SIGMAS = 16  # a binned region spans +-16 sigma around a fullest window
-_REGION_FRACTION = 0.6  # a second region is searched if its window is this full
-_CONTENDER_FRACTION = 0.97  # of the row's best binned density
-_FINE_OFFSETS = np.linspace(-0.25, 0.25, 17)  # sigmas around a contender cell
-_N_CELLS = 2 * _REGION_SIGMAS * _CELLS_PER_SIGMA + 1
-_CELL_GAP = np.arange(_N_CELLS)[:, None] - np.arange(_N_CELLS)
-# Smoothing a binned region is a product with this symmetric Toeplitz kernel matrix.
-_SMOOTHING = np.exp(-0.5 * (_CELL_GAP / _CELLS_PER_SIGMA) ** 2)
-_NEWTON_STEPS = 1
+_CELLS_PER_SIGMA = 5  # binned-density cells per sigma (one count at sigma = 5)
+_HALF_CELLS = 8 * _CELLS_PER_SIGMA  # a region spans +-8 sigma around a cluster
+_PAD_CELLS = 41  # values up to 8.2 sigma beyond a region still count
+_STRIDE = 2  # the region's density is evaluated every other cell
+_REGION_FRACTION = 0.5  # another region is searched if its window is this full
+_CONTENDER_FRACTION = 0.97  # of the row's best density
+_SUB_STEPS = 16  # fine grid: 1/16 cell ...
+_SUB_HALF = 2  # ... over +-2 cells around a contender
+_NEWTON_STEPS = 2  # exact steps when values sit between cells
 _MIN_EXPONENT = -50.0  # exp(-50) ~ 2e-22: no value that far away changes the mode
-_CHUNK_ROWS = 4096  # bounds the temporary (rows, bins, band) arrays
+_CHUNK_ROWS = 4096  # bounds the temporary (rows, ladder, bins) arrays
+
+_N_CELLS = 2 * _HALF_CELLS + 1
+_N_BINNED = _N_CELLS + 2 * _PAD_CELLS
+_SUB_OFFSETS = np.arange(-_SUB_HALF * _SUB_STEPS, _SUB_HALF * _SUB_STEPS + 1) / _SUB_STEPS
+_WINDOW = 2 * (_PAD_CELLS + _SUB_HALF) + 1  # binned cells a fine grid needs
+
+
+def _gauss(cells: np.ndarray) -> np.ndarray:
+    return np.exp(np.maximum(-0.5 * (cells / _CELLS_PER_SIGMA) ** 2, _MIN_EXPONENT))
+
+
+# Binned cell k of a region (padded) against coarse point g (cell _PAD_CELLS + STRIDE*g).
+_COARSE = _gauss(
+    (_PAD_CELLS + _STRIDE * np.arange(_N_CELLS // _STRIDE + 1))[None, :]
+    - np.arange(_N_BINNED)[:, None]
+)
+# Window cell k (starting _PAD_CELLS + _SUB_HALF cells before the contender) against the
+# contender's fine offsets.
+_FINE = _gauss((_PAD_CELLS + _SUB_HALF + _SUB_OFFSETS)[None, :] - np.arange(_WINDOW)[:, None])
 
 
 def ambient_level(histograms: np.ndarray, sigma: float = 5.0) -> np.ndarray:
@@ -61,6 +85,11 @@ def ambient_level(histograms: np.ndarray, sigma: float = 5.0) -> np.ndarray:
         raise ModelError(f"sigma must be > 0 counts, got {sigma!r}")
     if not np.isfinite(h).all():
         raise ModelError("histograms contain NaN or infinite values")
+    return kde_mode(h, sigma)
+
+
+def kde_mode(h: np.ndarray, sigma: float) -> np.ndarray:
+    """``ambient_level`` for input already checked: float64 ``(..., bins)``, finite."""
     lead = h.shape[:-1]
     rows = h.reshape(-1, h.shape[-1])
     out = np.empty(rows.shape[0])
@@ -80,27 +109,42 @@ def _mode_rows(h: np.ndarray, sigma: float) -> np.ndarray:
     n_rows = h.shape[0]
     if n_rows == 0:
         return np.empty(0)
+    cell = sigma / _CELLS_PER_SIGMA
     s = np.sort(h, axis=1)
-    centres, counts = _fullest_windows(s, sigma)  # (rows, 2) each, fullest first
-    row, slot = np.nonzero(counts >= _REGION_FRACTION * counts[:, :1])
-    lo = centres[row, slot] - _REGION_SIGMAS * sigma
-    binned = _binned_density(s[row], lo, sigma)  # (regions, cells)
-    # Local maxima of the binned density within a few per cent of the row's best are the
-    # contenders; the binned density is within ~1% of the exact one.
-    peak = np.zeros(binned.shape, dtype=bool)
-    peak[:, 1:-1] = (binned[:, 1:-1] > binned[:, :-2]) & (binned[:, 1:-1] >= binned[:, 2:])
-    score = np.where(peak, binned, -1.0)
-    row_best = np.full(n_rows, -np.inf)
-    np.maximum.at(row_best, row, score.max(axis=1))
-    reg, cell = np.nonzero(score >= _CONTENDER_FRACTION * row_best[row][:, None])
+    row, centre = _clusters(s, sigma)
+    lo = (np.floor(centre / cell) - _HALF_CELLS - _PAD_CELLS) * cell  # cell-aligned
+    binned, exact = _binned(s[row], lo, cell)  # (regions, padded cells)
+    coarse = binned @ _COARSE  # (regions, points)
+    peak = np.zeros(coarse.shape, dtype=bool)
+    peak[:, 1:-1] = (coarse[:, 1:-1] > coarse[:, :-2]) & (coarse[:, 1:-1] >= coarse[:, 2:])
+    score = np.where(peak, coarse, -1.0)
+    best = score.max(axis=1)
+    if row.size > n_rows:  # some rows have two regions
+        best = np.full(n_rows, -np.inf)
+        np.maximum.at(best, row, score.max(axis=1))
+        best = best[row]
+    reg, point = np.nonzero(score >= _CONTENDER_FRACTION * best[:, None])
+    # Fine grid around each contender, from the same binned counts, and the vertex of the
+    # parabola through its best three points.
+    first_cell = _STRIDE * point - _SUB_HALF  # padded index of the window's first cell
+    window = binned[reg[:, None], first_cell[:, None] + np.arange(_WINDOW)]
+    fine = window @ _FINE
+    k = np.minimum(np.maximum(fine.argmax(axis=1), 1), fine.shape[1] - 2)
+    p = np.arange(k.size)
+    f0, f1, f2 = fine[p, k - 1], fine[p, k], fine[p, k + 1]
+    bend = np.minimum(f0 - 2.0 * f1 + f2, 0.0)  # 0 where not concave: no shift
+    shift = 0.5 * (f0 - f2) / np.where(bend < 0, bend, -np.inf)
+    shift = np.minimum(np.maximum(shift, -1.0), 1.0)
+    dens = f1 - 0.25 * (f0 - f2) * shift
+    x = lo[reg] + (_PAD_CELLS + _STRIDE * point + (_SUB_OFFSETS[k] + shift / _SUB_STEPS)) * cell
     pair_row = row[reg]
-    sp = s[pair_row]
-    x = lo[reg] + cell * (sigma / _CELLS_PER_SIGMA)
-    grid = x[:, None] + sigma * _FINE_OFFSETS
-    x = grid[np.arange(grid.shape[0]), _density(sp, grid, sigma).argmax(axis=1)]
-    x = _newton_polish(sp, x, sigma)
+    if not exact:
+        # Off-cell values: the binned density is within 0.5%; finish on the exact one.
+        for _ in range(_NEWTON_STEPS):
+            x, dens = _newton_polish(s[pair_row], x, sigma, limit=cell)
+    if pair_row.size == n_rows:  # one contender per row
+        return x
     # Separated modes can tie to a fraction of a per cent: decide on the exact density.
-    dens = _density(sp, x[:, None], sigma)[:, 0]
     order = np.lexsort((-dens, pair_row))  # by row, best first within a row
     first = np.ones(order.size, dtype=bool)
     first[1:] = pair_row[order][1:] != pair_row[order][:-1]
@@ -109,80 +153,86 @@ def _mode_rows(h: np.ndarray, sigma: float) -> np.ndarray:
     return out
 
 
-def _binned_density(s: np.ndarray, lo: np.ndarray, sigma: float) -> np.ndarray:
-    """Linearly binned Gaussian KDE of each row of ``s`` on cells of sigma/4 from ``lo``.
+def _clusters(s: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centres of the regions to search: ``(row, centre)``, one or more per row.
 
-    Values outside the region are ignored: they change the binned density only near the
-    region's edges, and every contender is judged on the exact density afterwards.
-    """
-    n = s.shape[0]
-    n_cells = _N_CELLS
-    u = (s - lo[:, None]) * (_CELLS_PER_SIGMA / sigma)
-    inside = (u >= 0) & (u < n_cells - 1)
-    u = np.where(inside, u, 0.0)
-    i = np.floor(u).astype(np.intp)
-    frac = u - i
-    base = (np.arange(n) * n_cells)[:, None] + i
-    w_hi = np.where(inside, frac, 0.0)
-    w_lo = np.where(inside, 1.0 - frac, 0.0)
-    flat = np.bincount(base.ravel(), w_lo.ravel(), minlength=n * n_cells)
-    flat += np.bincount((base + 1).ravel(), w_hi.ravel(), minlength=n * n_cells)
-    return flat.reshape(n, n_cells) @ _SMOOTHING
-
-
-def _fullest_windows(s: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
-    """The fullest +-sigma window of each row, and the fullest one 16 sigma away from it.
-
-    For each sorted value ``v`` count the values in ``[v - sigma, v + sigma]`` with one
-    searchsorted for all rows (each row is shifted into its own value range). Returns
-    ``(centres, counts)``, both ``(rows, 2)``: the windows' mean value and count (a row
-    whose values all lie near the first window gets a count of -1 for the second).
+    Counts the values in every window ``[v, v + 2 sigma]`` that starts at a value ``v``
+    (one searchsorted for all rows, each shifted into its own value range). The fullest
+    window centres the first region. Windows more than 8 sigma from it that hold at
+    least half as many values (another cluster, or a bumpy density when sigma is small
+    against the spread) are grouped into 16-sigma buckets, and each bucket's fullest
+    window centres another region.
     """
     n_rows, n_bins = s.shape
     rel = s - s[:, :1]
     span = float(rel[:, -1].max()) + 4.0 * sigma + 1.0
-    shifted = rel + span * np.arange(n_rows)[:, None]
-    flat = shifted.ravel()
-    lo = np.searchsorted(flat, (shifted - sigma).ravel(), side="left").reshape(n_rows, n_bins)
-    hi = np.searchsorted(flat, (shifted + sigma).ravel(), side="right").reshape(n_rows, n_bins)
-    counts = (hi - lo).astype(np.float64)
-    csum = np.concatenate([np.zeros(1), np.cumsum(s.ravel())])
-    mean = (csum[hi] - csum[lo]) / counts
+    rel += (span * np.arange(n_rows))[:, None]
+    count = np.searchsorted(rel.ravel(), rel + 2.0 * sigma, side="right")
+    count -= (n_bins * np.arange(n_rows))[:, None] + np.arange(n_bins)
     rows = np.arange(n_rows)
-    first = np.argmax(counts, axis=1)
-    c1 = mean[rows, first]
-    far = np.abs(s - c1[:, None]) > _REGION_SIGMAS * sigma
-    counts2 = np.where(far, counts, -1.0)
-    second = np.argmax(counts2, axis=1)
-    centres = np.stack([c1, mean[rows, second]], axis=1)
-    return centres, np.stack([counts[rows, first], counts2[rows, second]], axis=1)
+    first = count.argmax(axis=1)
+    centre = s + sigma
+    c1 = centre[rows, first]
+    gap = (centre - c1[:, None]) / (16.0 * sigma)
+    others = (np.abs(gap) > 0.5) & (count >= _REGION_FRACTION * count[rows, first][:, None])
+    if not others.any():
+        return rows, c1
+    r, i = np.nonzero(others)
+    bucket = np.floor(gap[r, i] + 0.5).astype(np.int64)
+    order = np.lexsort((-count[r, i], bucket, r))  # by row, bucket, fullest first
+    r, i, bucket = r[order], i[order], bucket[order]
+    new = np.ones(r.size, dtype=bool)
+    new[1:] = (r[1:] != r[:-1]) | (bucket[1:] != bucket[:-1])
+    return np.concatenate([rows, r[new]]), np.concatenate([c1, centre[r[new], i[new]]])
 
 
-def _newton_polish(s: np.ndarray, x: np.ndarray, sigma: float) -> np.ndarray:
-    """Newton steps on the exact KDE of ``s (p, bins)`` from ``x (p,)``, each near a mode.
+def _binned(s: np.ndarray, lo: np.ndarray, cell: float) -> tuple[np.ndarray, bool]:
+    """Linear binning of each row of ``s`` onto ``_N_BINNED`` cells of width ``cell`` from ``lo``.
 
-    A step is taken only where the density is concave and the step is shorter than the
-    fine grid's spacing, so a step can never leave the mode's neighbourhood.
+    Returns ``(binned, exact)``; ``exact`` when every value sits on a cell (integer counts
+    at sigma = 5), so that the binned density is the exact one. Values beyond the padded
+    region land in two dump cells at each end, which no kernel reads.
     """
-    limit = sigma * (_FINE_OFFSETS[1] - _FINE_OFFSETS[0])
-    for _ in range(_NEWTON_STEPS):
-        d = (s - x[:, None]) / sigma
-        w = _kernel(d)
-        sw = w.sum(axis=1)
-        wd = w * d
-        swd = wd.sum(axis=1)
-        curv = sw - (wd * d).sum(axis=1)  # minus f'' up to a positive constant
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = sigma * swd / curv
-        ok = (curv > 0) & (np.abs(step) <= limit)
-        x = x + np.where(ok, step, 0.0)
-    return x
+    n = s.shape[0]
+    width = _N_BINNED + 4
+    u = (s - lo[:, None]) * (1.0 / cell)
+    u = np.minimum(np.maximum(u, -2.0), _N_BINNED + 1.0)
+    u += 2.0
+    i = u.astype(np.intp)
+    frac = u - i
+    i += (np.arange(n) * width)[:, None]
+    exact = not frac.any()
+    if exact:
+        flat = np.bincount(i.ravel(), minlength=n * width).astype(np.float64)
+    else:
+        idx = np.concatenate([i.ravel(), (i + 1).ravel()])
+        w = np.concatenate([(1.0 - frac).ravel(), frac.ravel()])
+        flat = np.bincount(idx, w, minlength=n * width + 1)[: n * width]
+    return flat.reshape(n, width)[:, 2:-2], exact
 
 
-def _density(s: np.ndarray, x: np.ndarray, sigma: float) -> np.ndarray:
-    """Exact (unnormalised) density of each row's values ``s (rows, bins)`` at ``x (rows, m)``."""
-    d = (s[:, None, :] - x[:, :, None]) / sigma
-    return _kernel(d).sum(axis=2)
+def _newton_polish(
+    s: np.ndarray, x: np.ndarray, sigma: float, limit: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """One Newton step on the exact KDE of ``s (p, bins)`` from ``x (p,)``; returns ``(x, f)``.
+
+    The step is taken only where the density is concave and the step is at most ``limit``,
+    so it can never leave the mode's neighbourhood. ``f`` is the exact density at the new
+    point to second order (the Newton model's maximum).
+    """
+    d = (s - x[:, None]) / sigma
+    w = _kernel(d)
+    sw = w.sum(axis=1)
+    wd = w * d
+    swd = wd.sum(axis=1)
+    curv = sw - (wd * d).sum(axis=1)  # minus f'' up to a positive constant
+    with np.errstate(divide="ignore", invalid="ignore"):
+        step = sigma * swd / curv
+    ok = (curv > 0) & (np.abs(step) <= limit)
+    x = x + np.where(ok, step, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gain = np.where(ok, 0.5 * swd * swd / curv, 0.0)
+    return x, sw + gain
 
 
 def _kernel(d: np.ndarray) -> np.ndarray:

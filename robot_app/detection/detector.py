@@ -165,7 +165,8 @@ class MixtureDetector:
 
     def log_likelihood(self, x: np.ndarray) -> np.ndarray:
         """Log-likelihood of each frame under the surface model, ``(n,)``."""
-        return self._scores(x)[1]
+        self._check_fitted()
+        return self.mixture_.log_density(self._features(x, fitting=False))
 
     def zone_log_likelihood(self, x: np.ndarray) -> np.ndarray:
         """Log-likelihood of each zone's part of each frame (exact marginal), ``(n, zones)``."""

@@ -11,6 +11,7 @@ deviation is.
 
 from __future__ import annotations
 
+import functools
 import logging
 import warnings
 from dataclasses import dataclass
@@ -23,6 +24,7 @@ from drivers.errors import ModelError
 
 log = logging.getLogger(__name__)
 
+_LOG_2PI = float(np.log(2 * np.pi))
 _CHUNK_ELEMENTS = 1 << 21  # bounds the (rows, components, features) temporaries
 
 
@@ -49,35 +51,85 @@ class SphericalMixture:
 
     def log_density(self, x: np.ndarray) -> np.ndarray:
         """Log-density of each row of ``x (n, k)``; returns ``(n,)``."""
-        return self.group_log_density(x, 1)[1]
+        x, _ = self._check(x, 1)
+        out = np.empty(x.shape[0])
+        step = max(1, _CHUNK_ELEMENTS // max(1, self.n_features))
+        for s in range(0, x.shape[0], step):
+            out[s : s + step] = self._joint(x[s : s + step])
+        return out
+
+    def _joint(self, x: np.ndarray) -> np.ndarray:
+        sq = np.einsum("ns,ns->n", x, x)[:, None] - 2.0 * (x @ self.means.T) + self._mm
+        comp = self.n_features * self._half_log_norm - self._half_precision * np.maximum(sq, 0.0)
+        return _logsumexp(comp + self._log_weights, axis=1)
 
     def group_log_density(self, x: np.ndarray, n_groups: int) -> tuple[np.ndarray, np.ndarray]:
         """Marginal log-densities over ``n_groups`` equal, contiguous groups of features.
 
         Returns ``(per_group (n, n_groups), joint (n,))``.
         """
+        x, size = self._check(x, n_groups)
+        n = x.shape[0]
+        groups = np.empty((n, n_groups))
+        joint = np.empty(n)
+        step = max(1, _CHUNK_ELEMENTS // max(1, self.n_components * self.n_features))
+        for s in range(0, n, step):
+            xg = x[s : s + step].reshape(-1, n_groups, size)
+            # |x_g - mu_g|^2 = |x_g|^2 - 2 x_g.mu_g + |mu_g|^2, as scikit-learn expands it:
+            # one batched product; the features are O(1e-2), far from cancellation.
+            means, mm = self._grouped_means(n_groups)
+            xm = np.matmul(means, xg.transpose(1, 2, 0))  # (groups, c, rows)
+            sq = np.einsum("ngs,ngs->ng", xg, xg)[:, None, :] - 2.0 * xm.transpose(2, 1, 0)
+            sq += mm
+            comp = size * self._half_log_norm[:, None] - self._half_precision[:, None] * np.maximum(
+                sq, 0.0
+            )
+            groups[s : s + step] = _logsumexp(comp + self._log_weights[:, None], axis=1)
+            # The joint exactly as log_density computes it (not the sum over groups, which
+            # differs in the last bits), so score() and log_likelihood() always agree.
+            joint[s : s + step] = self._joint(x[s : s + step])
+        return groups, joint
+
+    def _check(self, x: np.ndarray, n_groups: int) -> tuple[np.ndarray, int]:
         x = np.asarray(x, dtype=np.float64)
-        n, k = x.shape
+        k = x.shape[1]
         if k != self.n_features:
             raise ModelError(f"expected {self.n_features} features, got {k}")
         if k % n_groups:
             raise ModelError(f"{k} features do not split into {n_groups} equal groups")
-        size = k // n_groups
-        c = self.n_components
-        log_w = np.log(self.weights)
-        norm_const = size * (np.log(2 * np.pi) + np.log(self.variances))
-        means = self.means.reshape(c, n_groups, size)
-        groups = np.empty((n, n_groups))
-        joint = np.empty(n)
-        step = max(1, _CHUNK_ELEMENTS // max(1, c * k))
-        for s in range(0, n, step):
-            xs = x[s : s + step].reshape(-1, 1, n_groups, size)
-            sq = ((xs - means) ** 2).sum(axis=3)  # (rows, c, groups)
-            # log N(x_g; mu_g, var I) = -size/2 log(2 pi var) - |x_g - mu_g|^2 / (2 var)
-            comp = -0.5 * (norm_const[:, None] + sq / self.variances[:, None])
-            groups[s : s + step] = _logsumexp(comp + log_w[:, None], axis=1)
-            joint[s : s + step] = _logsumexp(comp.sum(axis=2) + log_w, axis=1)
-        return groups, joint
+        return x, k // n_groups
+
+    # Constants of the scoring, computed once per mixture (the dataclass is frozen; these
+    # live in the instance dict).
+    @functools.cached_property
+    def _log_weights(self) -> np.ndarray:
+        return np.log(self.weights)
+
+    @functools.cached_property
+    def _half_log_norm(self) -> np.ndarray:
+        """``-0.5 log(2 pi var)`` per component: the log-normaliser per dimension."""
+        return -0.5 * (_LOG_2PI + np.log(self.variances))
+
+    @functools.cached_property
+    def _half_precision(self) -> np.ndarray:
+        return 0.5 / self.variances
+
+    @functools.cached_property
+    def _mm(self) -> np.ndarray:
+        return np.einsum("ck,ck->c", self.means, self.means)
+
+    def _grouped_means(self, n_groups: int) -> tuple[np.ndarray, np.ndarray]:
+        """Means as ``(groups, c, size)`` (contiguous) and their squared norms ``(c, groups)``."""
+        cached = self._group_cache.get(n_groups)
+        if cached is None:
+            m = self.means.reshape(self.n_components, n_groups, -1)
+            cached = (np.ascontiguousarray(m.transpose(1, 0, 2)), np.einsum("cgs,cgs->cg", m, m))
+            self._group_cache[n_groups] = cached
+        return cached
+
+    @functools.cached_property
+    def _group_cache(self) -> dict:
+        return {}
 
     @classmethod
     def from_sklearn(cls, gm: GaussianMixture) -> SphericalMixture:
@@ -125,6 +177,5 @@ def aic(mixture: SphericalMixture, x: np.ndarray) -> float:
 
 def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
     """``log(sum(exp(a)))`` along ``axis``, stable; cheaper per call than scipy's."""
-    m = a.max(axis=axis, keepdims=True)
-    m = np.where(np.isfinite(m), m, 0.0)
+    m = a.max(axis=axis, keepdims=True)  # finite: every term is
     return np.squeeze(m, axis=axis) + np.log(np.exp(a - m).sum(axis=axis))

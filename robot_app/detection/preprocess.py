@@ -22,7 +22,7 @@ import numpy as np
 
 from drivers.errors import ModelError
 
-from .ambient import ambient_level
+from .ambient import kde_mode
 
 NORMS = ("ambient_removed", "raw")
 NORM_RANGES = ("histogram", "trim")
@@ -44,7 +44,15 @@ def as_histograms(h: np.ndarray, *, name: str = "histograms") -> np.ndarray:
     arr = np.asarray(h)
     if arr.dtype.kind not in "uifb":
         raise ModelError(f"{name} must be numeric counts, got dtype {arr.dtype}")
+    kind = arr.dtype.kind
     arr = arr.astype(np.float64, copy=False)
+    if kind in "ub":  # unsigned counts (what the sensor sends): nothing to check
+        return arr
+    if kind == "i":
+        if arr.size and arr.min() < 0:
+            where = np.argwhere(arr < 0)[0]
+            raise ModelError(f"{name} contain negative counts (first at index {tuple(where)})")
+        return arr
     if not np.isfinite(arr).all():
         where = np.argwhere(~np.isfinite(arr))[0]
         raise ModelError(f"{name} contain NaN or infinite values (first at index {tuple(where)})")
@@ -94,7 +102,9 @@ def preprocess(
         raise ModelError("histograms must have a bins axis")
     if trim is not None:
         trim = check_trim(trim, h.shape[-1])
-    out = h - ambient_level(h, sigma)[..., None] if ambient else h.copy()
+    if not sigma > 0:
+        raise ModelError(f"sigma must be > 0 counts, got {sigma!r}")
+    out = h - kde_mode(h, sigma)[..., None] if ambient else h.copy()
     kept = slice(None) if trim is None else slice(trim[0], trim[1])
     if normalize:
         basis = out if norm == "ambient_removed" else h

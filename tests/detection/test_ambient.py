@@ -46,9 +46,17 @@ def test_matches_brute_force_on_bumpy_synthetic(seed):
         h[pk : pk + 40] += rng.uniform(0, 5e4) * np.exp(-np.arange(n) / rng.uniform(1, 20))
         rows.append(h)
     rows = np.array(rows)
-    ours = ambient_level(rows)
-    truth = np.array([brute_force_mode(r) for r in rows])
-    assert np.max(np.abs(ours - truth)) < 0.1
+    assert_modes(rows, ambient_level(rows), 5.0, tol=0.1)
+
+
+def assert_modes(rows, ours, sigma, tol):
+    """Each of ``ours`` is within ``tol`` of the brute-force mode, or a tied mode elsewhere."""
+    for r, x in zip(rows, ours):
+        truth = brute_force_mode(r, sigma)
+        if abs(x - truth) < tol:
+            continue
+        f_ours, f_truth = kde_density(r, np.array([x, truth]), sigma)
+        assert f_ours >= f_truth * (1 - 1e-9), (r, x, truth, f_ours, f_truth)
 
 
 def test_bimodal_picks_the_denser_cluster():
@@ -77,3 +85,19 @@ def test_bad_input_is_refused():
         ambient_level(np.ones(128), sigma=0.0)
     with pytest.raises(ModelError, match="bins axis"):
         ambient_level(np.float64(3.0))
+
+
+@pytest.mark.parametrize("sigma", [1.0, 2.5, 7.0, 20.0])
+def test_matches_brute_force_for_other_bandwidths(sigma):
+    # Values no longer sit on the binned cells: the exact Newton finish must take over.
+    rng = np.random.default_rng(int(sigma * 10))
+    rows = rng.poisson(rng.uniform(5, 2000, (25, 1)), (25, 128)).astype(float)
+    rows[:, 40:50] += rng.uniform(0, 1e4, (25, 1))
+    assert_modes(rows, ambient_level(rows, sigma), sigma, tol=0.02 * sigma)
+
+
+@pytest.mark.parametrize("n_bins", [1, 2, 3, 17, 129])
+def test_any_number_of_bins(n_bins):
+    rng = np.random.default_rng(n_bins)
+    rows = rng.poisson(120, (6, n_bins)).astype(float) + rng.uniform(0, 1, (6, n_bins))
+    assert_modes(rows, ambient_level(rows), 5.0, tol=0.1)
