@@ -80,6 +80,7 @@ class TMF8820Emulator:
         self._k = 1.0 / np.mean(1.0 / centre[:, :, 0], axis=1)
         self._emitter = np.log(2) / np.radians(zones.EMITTER_FWHM_DEG / 2) ** 2
         self._frames = 0
+        self._constants: dict[int, dict[str, np.ndarray]] = {}
 
     def retexture(self) -> None:
         """Give every material of the scene its texture (new ones since the last call)."""
@@ -104,34 +105,38 @@ class TMF8820Emulator:
         cos_i = np.abs(np.einsum("nk,nk->n", hits.normal, d))
         albedo = np.zeros(t.shape)
         spec = np.zeros(t.shape)
+        # rays grouped by material (one sort instead of a mask per material)
+        by_mat = np.argsort(np.where(hit, mat, -1), kind="stable")
+        edges = np.searchsorted(np.where(hit, mat, -1)[by_mat], np.arange(len(self._textures) + 1))
         for m, tex in enumerate(self._textures):
-            sel = hit & (mat == m)
-            if sel.any():
+            sel = by_mat[edges[m] : edges[m + 1]]
+            if sel.size:
                 albedo[sel] = tex.albedo(p[sel, :2])
                 if tex.m.specular > 0:
                     spec[sel] = tex.m.specular * cos_i[sel] ** tex.m.specular_exp
-        zone = np.tile(np.repeat(np.arange(9), n_r), n_s)
-        sensor = np.repeat(np.arange(n_s), 9 * n_r)
+        c = self._ray_constants(n_s)
         tz = np.where(hit, t, 1.0)
+        tz2 = tz * tz
         alpha2 = np.arccos(np.clip(dirs_s[..., 0], -1, 1)).ravel() ** 2
         emit = np.tile(np.exp(-self._emitter * alpha2), n_s)
-        near = tz**2 / (tz**2 + zones.NEAR_M[zone] ** 2)
-        omega = np.tile(self._omega.ravel(), n_s)
-        w = zones.GAIN[zone] * omega * emit * (albedo * cos_i + spec) / tz**2 * near
-        w = np.where(hit, w, 0.0)
-        b = zones.ZERO_BIN[zone] + zones.BINS_PER_M[zone] * self._k[zone] * tz
+        # gain * solid angle * emitter * (albedo cos + specular) / r^2 * near-field overlap
+        w = c["gain"] * emit * (albedo * cos_i + spec) / (tz2 + c["near2"])
+        b = c["zero_bin"] + c["bins_per_m"] * tz
         ok = hit & (b >= 0) & (b < zones.N_BINS - 1)
-        b0 = np.floor(np.where(ok, b, 0)).astype(np.int64)
-        frac = np.where(ok, b, 0) - b0
-        row = (sensor * 9 + zone) * zones.N_BINS
+        b = np.where(ok, b, 0.0)
+        b0 = b.astype(np.int64)  # floor: b >= 0
+        frac = b - b0
+        w = np.where(ok, w, 0.0)
+        idx = c["row"] + b0
         size = n_s * 9 * zones.N_BINS
-        imp = np.bincount(row + b0, np.where(ok, w * (1 - frac), 0.0), minlength=size)
-        imp += np.bincount(row + b0 + 1, np.where(ok, w * frac, 0.0), minlength=size)
+        imp = np.bincount(idx, w - w * frac, minlength=size)
+        imp += np.bincount(idx + 1, w * frac, minlength=size)
         hist = imp.reshape(n_s, 9, zones.N_BINS) @ self._pulse
         # ambient: room light reflected by what the zone sees, shaded near the sensor
         s3 = zones.AMBIENT_SHADE_M**3
-        lit = np.where(hit, albedo * tz**3 / (tz**3 + s3), 0.0)
-        amb = np.bincount(sensor * 9 + zone, lit, minlength=n_s * 9).reshape(n_s, 9) / n_r
+        tz3 = tz2 * tz
+        lit = np.where(hit, albedo * tz3 / (tz3 + s3), 0.0)
+        amb = np.bincount(c["zone_index"], lit, minlength=n_s * 9).reshape(n_s, 9) / n_r
         amb = amb * zones.AMBIENT * zones.AMBIENT_WHITE_COUNTS * self.ambient + 1.0
         hist += amb[..., None]
         hist += CROSSTALK_COUNTS * self._pulse[13][None, None, :]
@@ -139,15 +144,37 @@ class TMF8820Emulator:
             hist = -SATURATION_COUNTS * np.expm1(-hist / SATURATION_COUNTS)
         return hist, amb
 
+    def _ray_constants(self, n_s: int) -> dict[str, np.ndarray]:
+        """Per-ray constants for ``n_s`` sensors (ordered sensor, zone, ray), cached."""
+        cached = self._constants.get(n_s)
+        if cached is None:
+            n_r = self.rays_per_zone
+            zone = np.tile(np.repeat(np.arange(9), n_r), n_s)
+            sensor = np.repeat(np.arange(n_s), 9 * n_r)
+            near2 = zones.NEAR_M[zone] ** 2
+            cached = {
+                # gain / (r^2) * r^2 / (r^2 + near^2) = gain / (r^2 + near^2)
+                "gain": zones.GAIN[zone] * np.tile(self._omega.ravel(), n_s),
+                "near2": near2,
+                "zero_bin": zones.ZERO_BIN[zone],
+                "bins_per_m": zones.BINS_PER_M[zone] * self._k[zone],
+                "zone_index": sensor * 9 + zone,
+                "row": (sensor * 9 + zone) * zones.N_BINS,
+            }
+            self._constants[n_s] = cached
+        return cached
+
     # -- frames ------------------------------------------------------------------------
     def render(self, poses: list[Pose], *, names: list[str], t_s: float = 0.0) -> list[Frame]:
         """One noisy ``Frame`` per pose."""
         lam, _ = self.expected(poses)
         counts = self.rng.poisson(lam).astype(np.uint32)
+        # the on-sensor peak finder for all sensors' zones at once
+        found = onsensor_distances(counts)
         frames = []
         for i, name in enumerate(names):
             ref = self.rng.poisson(zones.REFERENCE).astype(np.uint32)
-            d1, c1, d2, c2 = onsensor_distances(counts[i])
+            d1, c1, d2, c2 = (a[i] for a in found)
             frames.append(
                 Frame(
                     sensor=name,
@@ -171,12 +198,19 @@ class TMF8820Emulator:
 def onsensor_distances(counts: np.ndarray):
     """An emulated on-sensor peak finder: the two strongest returns per zone.
 
+    ``counts (..., zones, bins)`` -> ``(distances_mm, confidences, distances2_mm,
+    confidences2)``, each ``(..., zones)``.
+
     Ambient is taken from the tail of the histogram; a peak must rise 8 Poisson sigmas
     above it beyond the crosstalk bins; its position is refined by a parabola; the
     distance carries the real sensor's bias; confidence grows with the peak's SNR. The
     second object is the strongest other peak at least 6 bins away.
     """
-    h = counts.astype(np.float64)
+    lead = counts.shape[:-1]  # (..., zones)
+    h = counts.astype(np.float64).reshape(-1, counts.shape[-1])
+    zero_bin = np.broadcast_to(zones.ZERO_BIN, lead).ravel()
+    bins_per_m = np.broadcast_to(zones.BINS_PER_M, lead).ravel()
+    bias_mm = np.broadcast_to(zones.ONSENSOR_BIAS_MM, lead).ravel()
     tail = np.sort(h[:, 100:], axis=1)
     base = tail[:, tail.shape[1] // 2 : tail.shape[1] // 2 + 1]  # median (cheaper than np's)
     sig = h - base
@@ -197,11 +231,11 @@ def onsensor_distances(counts: np.ndarray):
         den = y0 - 2 * y1 + y2
         with np.errstate(divide="ignore", invalid="ignore"):
             off = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
-        r_m = (i + off - zones.ZERO_BIN) / zones.BINS_PER_M
-        mm = np.clip(np.round(r_m * 1000 + zones.ONSENSOR_BIAS_MM), 1, 65535)
+        r_m = (i + off - zero_bin) / bins_per_m
+        mm = np.clip(np.round(r_m * 1000 + bias_mm), 1, 65535)
         conf = np.clip(30 * np.log2(1 + np.maximum(y1, 0) / (8 * noise[:, 0])), 1, 255)
         out += [np.where(found, mm, 0).astype(np.uint16), np.where(found, conf, 0).astype(np.uint8)]
-    return tuple(out)
+    return tuple(a.reshape(lead) for a in out)
 
 
 def plane_scene(distance_m: float, incidence_deg: float, material: str) -> Scene:

@@ -68,8 +68,8 @@ class Scene:
         """First hits of rays ``o + t d`` (``o``, ``d``: ``(n, 3)``, ``d`` unit), ``t > 0``.
 
         ``groups``: slices of rays that share one origin (one sensor each). Within a group,
-        only rays that meet a solid's bounding sphere are tested against it, and solids no
-        ray meets are skipped; the result is the same
+        only rays that meet a solid's bounding sphere before the floor (or a plane) are
+        tested against it, and solids no ray meets are skipped; the result is the same
         (a test checks), only faster. (Far solids are kept: beyond the last bin they add
         no counts, but they still reflect ambient light into the zone.)
         """
@@ -83,22 +83,31 @@ class Scene:
         if not kinds:
             return hits
         if groups is None:
-            for fn, prims, _, _ in kinds:
+            for fn, prims, *_ in kinds:
                 hits.merge(*fn(o, d, prims))
             return hits
-        # one bounding-sphere test per sensor for all solids, then each kind on its rays
-        centres = np.concatenate([k[2] for k in kinds])
-        radii = np.concatenate([k[3] for k in kinds])
+        # one bounding-volume test per sensor for all solids, then each kind on its rays
+        centres, radii, box_lo, box_hi = (
+            np.concatenate([k[i] for k in kinds]) for i in (2, 3, 4, 5)
+        )
         edges = np.cumsum([0] + [len(k[1]) for k in kinds])
         index = np.arange(o.shape[0])
         for g in groups:
-            near = _near(d[g], centres - o[g][0], radii)  # (n_g, solids)
-            for (fn, prims, _, _), lo, hi in zip(kinds, edges[:-1], edges[1:], strict=True):
+            origin = o[g][0]
+            # no part of a solid is nearer than its bounding box: a ray whose best hit so
+            # far is nearer than every solid's box is done
+            gap = np.maximum(np.maximum(box_lo - origin, origin - box_hi), 0.0)
+            nearest = np.sqrt((gap * gap).sum(axis=1))
+            cand = index[g][hits.t[g] > nearest.min()]
+            if cand.size == 0:
+                continue
+            near = _near(d[cand], centres - origin, radii, nearest, hits.t[cand])  # (n, solids)
+            for (fn, prims, *_), lo, hi in zip(kinds, edges[:-1], edges[1:], strict=True):
                 part = near[:, lo:hi]
                 keep = part.any(axis=0)
                 if not keep.any():
                     continue
-                rows = index[g][part[:, keep].any(axis=1)]
+                rows = cand[part[:, keep].any(axis=1)]
                 t, normal, mat = fn(o[rows], d[rows], prims[keep])
                 closer = t < hits.t[rows]
                 sel = rows[closer]
@@ -110,7 +119,7 @@ class Scene:
         return hits
 
     def _arrays(self) -> dict:
-        """Primitive arrays with bounding spheres, cached until the scene changes."""
+        """Primitive arrays with bounding spheres and boxes, cached until the scene changes."""
         key = (len(self.boxes), len(self.cylinders), len(self.spheres), len(self.capsules))
         if getattr(self, "_cache_key", None) != key:
             boxes = np.array(self.boxes, dtype=np.float64).reshape(-1, 8)
@@ -119,6 +128,11 @@ class Scene:
             caps = np.array(
                 [[*a, *b, r, m] for a, b, r, m in self.capsules], dtype=np.float64
             ).reshape(-1, 8)
+            cb, sb = np.abs(np.cos(boxes[:, 2])), np.abs(np.sin(boxes[:, 2]))
+            box_half = np.stack(
+                [cb * boxes[:, 3] + sb * boxes[:, 4], sb * boxes[:, 3] + cb * boxes[:, 4]], 1
+            )
+            cyl_half = np.stack([cyl[:, 2], cyl[:, 2]], 1)
             self._cache = {
                 "boxes": (
                     boxes,
@@ -128,17 +142,29 @@ class Scene:
                         + boxes[:, 4] ** 2
                         + (0.5 * (boxes[:, 6] - boxes[:, 5])) ** 2
                     ),
+                    np.c_[boxes[:, :2] - box_half, boxes[:, 5]],
+                    np.c_[boxes[:, :2] + box_half, boxes[:, 6]],
                 ),
                 "cylinders": (
                     cyl,
                     np.stack([cyl[:, 0], cyl[:, 1], 0.5 * (cyl[:, 3] + cyl[:, 4])], 1),
                     np.sqrt(cyl[:, 2] ** 2 + (0.5 * (cyl[:, 4] - cyl[:, 3])) ** 2),
+                    np.c_[cyl[:, :2] - cyl_half, cyl[:, 3]],
+                    np.c_[cyl[:, :2] + cyl_half, cyl[:, 4]],
                 ),
-                "spheres": (sph, sph[:, :3], sph[:, 3]),
+                "spheres": (
+                    sph,
+                    sph[:, :3],
+                    sph[:, 3],
+                    sph[:, :3] - sph[:, 3:4],
+                    sph[:, :3] + sph[:, 3:4],
+                ),
                 "capsules": (
                     caps,
                     0.5 * (caps[:, 0:3] + caps[:, 3:6]),
                     0.5 * np.linalg.norm(caps[:, 3:6] - caps[:, 0:3], axis=1) + caps[:, 6],
+                    np.minimum(caps[:, 0:3], caps[:, 3:6]) - caps[:, 6:7],
+                    np.maximum(caps[:, 0:3], caps[:, 3:6]) + caps[:, 6:7],
                 ),
             }
             self._cache_key = key
@@ -185,31 +211,52 @@ class Scene:
         with np.errstate(divide="ignore", invalid="ignore"):
             for z in levels:
                 t = np.where(down, (z - o[:, 2]) / d[:, 2], np.inf)
-                t = np.where(t > _EPS, t, np.inf)
-                rows = np.flatnonzero(np.isfinite(t) & (t < best_t))
+                valid = (t > _EPS) & (t < best_t)
+                if valid.sum() > n // 2:  # most rays: masks over all of them, no gathers
+                    p = o[:, :2] + np.where(valid, t, 0.0)[:, None] * d[:, :2]
+                    top = self.top_region(p)
+                    ok = valid & (region_z[top] == z)
+                    if below is not None and z == below[0]:
+                        ok |= valid & (top < 0)
+                    best_t = np.where(ok, t, best_t)
+                    best_m = np.where(ok, _floor_material(top, region_m, below), best_m)
+                    continue
+                rows = np.flatnonzero(valid)
                 if rows.size == 0:
                     continue
                 p = o[rows, :2] + t[rows, None] * d[rows, :2]
                 top = self.top_region(p)
-                is_below = below is not None and z == below[0]
                 ok = region_z[top] == z
-                if is_below:
+                if below is not None and z == below[0]:
                     ok |= top < 0
-                mats = np.where(top >= 0, region_m[top], below[1] if below else -1)
-                rows, t_ok, mats = rows[ok], t[rows][ok], mats[ok]
-                best_t[rows] = t_ok
-                best_m[rows] = mats
+                rows = rows[ok]
+                best_t[rows] = t[rows]
+                best_m[rows] = _floor_material(top[ok], region_m, below)
         normal = np.zeros((n, 3))
         normal[:, 2] = 1.0
         return best_t, normal, best_m
 
 
-def _near(d: np.ndarray, oc: np.ndarray, radii: np.ndarray) -> np.ndarray:
-    """``(n, p)``: whether each ray (from the common origin) meets each bounding sphere
-    (centres ``oc`` relative to that origin)."""
+def _floor_material(top: np.ndarray, region_m: np.ndarray, below) -> np.ndarray:
+    """Material of a floor hit: the region's, or the ``below`` plane's where none."""
+    return np.where(top >= 0, region_m[top], below[1] if below else -1)
+
+
+def _near(
+    d: np.ndarray, oc: np.ndarray, radii: np.ndarray, nearest: np.ndarray, best: np.ndarray
+) -> np.ndarray:
+    """``(n, p)``: whether each ray (from the common origin) can hit each solid before its
+    best hit so far, ``best (n,)``.
+
+    The solid lies inside its bounding sphere (centres ``oc`` relative to the origin) and
+    no nearer than ``nearest (p,)`` (its bounding box): a ray that misses the sphere, or
+    enters it or reaches that distance only beyond a hit it already has (usually the
+    floor), cannot hit the solid first.
+    """
     along = d @ oc.T
-    miss2 = (oc * oc).sum(axis=1) - along * along
-    return (miss2 <= radii**2) & (along >= -radii)
+    inside2 = radii**2 - ((oc * oc).sum(axis=1) - along * along)  # >= 0: the line meets it
+    enter = np.maximum(along - np.sqrt(np.maximum(inside2, 0.0)), nearest)
+    return (inside2 >= 0) & (along >= -radii) & (enter < best[:, None])
 
 
 def point_in_polygon(xy: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -267,14 +314,12 @@ def _boxes(o, d, b):
     axis = np.zeros(ox.shape, dtype=np.int8)
     with np.errstate(divide="ignore", invalid="ignore"):
         for k in range(3):
+            # A ray parallel to a slab gets t = -inf/+inf (inside it) or +-inf of one sign
+            # (outside: no overlap), from IEEE arithmetic; only a ray exactly on a face
+            # plane gives nan, which counts as a miss.
             inv = 1.0 / ld[k]
             t1, t2 = (-half[k] - lo[k]) * inv, (half[k] - lo[k]) * inv
             ta, tb = np.minimum(t1, t2), np.maximum(t1, t2)
-            # a ray parallel to a slab: inside it always, or never
-            par = ~np.isfinite(inv)
-            out = par & (np.abs(lo[k]) > half[k])
-            ta = np.where(par, np.where(out, np.inf, -np.inf), ta)
-            tb = np.where(par, np.where(out, -np.inf, np.inf), tb)
             axis = np.where(ta > t_near, k, axis)
             t_near = np.maximum(t_near, ta)
             t_far = np.minimum(t_far, tb)

@@ -91,8 +91,8 @@ class Texture:
         freqs = rng.uniform(0.5, 1.5, self.N_WAVES) / max(material.texture_scale_m, 1e-6)
         k = np.stack([np.cos(angles), np.sin(angles)], 1) * freqs[:, None] * 2 * np.pi
         # float32: a texture needs no more, and sin is twice as fast
-        self._k = k.T.astype(np.float32)
-        self._phase = rng.uniform(0, 2 * np.pi, self.N_WAVES).astype(np.float32)
+        self._kx, self._ky = k.T.astype(np.float32)  # (waves,) each
+        self._phase = rng.uniform(0, 2 * np.pi, self.N_WAVES).astype(np.float32)[:, None]
         self._plank_seed = int(rng.integers(0, 2**31))
 
     def albedo(self, xy: np.ndarray) -> np.ndarray:
@@ -100,8 +100,13 @@ class Texture:
         m = self.m
         out = np.full(xy.shape[0], m.albedo)
         if m.texture_sd > 0:
-            waves = np.sin(xy.astype(np.float32) @ self._k + self._phase)
-            field = waves.sum(axis=1, dtype=np.float64) * np.sqrt(2.0 / self.N_WAVES)
+            # waves along the first axis: a (n, 2) @ (2, waves) product and a sum along
+            # the short axis are both slow in numpy; outer products are ~3x faster
+            x, y = xy.T.astype(np.float32, order="C")
+            waves = np.multiply.outer(self._kx, x)
+            waves += np.multiply.outer(self._ky, y)
+            waves += self._phase
+            field = np.sin(waves, out=waves).sum(axis=0) * np.float32(np.sqrt(2.0 / self.N_WAVES))
             out *= np.exp(m.texture_sd * field - 0.5 * m.texture_sd**2)
         if m.plank_width_m > 0:
             plank = np.floor(xy[:, 1] / m.plank_width_m).astype(np.int64)
