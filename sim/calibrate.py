@@ -5,10 +5,13 @@ vendored ``robot_app/data/tmf8820-plane-sweep.json.gz``). The fit rewrites the m
 block of ``sim/zones.py``; the tests then check the emulator against the same captures.
 Calibrated to the real data, not to the paper's result tables.
 
-Steps: the reference pulse (mean reference channel); per zone the time-to-bin map (spline
+Steps: the reference channel (its mean); the zones' binned pulse at quarter-bin
+resolution (returns at 15-35 cm aligned on their spline peaks); per zone the time-to-bin map (spline
 peak of the return against distance, 8-40 cm); per zone ``gain / (d^2 + near^2)`` fitted to
 the ambient-removed totals, then the gain scaled so the emulator reproduces them; per-zone
-ambient factors against the emulator's ambient model.
+ambient factors against the emulator's ambient model. All of it with first-photon
+pile-up undone, for each candidate pile-up constant; the candidate whose emulated shapes
+match the real ones best is kept.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from __future__ import annotations
 import logging
 import re
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 from scipy.optimize import curve_fit
@@ -24,11 +28,16 @@ from drivers.labjson import read_lab_json
 
 log = logging.getLogger(__name__)
 ZONES_PY = Path(__file__).with_name("zones.py")
-AMBIENT_SHADE_M = 0.1286  # fitted by hand to the real ambient against distance, r^3 law
 AMBIENT_WHITE = 183.0  # counts per bin on the white plane at 40 cm, indoor light
 FIT_RANGE_M = (0.08, 0.40)
-PULSE_PEAK = 4
-PULSE_LEN = 40
+PILEUP_GRID = (1e30, 2e7, 1e7, 7e6, 5e6, 4.5e6, 4e6, 3.5e6, 3e6)  # 1e30: no pile-up
+_FITTED = (
+    "ZERO_BIN BINS_PER_M GAIN NEAR_M AMBIENT AMBIENT_SHADE_M AMBIENT_WHITE_COUNTS "
+    "PULSE PULSE_PEAK PULSE_STEPS REFERENCE ONSENSOR_BIAS_MM PILEUP_N"
+).split()
+PULSE_PEAK = 4  # bins of the pulse table before the peak
+PULSE_LEN = 40  # bins the table spans
+PULSE_STEPS = 4  # table entries per bin
 
 
 def _peak_bins(h: np.ndarray) -> np.ndarray:
@@ -45,30 +54,61 @@ def _peak_bins(h: np.ndarray) -> np.ndarray:
     return out
 
 
-def fit(path: str) -> dict[str, np.ndarray | float]:
-    caps = read_lab_json(path)
+def _binned_pulse(r: np.ndarray, peaks: np.ndarray, use: np.ndarray) -> np.ndarray:
+    """The zones' binned impulse response at 1/PULSE_STEPS-bin resolution.
+
+    Entry ``j`` is the share of a return's counts that falls in a bin whose index is
+    ``x = j / PULSE_STEPS - PULSE_PEAK`` bins after the return's (spline) peak position.
+    Every real return from the plane at 15-35 cm gives one sample per bin; their sub-bin
+    phases differ, so together they cover the fine grid. Averaging returns aligned on
+    their integer peak bin instead would blur the pulse by a bin (and the emulator's own
+    sub-bin placement would blur it again). The reference channel is not used: its long
+    tail is internal to the package, not optical.
+    """
+    n = PULSE_LEN * PULSE_STEPS
+    total, count = np.zeros(n), np.zeros(n)
+    for i in np.flatnonzero(use):
+        for z in range(r.shape[1]):
+            top = int(np.rint(peaks[i, z]))
+            bins = np.arange(top - PULSE_PEAK, top - PULSE_PEAK + PULSE_LEN)
+            seg = r[i, z, bins]
+            j = np.round((bins - peaks[i, z] + PULSE_PEAK) * PULSE_STEPS).astype(int)
+            ok = (j >= 0) & (j < n)
+            np.add.at(total, j[ok], seg[ok] / seg.sum())
+            np.add.at(count, j[ok], 1.0)
+    pulse = np.clip(total / np.maximum(count, 1.0), 0, None)
+    # each sub-bin phase is one binned pulse: make each sum to one
+    for phase in range(PULSE_STEPS):
+        pulse[phase::PULSE_STEPS] /= pulse[phase::PULSE_STEPS].sum()
+    return pulse
+
+
+def unpile(measured: np.ndarray, n: float) -> np.ndarray:
+    """Undo ``emulator.pile_up``: the expected counts ``(..., bins)`` that pile up to
+    ``measured`` (bin by bin, since each bin's loss depends on the bins before it)."""
+    out = np.empty_like(measured, dtype=np.float64)
+    before = np.zeros(measured.shape[:-1])
+    for i in range(measured.shape[-1]):
+        share = measured[..., i] / (n * np.exp(-before / n))  # of the chances left
+        if not (share < 1).all():
+            raise ValueError(f"counts in bin {i} exceed what pile-up with n = {n:.3g} allows")
+        out[..., i] = -n * np.log1p(-share)
+        before += out[..., i]
+    return out
+
+
+def fit(caps: list, pileup_n: float) -> dict[str, np.ndarray | float]:
+    """Fit the optics to captures ``caps`` (``read_lab_json``) with pile-up ``pileup_n``
+    undone first."""
     d = np.array([c.dist_to_plane_m for c in caps])
-    h = np.stack([c.frame.histograms for c in caps]).astype(np.float64)
+    h = unpile(np.stack([c.frame.histograms for c in caps]).astype(np.float64), pileup_n)
     ref = np.stack([c.frame.reference for c in caps]).astype(np.float64)
     sel = (d >= FIT_RANGE_M[0]) & (d <= FIT_RANGE_M[1])
     reference = ref.mean(axis=0)
     amb = h[:, :, :10].mean(axis=2)  # bins before time zero see only ambient light
-    # The zones' impulse response: their returns from the plane, aligned on the peak bin
-    # (the reference channel's long tail is internal to the package, not optical).
-    mid = (d >= 0.15) & (d <= 0.35)
-    aligned = []
-    for i in np.flatnonzero(mid):
-        for z in range(9):
-            r = h[i, z] - amb[i, z]
-            top = int(np.argmax(r[13:])) + 13
-            seg = np.zeros(PULSE_LEN)
-            part = r[top - PULSE_PEAK : top - PULSE_PEAK + PULSE_LEN]
-            seg[: len(part)] = part
-            aligned.append(seg / seg.sum())
-    pulse = np.clip(np.mean(aligned, axis=0), 0, None)
-    pulse /= pulse.sum()
-    totals = (h - amb[..., None]).sum(axis=2)
     peaks = _peak_bins(h)
+    pulse = _binned_pulse(h - amb[..., None], peaks, (d >= 0.15) & (d <= 0.35))
+    totals = (h - amb[..., None]).sum(axis=2)
     slope, zero = np.empty(9), np.empty(9)
     near, scale = np.empty(9), np.empty(9)
     for z in range(9):
@@ -86,9 +126,11 @@ def fit(path: str) -> dict[str, np.ndarray | float]:
     onsensor = np.stack([c.frame.distances_mm for c in caps]).astype(np.float64)
     bias = np.median(onsensor[sel] - 1000.0 * d[sel, None], axis=0)
     return {
+        "pileup_n": pileup_n,
         "onsensor_bias": bias,
         "pulse": pulse,
         "pulse_peak": PULSE_PEAK,
+        "pulse_steps": PULSE_STEPS,
         "reference": reference,
         "zero": zero,
         "slope": slope,
@@ -116,6 +158,8 @@ def _block(values: dict) -> str:
         f"AMBIENT_WHITE_COUNTS = {values['white']:.5g}\n"
         f"PULSE = np.array([{pulse}])\n"
         f"PULSE_PEAK = {values['pulse_peak']}\n"
+        f"PULSE_STEPS = {values['pulse_steps']}\n"
+        f"PILEUP_N = {values['pileup_n']:.4g}\n"
         f"REFERENCE = np.array([{reference}])\n"
     )
 
@@ -128,34 +172,46 @@ def _write(block: str) -> None:
     ZONES_PY.write_text(pattern.sub(lambda m: m.group(1) + block + m.group(3), src, count=1))
 
 
-def calibrate(path: str, *, write: bool = True) -> str:
+def calibrate(path: str, *, write: bool = True, report=None) -> str:
     """Fit the emulator to the captures in ``path``; returns the constants block and,
-    with ``write``, rewrites the marked block of ``sim/zones.py``."""
-    from sim import emulator, zones
+    with ``write``, rewrites the marked block of ``sim/zones.py``.
 
-    v = fit(path)
-    # First pass: the measured map and a unit gain, then scale gains and ambient factors.
-    v.update(gain=np.ones(9), ambient=np.ones(9), shade=AMBIENT_SHADE_M, white=AMBIENT_WHITE)
-    _apply(zones, v)
-    ref_d = np.array([0.1, 0.2, 0.3, 0.4])
-    emu_tot, emu_amb = [], []
-    # signal only: no crosstalk, and no saturation (it would bite the ambient floor)
-    xtalk, emulator.CROSSTALK_COUNTS = emulator.CROSSTALK_COUNTS, 0.0
-    sat, emulator.SATURATION_COUNTS = emulator.SATURATION_COUNTS, None
+    The pile-up constant is chosen from ``PILEUP_GRID`` by the validation table: for each
+    candidate the rest is fitted, and the one whose emulated shapes are closest to the
+    real ones (mean over distances of the worst zone's L1) wins. ``report(line)`` is
+    called once per candidate (progress).
+    """
+    from sim import zones
+    from sim.validation import compare
+
+    caps = read_lab_json(path)
+    sweep = SimpleNamespace(
+        histograms=np.stack([c.frame.histograms for c in caps]),
+        dist_to_plane_m=np.array([c.dist_to_plane_m for c in caps]),
+    )
+    saved = {k: getattr(zones, k) for k in _FITTED}
+    best = None
     try:
-        for dist in ref_d:
-            lam, amb = emulator.TMF8820Emulator(
-                emulator.plane_scene(dist, 0.0, "white"), seed=0
-            ).expected([emulator.Pose(np.zeros(3), np.eye(3))])
-            emu_tot.append((lam[0] - amb[0][:, None]).sum(axis=1))
-            emu_amb.append(amb[0])
+        for n in PILEUP_GRID:
+            try:
+                v = _fit_all(caps, n)
+            except ValueError as err:  # the real counts rule this n out
+                line = f"pile-up n = {n:.3g}: impossible ({err})"
+                log.info(line)
+                if report is not None:
+                    report(line)
+                continue
+            score = float(np.mean([r["l1"].max() for r in compare(sweep)]))
+            line = f"pile-up n = {n:.3g}: mean worst-zone L1 {score:.3f}"
+            log.info(line)
+            if report is not None:
+                report(line)
+            if best is None or score < best[0]:
+                best = (score, v)
     finally:
-        emulator.CROSSTALK_COUNTS, emulator.SATURATION_COUNTS = xtalk, sat
-    emu_tot, emu_amb = np.array(emu_tot), np.array(emu_amb)
-    real_tot = np.array([v["scale"] / (x**2 + v["near"] ** 2) for x in ref_d])
-    v["gain"] = np.exp(np.mean(np.log(real_tot / emu_tot), axis=0))
-    real_amb = np.array([v["amb"][np.argmin(np.abs(v["d"] - x))] for x in ref_d[1:]])
-    v["ambient"] = np.mean(real_amb / emu_amb[1:], axis=0)
+        for k, value in saved.items():
+            setattr(zones, k, value)
+    v = best[1]
     _apply(zones, v)
     block = _block(v)
     if write:
@@ -164,10 +220,55 @@ def calibrate(path: str, *, write: bool = True) -> str:
     return block
 
 
+def _ambient_shade(v: dict) -> float:
+    """The sensor shades the surface near it: ambient ``a * d^3 / (d^3 + s^3)``, fitted
+    to the real ambient before time zero (bins the pile-up of the return cannot reach)."""
+    d, amb = v["d"], v["amb"].mean(axis=1)
+    ok = d >= 0.04
+    (_, s), _ = curve_fit(
+        lambda x, a, s: a * x**3 / (x**3 + s**3), d[ok], amb[ok], p0=(180.0, 0.07)
+    )
+    return float(abs(s))
+
+
+def _fit_all(caps: list, pileup_n: float) -> dict:
+    """``fit``, then the gains and ambient factors against the emulator itself; applies
+    the result to ``sim.zones`` and returns it."""
+    from sim import emulator, zones
+
+    v = fit(caps, pileup_n)
+    # First pass: the measured map and a unit gain, then scale gains and ambient factors.
+    v.update(gain=np.ones(9), ambient=np.ones(9), shade=_ambient_shade(v), white=AMBIENT_WHITE)
+    _apply(zones, v)
+    ref_d = np.array([0.1, 0.2, 0.3, 0.4])
+    emu_tot, emu_amb = [], []
+    # signal only, as fitted: no crosstalk, no pile-up (it was undone in the real data)
+    xtalk, emulator.CROSSTALK_COUNTS = emulator.CROSSTALK_COUNTS, 0.0
+    pile, emulator.PILEUP = emulator.PILEUP, False
+    try:
+        for dist in ref_d:
+            lam, amb = emulator.TMF8820Emulator(
+                emulator.plane_scene(dist, 0.0, "white"), seed=0
+            ).expected([emulator.Pose(np.zeros(3), np.eye(3))])
+            emu_tot.append((lam[0] - amb[0][:, None]).sum(axis=1))
+            emu_amb.append(amb[0])
+    finally:
+        emulator.CROSSTALK_COUNTS, emulator.PILEUP = xtalk, pile
+    emu_tot, emu_amb = np.array(emu_tot), np.array(emu_amb)
+    real_tot = np.array([v["scale"] / (x**2 + v["near"] ** 2) for x in ref_d])
+    v["gain"] = np.exp(np.mean(np.log(real_tot / emu_tot), axis=0))
+    real_amb = np.array([v["amb"][np.argmin(np.abs(v["d"] - x))] for x in ref_d[1:]])
+    v["ambient"] = np.mean(real_amb / emu_amb[1:], axis=0)
+    _apply(zones, v)
+    return v
+
+
 def _apply(zones, v: dict) -> None:
     zones.ZERO_BIN, zones.BINS_PER_M = v["zero"], v["slope"]
     zones.GAIN, zones.NEAR_M, zones.AMBIENT = v["gain"], v["near"], v["ambient"]
     zones.AMBIENT_SHADE_M, zones.AMBIENT_WHITE_COUNTS = v["shade"], v["white"]
     zones.PULSE, zones.PULSE_PEAK = v["pulse"], v["pulse_peak"]
+    zones.PULSE_STEPS = v["pulse_steps"]
     zones.REFERENCE = v["reference"]
     zones.ONSENSOR_BIAS_MM = v["onsensor_bias"]
+    zones.PILEUP_N = v["pileup_n"]

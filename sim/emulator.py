@@ -8,10 +8,11 @@ into the scene (``sim.geometry``). Each hit returns
 where ``near_z(r) = r^2 / (r^2 + NEAR_M_z^2)`` is the emitter/receiver overlap fitted to
 the real captures and ``specular = ks * cos(incidence)^n`` (a Phong lobe; the sensor is
 monostatic). Its time of flight puts it at bin ``ZERO_BIN_z + BINS_PER_M_z * k_z * r``
-(linear interpolation between bins); the impulses are convolved with the real reference
-pulse. Then: cover-glass crosstalk, the ambient level (light x albedo in view, shaded near
-the sensor), saturation ``sat * (1 - exp(-x / sat))``, Poisson noise, the reference
-channel, and the on-sensor distance and confidence per zone from an emulated peak finder.
+(shared between the two nearest quarter-bin steps); the impulses become the zones' real
+binned pulse. Then: cover-glass crosstalk, the ambient level (light x albedo in view, shaded near
+the sensor), first-photon pile-up (which includes saturation; ``pile_up``), Poisson
+noise, the reference channel, and the on-sensor distance and confidence per zone from an
+emulated peak finder.
 Everything is numpy, deterministic for a seed.
 """
 
@@ -26,7 +27,7 @@ from sim import zones
 from sim.geometry import Scene
 from sim.materials import Texture, get_material
 
-SATURATION_COUNTS = 2.0e7  # real peaks up to 1.2 M counts show no compression
+PILEUP = True  # off only while calibrating
 CROSSTALK_COUNTS = 150.0  # cover-glass return at zero distance, per zone (real: ~100-200)
 
 
@@ -121,17 +122,21 @@ class TMF8820Emulator:
         emit = np.tile(np.exp(-self._emitter * alpha2), n_s)
         # gain * solid angle * emitter * (albedo cos + specular) / r^2 * near-field overlap
         w = c["gain"] * emit * (albedo * cos_i + spec) / (tz2 + c["near2"])
-        b = c["zero_bin"] + c["bins_per_m"] * tz
-        ok = hit & (b >= 0) & (b < zones.N_BINS - 1)
+        # each return's peak position, in 1/PULSE_STEPS bins, shared linearly between the
+        # two nearest steps of the binned-pulse table
+        steps = zones.PULSE_STEPS
+        n_fine = zones.N_BINS * steps
+        b = (c["zero_bin"] + c["bins_per_m"] * tz) * steps
+        ok = hit & (b >= 0) & (b < n_fine - 1)
         b = np.where(ok, b, 0.0)
         b0 = b.astype(np.int64)  # floor: b >= 0
         frac = b - b0
         w = np.where(ok, w, 0.0)
-        idx = c["row"] + b0
-        size = n_s * 9 * zones.N_BINS
+        idx = c["row"] * steps + b0
+        size = n_s * 9 * n_fine
         imp = np.bincount(idx, w - w * frac, minlength=size)
         imp += np.bincount(idx + 1, w * frac, minlength=size)
-        hist = imp.reshape(n_s, 9, zones.N_BINS) @ self._pulse
+        hist = imp.reshape(n_s, 9, n_fine) @ self._pulse
         # ambient: room light reflected by what the zone sees, shaded near the sensor
         s3 = zones.AMBIENT_SHADE_M**3
         tz3 = tz2 * tz
@@ -139,9 +144,9 @@ class TMF8820Emulator:
         amb = np.bincount(c["zone_index"], lit, minlength=n_s * 9).reshape(n_s, 9) / n_r
         amb = amb * zones.AMBIENT * zones.AMBIENT_WHITE_COUNTS * self.ambient + 1.0
         hist += amb[..., None]
-        hist += CROSSTALK_COUNTS * self._pulse[13][None, None, :]
-        if SATURATION_COUNTS:
-            hist = -SATURATION_COUNTS * np.expm1(-hist / SATURATION_COUNTS)
+        hist += CROSSTALK_COUNTS * self._pulse[13 * zones.PULSE_STEPS][None, None, :]
+        if PILEUP:
+            hist = pile_up(hist, zones.PILEUP_N)
         return hist, amb
 
     def _ray_constants(self, n_s: int) -> dict[str, np.ndarray]:
@@ -193,6 +198,20 @@ class TMF8820Emulator:
             )
             self._frames += 1
         return frames
+
+
+def pile_up(expected: np.ndarray, n: float) -> np.ndarray:
+    """First-photon pile-up of expected counts ``(..., bins)`` (Coates' model).
+
+    A SPAD's dead time (nanoseconds) outlasts the whole histogram (128 bins of ~92 ps), so
+    each SPAD records at most the first photon of a laser cycle. With ``n`` detection
+    chances per zone (SPADs x cycles), bin ``i`` records
+    ``n * (1 - exp(-x_i / n)) * exp(-sum_{j<i} x_j / n)``: strong near returns lose
+    counts and their trailing bins (they sharpen and move earlier), and ambient light
+    after a strong return is suppressed. The first factor is the bin's saturation.
+    """
+    before = np.cumsum(expected, axis=-1) - expected
+    return -n * np.expm1(-expected / n) * np.exp(-before / n)
 
 
 def onsensor_distances(counts: np.ndarray):

@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.file.is_file():
         raise ConfigError(f"{args.file}: no such capture file")
     print(f"fitting the emulator to {args.file} ...")
-    block = calibrate(str(args.file), write=not args.dry_run)
+    block = calibrate(str(args.file), write=not args.dry_run, report=lambda s: print("  " + s))
     print(block)
     print("(dry run: nothing written)" if args.dry_run else f"wrote {ZONES_PY}")
     return 0

@@ -7,7 +7,7 @@ from robot_app.detection import ambient_level
 from sim import emulate_plane
 from sim.emulator import Pose, TMF8820Emulator, plane_scene, rotation_ypr
 from sim.geometry import Scene
-from tests.sim.compare import compare, table
+from sim.validation import compare, table
 
 
 @pytest.fixture(scope="module")
@@ -28,10 +28,20 @@ def test_total_counts_within_a_factor_1_5_from_10_to_40_cm(rows):
             assert 1 / 1.5 <= r["count_ratio"].min() and r["count_ratio"].max() <= 1.5, r["d_m"]
 
 
-def test_normalised_shape_l1_at_most_0_25_in_every_zone_from_10_to_40_cm(rows):
+def test_normalised_shape_l1_at_most_0_25_in_every_zone_from_5_to_40_cm(rows):
     for r in rows:
-        if r["d_m"] >= 0.10 - 1e-9:
-            assert r["l1"].max() <= 0.25, r["d_m"]
+        assert r["l1"].max() <= 0.25, r["d_m"]
+
+
+def test_pile_up_suppresses_ambient_after_a_strong_return_as_the_real_sensor_does(sweep):
+    # The real captures' ambient after the return (bins 100+) against before time zero
+    # (bins 0-9) falls from ~0.96 at 40 cm to ~0.41 at 5 cm: first-photon pile-up.
+    for d in (0.05, 0.10, 0.20, 0.40):
+        i = int(np.argmin(np.abs(sweep.dist_to_plane_m - d)))
+        real = sweep.histograms[i].astype(float)
+        emu = emulate_plane(float(sweep.dist_to_plane_m[i]), n=4, seed=0).astype(float)
+        ratio = lambda h: h[..., 100:].mean() / h[..., :10].mean()  # noqa: E731
+        assert abs(ratio(emu) - ratio(real)) < 0.2, (d, ratio(emu), ratio(real))
 
 
 def test_emulate_plane_contract():
@@ -112,3 +122,28 @@ def test_onsensor_distances_match_the_real_sensor(sweep):
         diff = frame.distances_mm.astype(int) - sweep.distances_mm[i].astype(int)
         assert np.abs(diff).max() <= 10, (d, diff)
         assert (frame.confidences > 0).all()
+
+
+def test_unpile_inverts_pile_up():
+    from sim.calibrate import unpile
+    from sim.emulator import pile_up
+
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, 2e3, (3, 9, 128))
+    x[..., 20] = 1.5e6  # a strong return
+    np.testing.assert_allclose(unpile(pile_up(x, 3.5e6), 3.5e6), x, rtol=1e-9)
+    with pytest.raises(ValueError, match="bin 20"):
+        unpile(x, 1e6)  # more counts than the chances pile-up leaves
+
+
+def test_pile_up_loses_more_of_a_stronger_return():
+    from sim.emulator import pile_up
+
+    pulse = np.zeros(128)
+    pulse[30:34] = [0.2, 0.4, 0.3, 0.1]
+    weak, strong = 1e4 * pulse, 2e6 * pulse
+    assert pile_up(weak, 3.5e6).sum() / weak.sum() > 0.99
+    piled = pile_up(strong, 3.5e6)
+    assert piled.sum() / strong.sum() < 0.85
+    # the trailing bins lose more than the leading ones
+    assert piled[33] / strong[33] < piled[30] / strong[30]

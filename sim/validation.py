@@ -1,4 +1,8 @@
-"""Emulated vs real histograms of the plane sweep: the rows of the validation table."""
+"""Emulated vs real histograms of the plane sweep: the rows of the validation table.
+
+Used by the tests (thresholds from the simulator issue) and by the calibration, which
+picks the pile-up constant that makes the shapes agree best.
+"""
 
 from __future__ import annotations
 
@@ -12,6 +16,8 @@ DISTANCES_M = (0.05, 0.075, 0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40)
 
 
 def compare(sweep, seed: int = 1) -> list[dict]:
+    """One row per distance in ``DISTANCES_M``: the nearest real capture against one
+    emulated frame at its distance (peak errors, count ratios, L1 of shapes, per zone)."""
     rows = []
     h_all = sweep.histograms.astype(np.float64)
     for d in DISTANCES_M:
@@ -39,8 +45,10 @@ def compare(sweep, seed: int = 1) -> list[dict]:
 
 
 def table(rows) -> str:
+    """The rows as the printed validation table."""
     lines = [
-        f"{'d cm':>6} {'max |peak err| bins':>20} {'counts emu/real min..max':>26} {'max L1':>8} {'ambient real/emu':>18}"
+        f"{'d cm':>6} {'max |peak err| bins':>20} {'counts emu/real min..max':>26} "
+        f"{'max L1':>8} {'ambient real/emu':>18}"
     ]
     for r in rows:
         lines.append(
