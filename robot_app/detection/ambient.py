@@ -41,7 +41,7 @@ _SUB_STEPS = 16  # fine grid: 1/16 cell ...
 _SUB_HALF = 2  # ... over +-2 cells around a contender
 _NEWTON_STEPS = 2  # exact steps when values sit between cells
 _MIN_EXPONENT = -50.0  # exp(-50) ~ 2e-22: no value that far away changes the mode
-_CHUNK_ROWS = 4096  # bounds the temporary (rows, ladder, bins) arrays
+_CHUNK_ROWS = 4096  # bounds the temporary (rows, bins) and (regions, cells) arrays
 
 _N_CELLS = 2 * _HALF_CELLS + 1
 _N_BINNED = _N_CELLS + 2 * _PAD_CELLS
@@ -49,18 +49,26 @@ _SUB_OFFSETS = np.arange(-_SUB_HALF * _SUB_STEPS, _SUB_HALF * _SUB_STEPS + 1) / 
 _WINDOW = 2 * (_PAD_CELLS + _SUB_HALF) + 1  # binned cells a fine grid needs
 
 
-def _gauss(cells: np.ndarray) -> np.ndarray:
-    return np.exp(np.maximum(-0.5 * (cells / _CELLS_PER_SIGMA) ** 2, _MIN_EXPONENT))
+def _kernel(d: np.ndarray) -> np.ndarray:
+    """``exp(-d^2 / 2)``, with the exponent clamped: exp's underflow path is ~25x slower."""
+    return np.exp(np.maximum(-0.5 * d * d, _MIN_EXPONENT))
 
 
-# Binned cell k of a region (padded) against coarse point g (cell _PAD_CELLS + STRIDE*g).
-_COARSE = _gauss(
-    (_PAD_CELLS + _STRIDE * np.arange(_N_CELLS // _STRIDE + 1))[None, :]
-    - np.arange(_N_BINNED)[:, None]
+# Kernel weights in cells: binned cell k of a (padded) region against coarse point g,
+# which sits at cell _PAD_CELLS + _STRIDE * g ...
+_COARSE = _kernel(
+    (
+        (_PAD_CELLS + _STRIDE * np.arange(_N_CELLS // _STRIDE + 1))[None, :]
+        - np.arange(_N_BINNED)[:, None]
+    )
+    / _CELLS_PER_SIGMA
 )
-# Window cell k (starting _PAD_CELLS + _SUB_HALF cells before the contender) against the
-# contender's fine offsets.
-_FINE = _gauss((_PAD_CELLS + _SUB_HALF + _SUB_OFFSETS)[None, :] - np.arange(_WINDOW)[:, None])
+# ... and window cell k (from _PAD_CELLS + _SUB_HALF cells before a contender) against
+# the contender's fine offsets.
+_FINE = _kernel(
+    ((_PAD_CELLS + _SUB_HALF + _SUB_OFFSETS)[None, :] - np.arange(_WINDOW)[:, None])
+    / _CELLS_PER_SIGMA
+)
 
 
 def ambient_level(histograms: np.ndarray, sigma: float = 5.0) -> np.ndarray:
@@ -233,8 +241,3 @@ def _newton_polish(
     with np.errstate(divide="ignore", invalid="ignore"):
         gain = np.where(ok, 0.5 * swd * swd / curv, 0.0)
     return x, sw + gain
-
-
-def _kernel(d: np.ndarray) -> np.ndarray:
-    """``exp(-d^2 / 2)``, with the exponent clamped: exp's underflow path is ~25x slower."""
-    return np.exp(np.maximum(-0.5 * d * d, _MIN_EXPONENT))

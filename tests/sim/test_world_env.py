@@ -156,8 +156,11 @@ def test_the_real_driver_reads_the_simulator_through_a_pty():
         FirmwareFeed(env, "rear")
 
 
-def test_culling_by_sensor_never_changes_a_hit():
-    w = load_world("configs/worlds/floors.yaml")  # scattered objects, a divot, five floors
+@pytest.mark.parametrize("world", ["floors", "default", "cliff"])
+def test_culling_by_sensor_never_changes_a_hit(world):
+    # floors: scattered objects, a divot, five floors; default: a wall, a chair, a table
+    # edge; cliff: the floor ends
+    w = load_world(f"configs/worlds/{world}.yaml")
     env = SimEnv(w, rays_per_zone=64, seed=1)
     scene = w.scene()
     from sim import zones
