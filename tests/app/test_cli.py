@@ -34,3 +34,26 @@ def test_demo_with_a_distance_outside_the_data_is_a_clear_error():
     r = run("demo", "--distance", "3.0")
     assert r.returncode == 1
     assert "robot-app: error:" in r.stderr and "--distance 3.0" in r.stderr
+
+
+def test_calibrate_emulator_dry_run_reproduces_the_committed_constants():
+    from pathlib import Path
+
+    import sim.zones
+
+    zones_py = Path(sim.zones.__file__)
+    before = zones_py.read_text()
+    data = Path(robot_app.__file__).parent / "data" / "tmf8820-plane-sweep.json.gz"
+    r = run("calibrate-emulator", "--dry-run", str(data))
+    assert r.returncode == 0, r.stderr
+    assert "pile-up n = " in r.stdout and "(dry run: nothing written)" in r.stdout
+    assert zones_py.read_text() == before  # nothing written
+    # the fit is deterministic: every constant it prints is the committed one
+    for line in r.stdout.splitlines():
+        if line.startswith(("ZERO_BIN", "GAIN", "PILEUP_N", "AMBIENT_SHADE_M", "PULSE =")):
+            assert line in before, line
+
+
+def test_calibrate_emulator_without_the_file_is_a_clear_error(tmp_path):
+    r = run("calibrate-emulator", str(tmp_path / "missing.json"))
+    assert r.returncode == 1 and "no such capture file" in r.stderr
