@@ -9,10 +9,10 @@ where ``near_z(r) = r^2 / (r^2 + NEAR_M_z^2)`` is the emitter/receiver overlap f
 the real captures and ``specular = ks * cos(incidence)^n`` (a Phong lobe; the sensor is
 monostatic). Its time of flight puts it at bin ``ZERO_BIN_z + BINS_PER_M_z * k_z * r``
 (shared between the two nearest quarter-bin steps); the impulses become the zones' real
-binned pulse. Then: cover-glass crosstalk, the ambient level (light x albedo in view, shaded near
-the sensor), first-photon pile-up (which includes saturation; ``pile_up``), Poisson
-noise, the reference channel, and the on-sensor distance and confidence per zone from an
-emulated peak finder.
+binned pulse. Then: cover-glass crosstalk, the ambient level (light x albedo in view,
+shaded near the sensor), first-photon pile-up (which includes saturation; ``pile_up``),
+Poisson noise, the reference channel, and the on-sensor distance and confidence per zone
+from an emulated peak finder.
 Everything is numpy, deterministic for a seed.
 """
 
