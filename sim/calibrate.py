@@ -25,6 +25,7 @@ import numpy as np
 from scipy.optimize import curve_fit
 
 from drivers.labjson import read_lab_json
+from sim.emulator import unpile
 
 log = logging.getLogger(__name__)
 ZONES_PY = Path(__file__).with_name("zones.py")
@@ -81,20 +82,6 @@ def _binned_pulse(r: np.ndarray, peaks: np.ndarray, use: np.ndarray) -> np.ndarr
     for phase in range(PULSE_STEPS):
         pulse[phase::PULSE_STEPS] /= pulse[phase::PULSE_STEPS].sum()
     return pulse
-
-
-def unpile(measured: np.ndarray, n: float) -> np.ndarray:
-    """Undo ``emulator.pile_up``: the expected counts ``(..., bins)`` that pile up to
-    ``measured`` (bin by bin, since each bin's loss depends on the bins before it)."""
-    out = np.empty_like(measured, dtype=np.float64)
-    before = np.zeros(measured.shape[:-1])
-    for i in range(measured.shape[-1]):
-        share = measured[..., i] / (n * np.exp(-before / n))  # of the chances left
-        if not (share < 1).all():
-            raise ValueError(f"counts in bin {i} exceed what pile-up with n = {n:.3g} allows")
-        out[..., i] = -n * np.log1p(-share)
-        before += out[..., i]
-    return out
 
 
 def fit(caps: list, pileup_n: float) -> dict[str, np.ndarray | float]:

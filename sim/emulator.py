@@ -214,6 +214,20 @@ def pile_up(expected: np.ndarray, n: float) -> np.ndarray:
     return -n * np.expm1(-expected / n) * np.exp(-before / n)
 
 
+def unpile(measured: np.ndarray, n: float) -> np.ndarray:
+    """Undo ``pile_up``: the expected counts ``(..., bins)`` that pile up to
+    ``measured`` (bin by bin, since each bin's loss depends on the bins before it)."""
+    out = np.empty_like(measured, dtype=np.float64)
+    before = np.zeros(measured.shape[:-1])
+    for i in range(measured.shape[-1]):
+        share = measured[..., i] / (n * np.exp(-before / n))  # of the chances left
+        if not (share < 1).all():
+            raise ValueError(f"counts in bin {i} exceed what pile-up with n = {n:.3g} allows")
+        out[..., i] = -n * np.log1p(-share)
+        before += out[..., i]
+    return out
+
+
 def onsensor_distances(counts: np.ndarray):
     """An emulated on-sensor peak finder: the two strongest returns per zone.
 

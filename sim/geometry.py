@@ -212,34 +212,34 @@ class Scene:
             for z in levels:
                 t = np.where(down, (z - o[:, 2]) / d[:, 2], np.inf)
                 valid = (t > _EPS) & (t < best_t)
+                on_below = below is not None and z == below[0]
                 if valid.sum() > n // 2:  # most rays: masks over all of them, no gathers
                     p = o[:, :2] + np.where(valid, t, 0.0)[:, None] * d[:, :2]
-                    top = self.top_region(p)
-                    ok = valid & (region_z[top] == z)
-                    if below is not None and z == below[0]:
-                        ok |= valid & (top < 0)
+                    ok, mats = _landing(self.top_region(p), z, region_z, region_m, below, on_below)
+                    ok &= valid
                     best_t = np.where(ok, t, best_t)
-                    best_m = np.where(ok, _floor_material(top, region_m, below), best_m)
+                    best_m = np.where(ok, mats, best_m)
                     continue
                 rows = np.flatnonzero(valid)
                 if rows.size == 0:
                     continue
-                p = o[rows, :2] + t[rows, None] * d[rows, :2]
-                top = self.top_region(p)
-                ok = region_z[top] == z
-                if below is not None and z == below[0]:
-                    ok |= top < 0
+                top = self.top_region(o[rows, :2] + t[rows, None] * d[rows, :2])
+                ok, mats = _landing(top, z, region_z, region_m, below, on_below)
                 rows = rows[ok]
                 best_t[rows] = t[rows]
-                best_m[rows] = _floor_material(top[ok], region_m, below)
+                best_m[rows] = mats[ok]
         normal = np.zeros((n, 3))
         normal[:, 2] = 1.0
         return best_t, normal, best_m
 
 
-def _floor_material(top: np.ndarray, region_m: np.ndarray, below) -> np.ndarray:
-    """Material of a floor hit: the region's, or the ``below`` plane's where none."""
-    return np.where(top >= 0, region_m[top], below[1] if below else -1)
+def _landing(top, z, region_z, region_m, below, on_below) -> tuple[np.ndarray, np.ndarray]:
+    """Whether a hit on the plane at height ``z`` counts, given the topmost region under
+    it (``top``, -1 for none: that counts on the ``below`` plane), and its material."""
+    ok = region_z[top] == z
+    if on_below:
+        ok |= top < 0
+    return ok, np.where(top >= 0, region_m[top], below[1] if below else -1)
 
 
 def _near(

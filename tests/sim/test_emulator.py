@@ -125,8 +125,7 @@ def test_onsensor_distances_match_the_real_sensor(sweep):
 
 
 def test_unpile_inverts_pile_up():
-    from sim.calibrate import unpile
-    from sim.emulator import pile_up
+    from sim.emulator import pile_up, unpile
 
     rng = np.random.default_rng(0)
     x = rng.uniform(0, 2e3, (3, 9, 128))
