@@ -18,6 +18,15 @@ examples:
 """
 
 
+# One module per subcommand in robot_app/commands/, each with ``add_parser(sub)`` that sets
+# ``run(args) -> int``. Imported lazily so that a command's heavy imports cost nothing to
+# the others.
+COMMANDS = (
+    "demo",
+    "calibrate_emulator",
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="robot-app",
@@ -33,10 +42,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    from robot_app.commands import calibrate_emulator, demo
+    import importlib
 
-    demo.add_parser(sub)
-    calibrate_emulator.add_parser(sub)
+    for name in COMMANDS:
+        importlib.import_module(f"robot_app.commands.{name}").add_parser(sub)
     return parser
 
 

@@ -1,0 +1,222 @@
+"""The records that flow through the application, and the interface of what watches them.
+
+``Frame`` (drivers) -> ``Detection`` (one per sensor and frame) -> ``Command`` (the
+policy's output) -> ``Decision`` (what the runner did with it, one per frame) ; ``Event``
+for every state change, fault, reconnect and calibration step. All are frozen; arrays are
+read-only numpy with the documented shape. ``to_dict`` gives the JSON form the session log
+writes (``decisions.jsonl``, ``events.jsonl``), ``from_dict`` reads it back.
+
+A ``SessionSink`` receives everything the runner sees, in order: the session log and the
+rerun view are two sinks. A sink must never block the control loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+STATES = ("calibrating", "fitting", "driving", "avoiding", "stopped", "fault")
+
+
+def _ro(a, dtype=np.float64) -> np.ndarray:
+    arr = np.array(a, dtype=dtype)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True, eq=False)
+class Detection:
+    """What one sensor's detector made of one frame.
+
+    Attributes
+    ----------
+    sensor : str
+    t_s : float
+        The frame's time (the session clock: monotonic, simulated or recorded).
+    seq : int
+        The frame's sequence number in the session (all sensors counted together).
+    probability : float
+        Frame-level deviation probability, ``1 - p`` with ``p`` the frame's planar p-value.
+    is_deviation : bool
+        The detector's frame-level decision at its target false-positive rate.
+    zone_probability : float64 (9,)
+        Per-zone deviation probability (the policy steers by these).
+    log_likelihood : float
+        Log-likelihood of the frame under the surface model.
+    zone_log_likelihood : float64 (9,)
+    model_hash : str
+        SHA-256 (hex, first 16 characters) of the model that scored the frame.
+    range_m : float
+        The detection range (one-way, along each zone's line of sight) of that model.
+    """
+
+    sensor: str
+    t_s: float
+    seq: int
+    probability: float
+    is_deviation: bool
+    zone_probability: np.ndarray
+    log_likelihood: float
+    zone_log_likelihood: np.ndarray
+    model_hash: str
+    range_m: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "zone_probability", _ro(self.zone_probability))
+        object.__setattr__(self, "zone_log_likelihood", _ro(self.zone_log_likelihood))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "sensor": self.sensor,
+            "t_s": self.t_s,
+            "seq": self.seq,
+            "probability": self.probability,
+            "is_deviation": self.is_deviation,
+            "zone_probability": self.zone_probability.tolist(),
+            "log_likelihood": self.log_likelihood,
+            "zone_log_likelihood": self.zone_log_likelihood.tolist(),
+            "model_hash": self.model_hash,
+            "range_m": self.range_m,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Detection:
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class Command:
+    """The policy's output: velocities and why. ``state`` is one of ``STATES``."""
+
+    v_mps: float
+    omega_radps: float
+    state: str
+    reason: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "v_mps": self.v_mps,
+            "omega_radps": self.omega_radps,
+            "state": self.state,
+            "reason": self.reason,
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Command:
+        return cls(**d)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One line of ``decisions.jsonl``: the command the runner sent after a frame.
+
+    ``detections`` maps sensor name to that sensor's latest ``Detection``; ``pose`` is the
+    simulator's true pose ``(x_m, y_m, yaw_rad)`` (None on the robot), ``odometry`` the
+    base's integrated pose when it has one.
+    """
+
+    t_s: float
+    seq: int
+    sensor: str
+    command: Command
+    detections: dict[str, Detection]
+    pose: tuple[float, float, float] | None = None
+    odometry: tuple[float, float, float] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "t_s": self.t_s,
+            "seq": self.seq,
+            "sensor": self.sensor,
+            "state": self.command.state,
+            "command": self.command.to_dict(),
+            "sensors": {k: v.to_dict() for k, v in self.detections.items()},
+            "pose": None if self.pose is None else list(self.pose),
+            "odometry": None if self.odometry is None else list(self.odometry),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Decision:
+        return cls(
+            t_s=d["t_s"],
+            seq=d["seq"],
+            sensor=d["sensor"],
+            command=Command.from_dict(d["command"]),
+            detections={k: Detection.from_dict(v) for k, v in d["sensors"].items()},
+            pose=None if d.get("pose") is None else tuple(d["pose"]),
+            odometry=None if d.get("odometry") is None else tuple(d["odometry"]),
+        )
+
+    def same_decision(self, other: Decision, tol: float = 1e-9) -> bool:
+        """Equal command, state and probabilities (what ``replay --check`` compares)."""
+        a, b = self.command, other.command
+        if (a.state, a.reason, self.seq, self.sensor) != (
+            b.state,
+            b.reason,
+            other.seq,
+            other.sensor,
+        ):
+            return False
+        if abs(a.v_mps - b.v_mps) > tol or abs(a.omega_radps - b.omega_radps) > tol:
+            return False
+        if self.detections.keys() != other.detections.keys():
+            return False
+        for k, d in self.detections.items():
+            e = other.detections[k]
+            if abs(d.probability - e.probability) > tol or not np.allclose(
+                d.zone_probability, e.zone_probability, atol=tol, rtol=0
+            ):
+                return False
+        return True
+
+
+@dataclass(frozen=True)
+class Event:
+    """A state change, fault, reconnect or calibration step (one line of ``events.jsonl``).
+
+    ``kind`` is a short word: ``state``, ``fault``, ``disconnect``, ``reconnect``,
+    ``stale``, ``calibration``, ``model``, ``collision``, ``fall``, ``bump``, ``info``.
+    """
+
+    t_s: float
+    kind: str
+    message: str
+    data: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"t_s": self.t_s, "kind": self.kind, "message": self.message, "data": self.data}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Event:
+        return cls(d["t_s"], d["kind"], d["message"], dict(d.get("data") or {}))
+
+
+class SessionSink(Protocol):
+    """Receives what the runner sees, in order. Implementations: the session log
+    (``robot_app.logbook``) and the rerun view (``robot_app.viz``).
+
+    ``start`` gets the session's description: ``{"mode": "sim"|"robot"|"replay",
+    "sensors": [{"name", "roll_deg", "yaw_deg", "pitch_deg", "position", "range_m"}],
+    "world": World | None, "config": dict}``. ``pose`` is the robot's pose in the world
+    frame (x_m, y_m, yaw_rad) at time ``t_s`` (true pose in sim, odometry on the robot).
+    ``model`` is called once per fitted or loaded model with the sensor name, the model
+    object and a summary dict (component count, estimated false-positive rate, range).
+    """
+
+    def start(self, info: dict[str, Any]) -> None: ...
+
+    def frame(self, seq: int, frame: Any) -> None: ...
+
+    def detection(self, det: Detection, frame: Any, model: Any) -> None: ...
+
+    def decision(self, dec: Decision) -> None: ...
+
+    def event(self, ev: Event) -> None: ...
+
+    def pose(self, t_s: float, pose: tuple[float, float, float]) -> None: ...
+
+    def model(self, sensor: str, model: Any, summary: dict[str, Any]) -> None: ...
+
+    def close(self) -> None: ...
