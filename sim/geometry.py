@@ -57,6 +57,8 @@ class Scene:
     )  # cx, cy, r, z0, z1, mat
     spheres: list[tuple[float, float, float, float, int]] = field(default_factory=list)
     capsules: list[tuple[np.ndarray, np.ndarray, float, int]] = field(default_factory=list)
+    # triangle meshes in world coordinates: (triangles (m, 3, 3) float64, material)
+    meshes: list[tuple[np.ndarray, int]] = field(default_factory=list)
 
     def material_index(self, name: str) -> int:
         if name not in self.materials:
