@@ -6,7 +6,7 @@ import argparse
 import logging
 import sys
 
-from drivers.errors import RobotError
+from drivers.errors import ConfigError, DriverError, FrameLogError, ModelError, RobotError
 from robot_app import __version__
 
 EPILOG = """\
@@ -22,6 +22,7 @@ examples:
 # ``run(args) -> int``. Imported lazily so that a command's heavy imports cost nothing to
 # the others.
 COMMANDS = (
+    "sim",
     "demo",
     "calibrate_emulator",
 )
@@ -61,12 +62,22 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return int(args.run(args) or 0)
+    except (ConfigError, ModelError, FrameLogError) as err:
+        print(f"robot-app: error: {err}", file=sys.stderr)
+        return 2
+    except DriverError as err:
+        print(f"robot-app: hardware error: {err}", file=sys.stderr)
+        return 3
     except RobotError as err:
         print(f"robot-app: error: {err}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("robot-app: interrupted", file=sys.stderr)
+        print("robot-app: interrupted (motors stopped)", file=sys.stderr)
         return 130
+    except OSError as err:
+        where = f" ({err.filename})" if getattr(err, "filename", None) else ""
+        print(f"robot-app: error: {err.strerror or err}{where}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -1,0 +1,157 @@
+"""Calibration: collect frames of the clear floor while driving forward, fit, save.
+
+``Calibrator`` is pure bookkeeping (frames in, "done" or "timed out" out); the loop drives
+and feeds it. ``fit_detectors`` checks every sensor's frames and fits its detector,
+refusing a sensor whose frames cannot make a model with a message that says which and why.
+A models folder holds one model file per sensor, the calibration frames themselves
+(``calibration.tmflog``, so ``calibrate --append`` can refit on this floor and earlier
+ones: the paper's "All" model) and ``models.json`` (kind and range per sensor).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Callable
+from pathlib import Path
+
+from drivers.errors import FrameLogError, ModelError, ModelFileError
+from drivers.framelog import FrameLogReader, FrameLogWriter
+from drivers.tmf8820.frame import Frame
+from robot_app.config import DetectorConfig
+from robot_app.sensor_models import SensorDetector
+
+log = logging.getLogger(__name__)
+
+CALIBRATION_FRAMES = "calibration.tmflog"
+INDEX = "models.json"
+
+
+class Calibrator:
+    """Counts calibration frames per sensor until each has ``frames_per_sensor``."""
+
+    def __init__(self, sensors: list[str], frames_per_sensor: int, time_limit_s: float) -> None:
+        self.sensors = list(sensors)
+        self.needed = int(frames_per_sensor)
+        self.time_limit_s = float(time_limit_s)
+        self.frames: dict[str, list[Frame]] = {s: [] for s in self.sensors}
+        self.t0_s: float | None = None
+
+    def add(self, frame: Frame) -> None:
+        if self.t0_s is None:
+            self.t0_s = frame.t_s
+        got = self.frames.get(frame.sensor)
+        if got is not None and len(got) < self.needed:
+            got.append(frame)
+
+    def counts(self) -> dict[str, int]:
+        return {s: len(f) for s, f in self.frames.items()}
+
+    @property
+    def done(self) -> bool:
+        return all(len(f) >= self.needed for f in self.frames.values())
+
+    def timed_out(self, now_s: float) -> bool:
+        return self.t0_s is not None and now_s - self.t0_s > self.time_limit_s and not self.done
+
+    def shortfall(self) -> str:
+        short = {s: n for s, n in self.counts().items() if n < self.needed}
+        return ", ".join(f"{s} has {n}/{self.needed}" for s, n in short.items())
+
+
+def fit_detectors(
+    frames: dict[str, list[Frame]],
+    *,
+    kind: str,
+    cfg: DetectorConfig,
+    ranges_m: dict[str, float],
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, SensorDetector]:
+    """Fit one detector per sensor; ``ModelError`` names the first sensor that fails."""
+    out = {}
+    for i, (name, fs) in enumerate(frames.items(), 1):
+        if progress:
+            progress(f"fitting {name} ({i}/{len(frames)}, {len(fs)} frames)")
+        out[name] = SensorDetector.fit(name, kind, cfg, ranges_m[name], fs)
+    return out
+
+
+def save_models(
+    directory: Path, detectors: dict[str, SensorDetector], frames: dict[str, list[Frame]]
+) -> None:
+    """Write every model, the calibration frames and the index into ``directory``."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    index = {}
+    for name, d in detectors.items():
+        d.save(directory)
+        index[name] = {
+            "kind": d.kind,
+            "range_m": d.range_m,
+            "hash": d.hash,
+            "frames": len(frames.get(name, [])),
+        }
+    cal = directory / CALIBRATION_FRAMES
+    tmp = cal.with_suffix(".tmp")
+    tmp.unlink(missing_ok=True)
+    with FrameLogWriter(tmp, metadata={"what": "calibration frames"}) as w:
+        for fs in frames.values():
+            for f in fs:
+                w.write(f)
+    tmp.replace(cal)
+    (directory / INDEX).write_text(json.dumps(index, indent=2) + "\n", encoding="utf-8")
+
+
+def read_index(directory: Path) -> dict:
+    path = Path(directory) / INDEX
+    try:
+        index = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError as err:
+        raise ModelFileError(f"{directory}: not a models folder (no {INDEX})") from err
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ModelFileError(f"{path}: unreadable: {err}") from err
+    if not isinstance(index, dict) or not all(
+        isinstance(v, dict) and {"kind", "range_m"} <= set(v) for v in index.values()
+    ):
+        raise ModelFileError(f"{path}: expected {{sensor: {{kind, range_m, ...}}}}")
+    return index
+
+
+def load_models(
+    directory: Path, sensors: list[str], *, kind: str, ranges_m: dict[str, float]
+) -> dict[str, SensorDetector]:
+    """Load saved models for ``sensors``; refuses a missing sensor, another detector kind
+    or another range than the config asks for."""
+    directory = Path(directory)
+    index = read_index(directory)
+    out = {}
+    for name in sensors:
+        if name not in index:
+            raise ModelFileError(
+                f"{directory}: no model for sensor {name!r} (it has {sorted(index)})"
+            )
+        entry = index[name]
+        if entry["kind"] != kind:
+            raise ModelFileError(
+                f"{directory}: the model of {name!r} is a {entry['kind']} model; "
+                f"the config asks for {kind}"
+            )
+        if abs(float(entry["range_m"]) - ranges_m[name]) > 1e-9:
+            raise ModelFileError(
+                f"{directory}: the model of {name!r} was fitted for range {entry['range_m']} m; "
+                f"the config asks for {ranges_m[name]} m (recalibrate, or change range_m)"
+            )
+        out[name] = SensorDetector.load(name, kind, ranges_m[name], directory / f"{name}.npz")
+    return out
+
+
+def load_calibration_frames(directory: Path) -> dict[str, list[Frame]]:
+    path = Path(directory) / CALIBRATION_FRAMES
+    try:
+        frames = FrameLogReader(path).read_all()
+    except FrameLogError as err:
+        raise ModelError(f"{directory}: cannot read its calibration frames: {err}") from err
+    out: dict[str, list[Frame]] = {}
+    for f in frames:
+        out.setdefault(f.sensor, []).append(f)
+    return out

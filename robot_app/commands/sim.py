@@ -1,0 +1,113 @@
+"""``robot-app sim``: calibrate, then drive, in the simulator.
+
+The robot starts in the world's clear area, drives forward slowly collecting frames, fits
+one surface model per sensor, then drives and avoids whatever the models call a deviation.
+Headless and as fast as it can unless --realtime. Ends with a short summary; the whole
+session (config, models, frames, decisions, events, summary) is in the log folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from robot_app.commands import common
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "sim",
+        help="calibrate, then drive, in the simulator (the main job)",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--config",
+        type=Path,
+        default=Path("configs/sim.yaml"),
+        help="config file (configs/sim.yaml)",
+    )
+    p.add_argument(
+        "--world",
+        type=Path,
+        default=None,
+        help="world file (default: the config's, configs/worlds/default.yaml)",
+    )
+    p.add_argument(
+        "--seed", type=int, default=None, help="random seed of the run (default: the config's, 0)"
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        metavar="S",
+        help="simulated seconds to run (default 60)",
+    )
+    p.add_argument(
+        "--log-dir", type=Path, default=None, help="where the session folder goes (default: logs/)"
+    )
+    p.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
+    p.add_argument(
+        "--serial",
+        action="store_true",
+        help="run the real TMF8820 and Create 2 drivers against pty fakes fed by the simulator",
+    )
+    p.add_argument(
+        "--detector",
+        choices=("histogram", "peaks", "distances"),
+        default=None,
+        help="the paper's histogram model (default) or a distance-only baseline",
+    )
+    p.add_argument(
+        "--rays", type=int, default=None, help="rays per zone (a square number; default 256)"
+    )
+    common.add_rerun_flag(p)
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from robot_app.sim_run import run_sim
+
+    cfg = common.load_sim_config(args.config)
+    sim = cfg.sim
+    world = args.world or common.resolve(
+        sim.world if sim else "configs/worlds/default.yaml", args.config
+    )
+    seed = args.seed if args.seed is not None else (sim.seed if sim else 0)
+    duration = args.duration if args.duration is not None else (sim.duration_s if sim else 60.0)
+    if not duration > 0:
+        raise common.UsageError("--duration must be > 0 simulated seconds")
+    sinks = common.rerun_sinks(args)
+    progress = common.Progress(f"sim {Path(world).name} seed {seed}", duration)
+    sinks.append(progress)
+    if args.serial:
+        from robot_app.serial_sim import run_sim_serial
+
+        summary = run_sim_serial(
+            cfg,
+            world_path=world,
+            seed=seed,
+            duration_s=duration,
+            log_dir=args.log_dir,
+            detector=args.detector,
+            rays_per_zone=args.rays,
+            sinks=sinks,
+            progress=progress,
+        )
+    else:
+        summary = run_sim(
+            cfg,
+            world_path=world,
+            seed=seed,
+            duration_s=duration,
+            log_dir=args.log_dir,
+            realtime=args.realtime,
+            detector=args.detector,
+            rays_per_zone=args.rays,
+            sinks=sinks,
+            progress=progress,
+        )
+    progress.done()
+    common.print_summary(summary, sys.stdout)
+    return int(summary.get("exit_code", 0))

@@ -1,0 +1,342 @@
+"""The application's configuration: YAML -> typed, frozen dataclasses, validated once.
+
+``configs/robot.yaml`` (the robot) and ``configs/sim.yaml`` (the simulator) share one
+format; ``sim.yaml`` adds a ``sim:`` block and may leave out ``sensors`` (the world's
+mounts are used). Every error is a ``ConfigError`` naming the file and the key path.
+
+Format (lengths in metres, angles in degrees, times in seconds)::
+
+    sensors:                       # one entry per TMF8820
+      - name: centre
+        port: /dev/ttyACM1         # a pyserial URL: a device, a pty path, loop://, socket://
+        position_m: [0.16, 0.0, 0.10]   # robot frame: x forward, y left, z up
+        yaw_deg: 0                 # left +
+        pitch_deg: 17.1            # below the horizon (17.1: top edge of the view level)
+        roll_deg: -90              # package roll about the optical axis, see
+                                   # drivers/tmf8820/zones.py (-90: the lab's boards)
+        range_m: 0.5               # detection range: one-way distance along each zone's
+                                   # line of sight; sets the bin trim (norm_range="trim")
+    range_m: 0.5                   # default for sensors that give none
+    base: {type: create2, port: /dev/ttyUSB0, wheel_base_m: 0.235, deadline_s: 0.3,
+           max_decel_mps2: 0.5}    # type: create2 | null
+    detector: {kind: histogram, target_fpr: 0.05, components: [1, 15], sigma: 5.0,
+               random_state: 0}    # kind: histogram | peaks | distances
+    calibration: {frames: 30, speed_mps: 0.05, time_limit_s: 30}
+    policy: {cruise_mps: 0.2, ...}  # see PolicyConfig
+    timeouts: {sensor_timeout_s: 1.0, reconnect_min_s: 0.5, reconnect_max_s: 8.0}
+    log_dir: logs
+    sim: {world: configs/worlds/default.yaml, seed: 0, duration_s: 60, rays_per_zone: 256}
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from drivers.errors import ConfigError
+from sim.schema import Reader
+
+DETECTORS = ("histogram", "peaks", "distances")
+BASES = ("create2", "null", "sim")
+DEFAULT_PITCH_DEG = 17.1
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    name: str
+    port: str | None = None
+    position_m: tuple[float, float, float] = (0.16, 0.0, 0.10)
+    yaw_deg: float = 0.0
+    pitch_deg: float = DEFAULT_PITCH_DEG
+    roll_deg: float = 0.0
+    range_m: float = 0.5
+
+
+@dataclass(frozen=True)
+class BaseConfig:
+    type: str = "null"
+    port: str | None = None
+    wheel_base_m: float = 0.235
+    deadline_s: float = 0.3
+    max_decel_mps2: float = 0.5
+
+
+@dataclass(frozen=True)
+class DetectorConfig:
+    kind: str = "histogram"
+    target_fpr: float = 0.05
+    components: tuple[int, int] = (1, 15)
+    sigma: float = 5.0
+    random_state: int = 0
+
+
+@dataclass(frozen=True)
+class CalibrationConfig:
+    frames: int = 30
+    speed_mps: float = 0.05
+    time_limit_s: float = 30.0
+
+
+@dataclass(frozen=True)
+class PolicyConfig:
+    """Reactive avoidance (see ``robot_app.policy``).
+
+    ``enter_k`` of the last ``enter_n`` frames of a sensor must deviate before it counts
+    as blocked; ``clear_m`` clear frames in a row release it. ``cruise_mps`` is lowered
+    to what stops the robot within the detection range (``Policy.max_cruise_mps``).
+    """
+
+    cruise_mps: float = 0.2
+    slow_mps: float = 0.06
+    turn_radps: float = 0.8
+    backoff_mps: float = 0.08
+    backoff_s: float = 1.5
+    boxed_s: float = 6.0
+    side_deg: float = 18.0
+    zone_threshold: float = 0.95
+    enter_k: int = 2
+    enter_n: int = 3
+    clear_m: int = 3
+    latency_s: float = 0.05
+    frame_period_s: float = 0.35  # the robot's sensors: 2-4 frames/s (sim: its rate)
+
+
+@dataclass(frozen=True)
+class TimeoutConfig:
+    sensor_timeout_s: float = 1.0
+    reconnect_min_s: float = 0.5
+    reconnect_max_s: float = 8.0
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    world: str = "configs/worlds/default.yaml"
+    seed: int = 0
+    duration_s: float = 60.0
+    rays_per_zone: int = 256
+    sensor_rate_hz: float = 4.0
+
+
+@dataclass(frozen=True)
+class AppConfig:
+    sensors: tuple[SensorConfig, ...] = ()
+    range_m: float = 0.5
+    base: BaseConfig = field(default_factory=BaseConfig)
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    calibration: CalibrationConfig = field(default_factory=CalibrationConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    timeouts: TimeoutConfig = field(default_factory=TimeoutConfig)
+    log_dir: str = "logs"
+    sim: SimConfig | None = None
+    source: str = "<defaults>"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The config as used, in the YAML form (written into every session log)."""
+        d = dataclasses.asdict(self)
+        d.pop("source")
+        if d["sim"] is None:
+            d.pop("sim")
+        return _plain(d)
+
+    def replace(self, **changes) -> AppConfig:
+        return dataclasses.replace(self, **changes)
+
+
+def _plain(v):
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
+# -- loading -----------------------------------------------------------------------------
+def load_config(path: str | Path) -> AppConfig:
+    """Read and validate a config file."""
+    path = Path(path)
+    try:
+        text = path.read_bytes()
+    except OSError as err:
+        raise ConfigError(f"{path}: cannot read config file: {err.strerror or err}") from err
+    if len(text) > 1 << 20:
+        raise ConfigError(f"{path}: config file is larger than 1 MB")
+    try:
+        data = yaml.safe_load(text.decode("utf-8"))
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{path}: not a text (UTF-8) file") from err
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+    return config_from_dict({} if data is None else data, where=str(path))
+
+
+def config_from_dict(data: Any, where: str = "<dict>") -> AppConfig:
+    r = Reader(data, where, "")
+    range_m = r.number("range_m", 0.5, min=0.05, max=1.5)
+    sensors = tuple(_sensor(item, range_m) for item in r.items("sensors"))
+    names = [s.name for s in sensors]
+    if len(set(names)) != len(names):
+        raise r.fail("sensors", f"sensor names must be unique, got {names}")
+    cfg = AppConfig(
+        sensors=sensors,
+        range_m=range_m,
+        base=_base(r.child("base")),
+        detector=_detector(r.child("detector")),
+        calibration=_calibration(r.child("calibration")),
+        policy=_policy(r.child("policy")),
+        timeouts=_timeouts(r.child("timeouts")),
+        log_dir=r.string("log_dir", "logs"),
+        sim=_sim(r.child("sim")),
+        source=where,
+    )
+    r.done()
+    return cfg
+
+
+def _sensor(r: Reader, default_range: float) -> SensorConfig:
+    s = SensorConfig(
+        name=_name(r),
+        port=r.string("port", None) if r.raw("port", None) is not None else None,
+        position_m=tuple(r.vector("position_m", 3, [0.16, 0.0, 0.10])),
+        yaw_deg=r.number("yaw_deg", 0.0, min=-180.0, max=180.0),
+        pitch_deg=r.number("pitch_deg", DEFAULT_PITCH_DEG, min=-90.0, max=90.0),
+        roll_deg=_roll(r),
+        range_m=r.number("range_m", default_range, min=0.05, max=1.5),
+    )
+    if s.position_m[2] <= 0:
+        raise r.fail(
+            "position_m", f"the sensor must sit above the floor (z > 0), got {s.position_m[2]}"
+        )
+    r.done()
+    return s
+
+
+def _name(r: Reader) -> str:
+    name = r.string("name")
+    if not name or len(name.encode("utf-8")) > 64 or any(c in name for c in "/\\\n\r\t"):
+        raise r.fail(
+            "name",
+            f"a sensor name is 1-64 bytes without slashes or control characters, got {name!r}",
+        )
+    return name
+
+
+def _roll(r: Reader) -> float:
+    roll = r.number("roll_deg", 0.0, min=-360.0, max=360.0)
+    if abs(roll / 90.0 - round(roll / 90.0)) > 1e-9:
+        raise r.fail("roll_deg", f"the package mounts at a multiple of 90 deg, got {roll}")
+    return roll
+
+
+def _base(r: Reader | None) -> BaseConfig:
+    if r is None:
+        return BaseConfig()
+    kind = r.string("type", "null", choices=BASES)
+    port = r.raw("port", None)
+    b = BaseConfig(
+        type=kind,
+        port=None if port is None else r.string("port"),
+        wheel_base_m=r.number("wheel_base_m", 0.235, min=0.05, max=2.0),
+        deadline_s=r.number("deadline_s", 0.3, min=0.05, max=5.0),
+        max_decel_mps2=r.number("max_decel_mps2", 0.5, min=0.05, max=10.0),
+    )
+    if kind == "create2" and b.port is None:
+        raise r.fail("port", "a create2 base needs its serial port")
+    r.done()
+    return b
+
+
+def _detector(r: Reader | None) -> DetectorConfig:
+    if r is None:
+        return DetectorConfig()
+    comps = r.vector("components", 2, [1, 15])
+    if not (
+        comps[0] == int(comps[0]) and comps[1] == int(comps[1]) and 1 <= comps[0] <= comps[1] <= 64
+    ):
+        raise r.fail(
+            "components",
+            f"expected [min, max] whole numbers with 1 <= min <= max <= 64, got {comps}",
+        )
+    d = DetectorConfig(
+        kind=r.string("kind", "histogram", choices=DETECTORS),
+        target_fpr=r.number("target_fpr", 0.05, min=1e-4, max=0.5),
+        components=(int(comps[0]), int(comps[1])),
+        sigma=r.number("sigma", 5.0, min=0.1, max=1000.0),
+        random_state=r.integer("random_state", 0, min=0),
+    )
+    r.done()
+    return d
+
+
+def _calibration(r: Reader | None) -> CalibrationConfig:
+    if r is None:
+        return CalibrationConfig()
+    c = CalibrationConfig(
+        frames=r.integer("frames", 30, min=5),
+        speed_mps=r.number("speed_mps", 0.05, min=0.0, max=0.3),
+        time_limit_s=r.number("time_limit_s", 30.0, min=1.0, max=3600.0),
+    )
+    r.done()
+    return c
+
+
+def _policy(r: Reader | None) -> PolicyConfig:
+    if r is None:
+        return PolicyConfig()
+    d = PolicyConfig()
+    p = PolicyConfig(
+        cruise_mps=r.number("cruise_mps", d.cruise_mps, min=0.0, max=0.5),
+        slow_mps=r.number("slow_mps", d.slow_mps, min=0.0, max=0.5),
+        turn_radps=r.number("turn_radps", d.turn_radps, min=0.05, max=4.0),
+        backoff_mps=r.number("backoff_mps", d.backoff_mps, min=0.0, max=0.5),
+        backoff_s=r.number("backoff_s", d.backoff_s, min=0.0, max=10.0),
+        boxed_s=r.number("boxed_s", d.boxed_s, min=0.5, max=60.0),
+        side_deg=r.number("side_deg", d.side_deg, min=0.0, max=60.0),
+        zone_threshold=r.number("zone_threshold", d.zone_threshold, min=0.5, max=1.0),
+        enter_k=r.integer("enter_k", d.enter_k, min=1),
+        enter_n=r.integer("enter_n", d.enter_n, min=1),
+        clear_m=r.integer("clear_m", d.clear_m, min=1),
+        latency_s=r.number("latency_s", d.latency_s, min=0.0, max=2.0),
+        frame_period_s=r.number("frame_period_s", d.frame_period_s, min=0.02, max=5.0),
+    )
+    if p.enter_k > p.enter_n:
+        raise r.fail("enter_k", f"must be <= enter_n ({p.enter_n}), got {p.enter_k}")
+    if p.slow_mps > p.cruise_mps:
+        raise r.fail("slow_mps", f"must be <= cruise_mps ({p.cruise_mps}), got {p.slow_mps}")
+    r.done()
+    return p
+
+
+def _timeouts(r: Reader | None) -> TimeoutConfig:
+    if r is None:
+        return TimeoutConfig()
+    t = TimeoutConfig(
+        sensor_timeout_s=r.number("sensor_timeout_s", 1.0, min=0.1, max=60.0),
+        reconnect_min_s=r.number("reconnect_min_s", 0.5, min=0.01, max=60.0),
+        reconnect_max_s=r.number("reconnect_max_s", 8.0, min=0.01, max=600.0),
+    )
+    if t.reconnect_max_s < t.reconnect_min_s:
+        raise r.fail("reconnect_max_s", "must be >= reconnect_min_s")
+    r.done()
+    return t
+
+
+def _sim(r: Reader | None) -> SimConfig | None:
+    if r is None:
+        return None
+    rays = r.integer("rays_per_zone", 256, min=1)
+    if math.isqrt(rays) ** 2 != rays or rays > 4096:
+        raise r.fail("rays_per_zone", f"must be a square number up to 4096, got {rays}")
+    s = SimConfig(
+        world=r.string("world", "configs/worlds/default.yaml"),
+        seed=r.integer("seed", 0, min=0),
+        duration_s=r.number("duration_s", 60.0, min=0.1, max=86400.0),
+        rays_per_zone=rays,
+        sensor_rate_hz=r.number("sensor_rate_hz", 4.0, min=0.5, max=30.0),
+    )
+    r.done()
+    return s

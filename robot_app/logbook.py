@@ -1,0 +1,172 @@
+"""Session logs: everything a run saw and did, in one folder, readable after a crash.
+
+``logs/<UTC time>-<mode>/`` holds:
+
+- ``config.yaml``: the configuration as used;
+- ``models/<sensor>.npz``: the fitted (or loaded) models;
+- ``frames.tmflog``: every frame the loop processed, all sensors in processing order
+  (the drivers' frame log: CRC per record, flushed per frame);
+- ``decisions.jsonl``: one line per decision (``t_s``, state, command, per sensor the
+  probability and zone probabilities, in simulation the true ``pose``);
+- ``events.jsonl``: state changes, faults, reconnects, calibration progress;
+- ``summary.json``: written at the end (``duration_s``, ``distance_m``, per sensor
+  ``frames`` and ``frames_dropped``, ``faults``; in simulation ``world``, ``seed``,
+  ``collisions``, ``falls``).
+
+Every line is written whole and flushed, so after a ``kill -9`` the log replays up to its
+last complete record: ``read_jsonl`` skips a torn last line (and only a last line).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from drivers.errors import FrameLogError
+from drivers.framelog import FrameLogWriter
+from robot_app.records import Decision, Detection, Event
+
+log = logging.getLogger(__name__)
+
+FRAMES = "frames.tmflog"
+DECISIONS = "decisions.jsonl"
+EVENTS = "events.jsonl"
+SUMMARY = "summary.json"
+CONFIG = "config.yaml"
+MODELS = "models"
+
+
+def new_session_dir(log_dir: str | Path, mode: str) -> Path:
+    """A fresh ``<log_dir>/<UTC time>-<mode>`` folder (suffixed if the name is taken)."""
+    root = Path(log_dir)
+    stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S.%fZ")
+    for k in range(1000):
+        path = root / (f"{stamp}-{mode}" + (f"-{k}" if k else ""))
+        try:
+            path.mkdir(parents=True, exist_ok=False)
+            return path
+        except FileExistsError:
+            continue
+        except OSError as err:
+            raise FrameLogError(f"{root}: cannot create a session log folder: {err}") from err
+    raise FrameLogError(f"{root}: cannot find a free session folder name")
+
+
+def _finite(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    if isinstance(v, dict):
+        return {k: _finite(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_finite(x) for x in v]
+    return v
+
+
+class _Lines:
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._f = open(path, "a", encoding="utf-8")
+
+    def write(self, record: dict[str, Any]) -> None:
+        self._f.write(json.dumps(_finite(record), separators=(",", ":")) + "\n")
+        self._f.flush()
+
+    def close(self) -> None:
+        if not self._f.closed:
+            self._f.close()
+
+
+class SessionLog:
+    """A ``SessionSink`` that writes the session folder."""
+
+    def __init__(self, directory: Path, config: dict[str, Any], *, fsync: bool = False) -> None:
+        self.dir = Path(directory)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        (self.dir / MODELS).mkdir(exist_ok=True)
+        (self.dir / CONFIG).write_text(yaml.safe_dump(config, sort_keys=False), encoding="utf-8")
+        self.frames = FrameLogWriter(
+            self.dir / FRAMES, metadata={"session": self.dir.name}, fsync=fsync
+        )
+        self._decisions = _Lines(self.dir / DECISIONS)
+        self._events = _Lines(self.dir / EVENTS)
+        self.closed = False
+
+    @property
+    def models_dir(self) -> Path:
+        return self.dir / MODELS
+
+    # -- SessionSink -------------------------------------------------------------------
+    def start(self, info: dict[str, Any]) -> None:
+        pass
+
+    def frame(self, seq: int, frame) -> None:
+        self.frames.write(frame)
+
+    def detection(self, det: Detection, frame, model) -> None:
+        pass
+
+    def decision(self, dec: Decision) -> None:
+        self._decisions.write(dec.to_dict())
+
+    def event(self, ev: Event) -> None:
+        self._events.write(ev.to_dict())
+
+    def pose(self, t_s: float, pose) -> None:
+        pass
+
+    def model(self, sensor: str, model, summary: dict[str, Any]) -> None:
+        pass
+
+    def write_summary(self, summary: dict[str, Any]) -> Path:
+        path = self.dir / SUMMARY
+        tmp = path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(_finite(summary), indent=2) + "\n", encoding="utf-8")
+        os.replace(tmp, path)
+        return path
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        for f in (self.frames, self._decisions, self._events):
+            try:
+                f.close()
+            except OSError as err:  # a full disk must not stop the shutdown
+                log.error("closing the session log: %s", err)
+
+
+def read_jsonl(path: Path) -> list[dict[str, Any]]:
+    """Records of a JSON-lines file; a torn *last* line (a crash mid-write) is skipped,
+    a bad line before the end is an error naming the line."""
+    path = Path(path)
+    if not path.is_file():
+        raise FrameLogError(f"{path}: no such file")
+    lines = path.read_text(encoding="utf-8", errors="replace").split("\n")
+    out = []
+    last = len(lines) - 1
+    while last >= 0 and lines[last] == "":
+        last -= 1
+    for i, line in enumerate(lines[: last + 1]):
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError as err:
+            if i == last:
+                log.warning("%s: skipping a torn last line (%d bytes)", path, len(line))
+                break
+            raise FrameLogError(f"{path}: line {i + 1} is not JSON: {err}") from err
+    return out
+
+
+def read_decisions(session: Path) -> list[Decision]:
+    return [Decision.from_dict(d) for d in read_jsonl(Path(session) / DECISIONS)]
+
+
+def read_events(session: Path) -> list[Event]:
+    return [Event.from_dict(d) for d in read_jsonl(Path(session) / EVENTS)]

@@ -1,0 +1,223 @@
+"""Reactive avoidance: detections in, ``Command`` out. Pure: no I/O, no clock, no threads.
+
+Time comes only from the detections' ``t_s``, so the same detections always give the same
+commands (``replay --check`` relies on it).
+
+How it decides:
+
+- **Hysteresis per sensor.** A sensor is *blocked* once ``enter_k`` of its last
+  ``enter_n`` frames deviate (the detector's frame-level decision, which holds the target
+  false-positive rate); it is released after ``clear_m`` clear frames in a row.
+- **Where.** Each zone of a blocked sensor has a direction in the robot's frame (the
+  mount's yaw, pitch and roll through the one zone table, ``drivers.tmf8820.zones``).
+  Zones whose deviation probability reaches ``zone_threshold`` mark their sector: *left*
+  (azimuth above ``side_deg``), *centre*, or *right*. A blocked sensor with no zone over
+  the threshold marks the sector of its most deviating zone, so a frame-level deviation is
+  never ignored.
+- **What.** Nothing blocked: cruise straight. Only one side blocked: creep forward
+  (``slow_mps``) turning away from it. Centre blocked, or both sides: stop and turn in
+  place, away from the side with more evidence (the direction is kept until the way is
+  clear, so it does not dither). Boxed in (all three sectors, or the centre blocked for
+  ``boxed_s``): back off straight for ``backoff_s``, then keep turning. It never drives
+  forward while the centre sector deviates.
+- **How fast.** ``max_cruise_mps`` bounds the cruise speed so that the stopping distance
+  - the frames the hysteresis waits, the loop's latency, and braking - is shorter than
+  how far ahead the detection range reaches. The runner applies it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.tmf8820.zones import zone_centres_deg
+from robot_app.config import PolicyConfig
+from robot_app.records import Command, Detection
+
+LEFT, CENTRE, RIGHT = "left", "centre", "right"
+STOP_MARGIN_M = 0.05
+
+
+@dataclass(frozen=True)
+class Mount:
+    """Where a sensor sits and looks (robot frame: x forward, y left, z up)."""
+
+    name: str
+    position_m: tuple[float, float, float]
+    yaw_deg: float
+    pitch_deg: float
+    roll_deg: float
+    range_m: float
+
+    def zone_azimuths_deg(self) -> np.ndarray:
+        """``(9,)`` azimuth (left +) of each zone's centre ray in the robot frame."""
+        c = np.radians(zone_centres_deg(self.roll_deg))
+        d = np.stack(
+            [np.cos(c[:, 1]) * np.cos(c[:, 0]), np.cos(c[:, 1]) * np.sin(c[:, 0]), np.sin(c[:, 1])],
+            axis=1,
+        )
+        p, y = math.radians(self.pitch_deg), math.radians(self.yaw_deg)
+        # pitch down about y, then yaw about z (the roll is already in the zone table)
+        x1, z1 = (
+            d[:, 0] * math.cos(p) + d[:, 2] * math.sin(p),
+            -d[:, 0] * math.sin(p) + d[:, 2] * math.cos(p),
+        )
+        del z1
+        xw = x1 * math.cos(y) - d[:, 1] * math.sin(y)
+        yw = x1 * math.sin(y) + d[:, 1] * math.cos(y)
+        return np.degrees(np.arctan2(yw, xw))
+
+    def reach_ahead_m(self, robot_front_m: float) -> float:
+        """How far ahead of the robot's front a floor-level deviation enters the range."""
+        x, _, h = self.position_m
+        ground = math.sqrt(max(self.range_m**2 - h**2, 0.0))
+        return x + ground * math.cos(math.radians(self.yaw_deg)) - robot_front_m
+
+
+def max_cruise_mps(
+    mounts: list[Mount],
+    cfg: PolicyConfig,
+    *,
+    frame_period_s: float,
+    decel_mps2: float,
+    robot_front_m: float,
+) -> float:
+    """The fastest cruise that stops before a deviation first seen at the range's edge.
+
+    Stopping distance ``v * (latency + enter_k * period) + v^2 / (2 * decel)`` must stay
+    below the forward reach of the most forward-looking sensor minus ``STOP_MARGIN_M``.
+    """
+    if not mounts:
+        return 0.0
+    ahead = min(mounts, key=lambda m: abs(m.yaw_deg))
+    room = ahead.reach_ahead_m(robot_front_m) - STOP_MARGIN_M
+    if room <= 0:
+        return 0.0
+    t = cfg.latency_s + cfg.enter_k * frame_period_s
+    a = 1.0 / (2.0 * decel_mps2)
+    return (-t + math.sqrt(t * t + 4 * a * room)) / (2 * a)
+
+
+class _Hysteresis:
+    def __init__(self, k: int, n: int, m: int) -> None:
+        self.k, self.m = k, m
+        self.recent: deque[bool] = deque(maxlen=n)
+        self.clear_run = 0
+        self.blocked = False
+
+    def update(self, deviating: bool) -> None:
+        self.recent.append(deviating)
+        self.clear_run = 0 if deviating else self.clear_run + 1
+        if not self.blocked and sum(self.recent) >= self.k:
+            self.blocked = True
+        elif self.blocked and self.clear_run >= self.m:
+            self.blocked = False
+            self.recent.clear()
+
+
+class Policy:
+    """Reactive avoidance over named sensors; see the module docstring.
+
+    ``step(detection)`` takes the newest detection of one sensor and returns the command
+    for now. ``cruise_mps`` is the (already bounded) cruise speed.
+    """
+
+    def __init__(self, mounts: list[Mount], cfg: PolicyConfig, *, cruise_mps: float) -> None:
+        self.cfg = cfg
+        self.cruise_mps = min(cruise_mps, cfg.cruise_mps)
+        self.mounts = {m.name: m for m in mounts}
+        self._sector = {}
+        for m in mounts:
+            az = m.zone_azimuths_deg()
+            self._sector[m.name] = np.where(
+                az > cfg.side_deg, LEFT, np.where(az < -cfg.side_deg, RIGHT, CENTRE)
+            )
+        self._az = {m.name: m.zone_azimuths_deg() for m in mounts}
+        self._hyst = {m.name: _Hysteresis(cfg.enter_k, cfg.enter_n, cfg.clear_m) for m in mounts}
+        self.latest: dict[str, Detection] = {}
+        self._turn = 1.0  # +1 left, -1 right: kept while avoiding
+        self._centre_since: float | None = None
+        self._backoff_until: float | None = None
+        self._backed_off = False
+
+    def blocked_sectors(self) -> dict[str, float]:
+        """Sector -> strongest zone evidence among blocked sensors (only blocked sectors)."""
+        out: dict[str, float] = {}
+        thr = self.cfg.zone_threshold
+        for name, h in self._hyst.items():
+            d = self.latest.get(name)
+            if not h.blocked or d is None:
+                continue
+            zp = np.asarray(d.zone_probability)
+            marks = np.flatnonzero(zp >= thr)
+            if marks.size == 0:
+                marks = np.array([int(np.argmax(zp))])
+            for z in marks:
+                s = str(self._sector[name][z])
+                out[s] = max(out.get(s, 0.0), float(zp[z]))
+        return out
+
+    def _side_evidence(self) -> tuple[float, float]:
+        """Mean deviation probability of the zones left and right of straight ahead."""
+        left, right = [], []
+        for name, d in self.latest.items():
+            az, zp = self._az[name], np.asarray(d.zone_probability)
+            left.extend(zp[az > 1.0])
+            right.extend(zp[az < -1.0])
+        return (float(np.mean(left)) if left else 0.0, float(np.mean(right)) if right else 0.0)
+
+    def step(self, det: Detection) -> Command:
+        if det.sensor not in self._hyst:
+            raise KeyError(f"policy has no sensor {det.sensor!r}")
+        self.latest[det.sensor] = det
+        self._hyst[det.sensor].update(det.is_deviation)
+        now = det.t_s
+        cfg = self.cfg
+        blocked = self.blocked_sectors()
+
+        if self._backoff_until is not None:
+            if now < self._backoff_until:
+                return Command(-cfg.backoff_mps, 0.0, "avoiding", "boxed in: backing off")
+            self._backoff_until = None
+
+        if not blocked:
+            self._centre_since = None
+            self._backed_off = False
+            return Command(self.cruise_mps, 0.0, "driving", "clear")
+
+        names = "+".join(sorted(blocked))
+        if CENTRE in blocked or (LEFT in blocked and RIGHT in blocked):
+            if self._centre_since is None:
+                self._centre_since = now
+                ev_left, ev_right = self._side_evidence()
+                if LEFT in blocked and RIGHT not in blocked:
+                    self._turn = -1.0
+                elif RIGHT in blocked and LEFT not in blocked:
+                    self._turn = 1.0
+                elif ev_left != ev_right:
+                    self._turn = -1.0 if ev_left > ev_right else 1.0
+            boxed = len(blocked) == 3 or now - self._centre_since >= cfg.boxed_s
+            if boxed and not self._backed_off and cfg.backoff_s > 0 and cfg.backoff_mps > 0:
+                self._backed_off = True
+                self._backoff_until = now + cfg.backoff_s
+                return Command(-cfg.backoff_mps, 0.0, "avoiding", "boxed in: backing off")
+            side = "left" if self._turn > 0 else "right"
+            return Command(
+                0.0,
+                self._turn * cfg.turn_radps,
+                "avoiding",
+                f"{names} blocked: turning {side} in place",
+            )
+
+        self._centre_since = None
+        self._turn = -1.0 if LEFT in blocked else 1.0
+        side = "left" if self._turn > 0 else "right"
+        return Command(
+            min(cfg.slow_mps, self.cruise_mps),
+            self._turn * cfg.turn_radps,
+            "avoiding",
+            f"{names} blocked: turning {side}",
+        )

@@ -1,0 +1,391 @@
+"""The runner: the one loop for the robot, the simulator and replay.
+
+It is the only place that knows about time, threads and I/O. It takes frames from a
+``FrameSource`` (hardware reader threads, the simulator, a recorded log), feeds the pure
+``Core``, sends each command to the drive base, hands everything to the sinks (the
+session log, the rerun view) and owns the shutdown: on SIGINT, SIGTERM or any exception
+the motors are stopped first and the logs closed second.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+from drivers.base import DriveBase
+from drivers.clock import Clock
+from drivers.errors import DriverError, EndOfStream, SensorDisconnected, SensorTimeout
+from drivers.sensor import RangeSensor
+from drivers.tmf8820.frame import Frame
+from robot_app.core import Core
+from robot_app.records import Command, Decision, Event
+
+log = logging.getLogger(__name__)
+
+
+class Shutdown(BaseException):
+    """Raised in the main thread by SIGTERM."""
+
+
+@dataclass(frozen=True)
+class SensorNotice:
+    """A reader thread's word about its sensor: ``down`` (disconnected) or ``up``."""
+
+    sensor: str
+    kind: str  # "down" | "up"
+    t_s: float
+    message: str = ""
+    after_seq: int | None = None  # replay: apply after this frame
+
+
+# -- frame sources ---------------------------------------------------------------------
+class FrameSource:
+    """Frames (and notices) in processing order. ``next`` returns None on timeout and
+    raises ``EndOfStream`` at the end."""
+
+    def next(self, timeout_s: float) -> Frame | SensorNotice | None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        pass
+
+
+class SimSource(FrameSource):
+    """Frames of a ``SimHub``: each read advances the simulated world."""
+
+    def __init__(self, hub) -> None:
+        self.hub = hub
+
+    def next(self, timeout_s: float) -> Frame:
+        return self.hub.next_frame()
+
+
+class ReplaySource(FrameSource):
+    """A recorded session's frames in recorded order, with its recorded notices."""
+
+    def __init__(self, frames: Iterable[Frame], notices: Iterable[SensorNotice] = ()) -> None:
+        self._frames: Iterator[Frame] = iter(frames)
+        self._notices = sorted(notices, key=lambda n: -1 if n.after_seq is None else n.after_seq)
+        self._seq = -1  # sequence number of the last frame handed out
+
+    def next(self, timeout_s: float) -> Frame | SensorNotice:
+        if self._notices and (
+            self._notices[0].after_seq is None or self._notices[0].after_seq <= self._seq
+        ):
+            return self._notices.pop(0)
+        try:
+            frame = next(self._frames)
+        except StopIteration:
+            raise EndOfStream("end of the recorded session") from None
+        self._seq += 1
+        return frame
+
+
+class ThreadedSource(FrameSource):
+    """One reader thread per hardware sensor (like python-can's Notifier): a slow port
+    never delays the others. A disconnected sensor is announced, then reopened with
+    exponential backoff between ``reconnect_min_s`` and ``reconnect_max_s``."""
+
+    def __init__(
+        self,
+        sensors: list[RangeSensor],
+        clock: Clock,
+        *,
+        reconnect_min_s: float = 0.5,
+        reconnect_max_s: float = 8.0,
+        read_timeout_s: float = 0.5,
+        max_queue: int = 256,
+    ) -> None:
+        self.sensors = sensors
+        self.clock = clock
+        self.min_s, self.max_s = reconnect_min_s, reconnect_max_s
+        self.read_timeout_s = read_timeout_s
+        self.q: queue.Queue = queue.Queue(maxsize=max_queue)
+        self.dropped: dict[str, int] = {s.name: 0 for s in sensors}
+        self._stop = threading.Event()
+        self._threads = [
+            threading.Thread(target=self._read, args=(s,), name=f"reader-{s.name}", daemon=True)
+            for s in sensors
+        ]
+        for t in self._threads:
+            t.start()
+
+    def _put(self, item, sensor: str) -> None:
+        try:
+            self.q.put_nowait(item)
+        except queue.Full:
+            self.dropped[sensor] += 1
+
+    def _read(self, s: RangeSensor) -> None:
+        while not self._stop.is_set():
+            try:
+                frame = s.read_frame(timeout_s=self.read_timeout_s)
+            except SensorTimeout:
+                continue
+            except EndOfStream:
+                self._put(SensorNotice(s.name, "down", self.clock.now(), "end of stream"), s.name)
+                return
+            except (SensorDisconnected, DriverError) as err:
+                self._put(SensorNotice(s.name, "down", self.clock.now(), str(err)), s.name)
+                if not self._reconnect(s):
+                    return
+                self._put(SensorNotice(s.name, "up", self.clock.now()), s.name)
+                continue
+            self._put(frame, s.name)
+
+    def _reconnect(self, s: RangeSensor) -> bool:
+        wait = self.min_s
+        while not self._stop.wait(wait):
+            try:
+                s.reconnect()
+                return True
+            except DriverError as err:
+                log.info(
+                    "%s: reconnect failed (%s); next try in %.1f s",
+                    s.name,
+                    err,
+                    min(wait * 2, self.max_s),
+                )
+                wait = min(wait * 2, self.max_s)
+        return False
+
+    def next(self, timeout_s: float) -> Frame | SensorNotice | None:
+        try:
+            return self.q.get(timeout=timeout_s)
+        except queue.Empty:
+            return None
+
+    def drain_older_than(self, t_s: float) -> int:
+        """Drop queued frames older than ``t_s`` (they piled up while fitting)."""
+        kept, n = [], 0
+        while True:
+            try:
+                item = self.q.get_nowait()
+            except queue.Empty:
+                break
+            if isinstance(item, Frame) and item.t_s < t_s:
+                self.dropped[item.sensor] += 1
+                n += 1
+            else:
+                kept.append(item)
+        for item in kept:
+            self.q.put_nowait(item)
+        return n
+
+    def close(self) -> None:
+        self._stop.set()
+        for t in self._threads:
+            t.join(timeout=2.0)
+        for s in self.sensors:
+            s.close()
+
+
+# -- the loop --------------------------------------------------------------------------
+@dataclass
+class RunResult:
+    reason: str  # "duration", "end of stream", "fault", "calibrated", "interrupted"
+    decisions: list[Decision] = field(default_factory=list)
+    faults: list[str] = field(default_factory=list)
+    frames: dict[str, int] = field(default_factory=dict)
+    duration_s: float = 0.0
+    exit_code: int = 0
+
+
+class Runner:
+    """Wires source -> core -> base -> sinks.
+
+    ``pose`` (optional) returns the true pose for decisions (simulation); ``odometry`` the
+    base's integrated pose; ``on_fitted(detectors)`` is called after the models are fitted
+    (the session saves them); ``realtime`` paces a simulated clock to the wall clock;
+    ``keep_decisions`` keeps them in memory (tests, replay's comparison).
+    """
+
+    def __init__(
+        self,
+        core: Core,
+        source: FrameSource,
+        base: DriveBase,
+        clock: Clock,
+        sinks: list[Any],
+        *,
+        duration_s: float | None = None,
+        pose: Callable[[], tuple[float, float, float]] | None = None,
+        on_fitted: Callable[[dict], None] | None = None,
+        progress: Callable[[str], None] | None = None,
+        realtime: bool = False,
+        keep_decisions: bool = False,
+        poll_s: float = 0.05,
+    ) -> None:
+        self.core, self.source, self.base, self.clock = core, source, base, clock
+        self.sinks = sinks
+        self.duration_s = duration_s
+        self.pose_fn = pose
+        self.on_fitted = on_fitted
+        self.progress = progress
+        self.realtime = realtime
+        self.keep = keep_decisions
+        self.poll_s = poll_s
+        self.frames: dict[str, int] = {}
+        self.last_command = Command(0.0, 0.0, core.state, "start")
+        self.latency_s: list[float] = []
+
+    def _emit(self, what: str, *args) -> None:
+        for s in self.sinks:
+            try:
+                getattr(s, what)(*args)
+            except Exception:  # a view must never take the robot down
+                if getattr(s, "critical", False):
+                    raise
+                log.exception("sink %s.%s failed", type(s).__name__, what)
+
+    def _events(self) -> None:
+        for ev in self.core.drain_events():
+            log.info("%s: %s", ev.kind, ev.message)
+            self._emit("event", ev)
+            if self.progress and ev.kind in (
+                "state",
+                "calibration",
+                "model",
+                "fault",
+                "disconnect",
+                "reconnect",
+            ):
+                self.progress(f"[{ev.t_s:8.2f} s] {ev.message}")
+
+    def _send(self, cmd: Command) -> None:
+        self.base.drive(cmd.v_mps, cmd.omega_radps)
+        self.last_command = cmd
+
+    def run(self) -> RunResult:
+        result = RunResult(reason="end of stream")
+        prev_term = None
+        if threading.current_thread() is threading.main_thread():
+
+            def _term(signum, frame):
+                raise Shutdown()
+
+            prev_term = signal.signal(signal.SIGTERM, _term)
+        t0 = self.clock.now()
+        wall0 = time.monotonic()
+        try:
+            result = self._loop(result, t0, wall0)
+        except (KeyboardInterrupt, Shutdown) as err:
+            self._stop_motors()
+            result.reason = "interrupted"
+            result.exit_code = 130 if isinstance(err, KeyboardInterrupt) else 143
+            ev = Event(
+                self.clock.now(),
+                "state",
+                f"{self.core.state} -> stopped: interrupted",
+                {"signal": type(err).__name__},
+            )
+            self._emit("event", ev)
+        except BaseException as err:
+            self._stop_motors()
+            msg = f"{type(err).__name__}: {err}"
+            result.faults.append(msg)
+            self._emit("event", Event(self.clock.now(), "fault", f"the loop failed: {msg}", {}))
+            raise
+        finally:
+            self._stop_motors()
+            if prev_term is not None:
+                signal.signal(signal.SIGTERM, prev_term)
+            result.frames = dict(self.frames)
+            result.duration_s = self.clock.now() - t0
+            if self.core.fault_reason and self.core.fault_reason not in result.faults:
+                result.faults.append(self.core.fault_reason)
+        return result
+
+    def _stop_motors(self) -> None:
+        try:
+            self.base.stop()
+        except Exception as err:
+            log.error("could not stop the motors: %s", err)
+
+    def _loop(self, result: RunResult, t0: float, wall0: float) -> RunResult:
+        core = self.core
+        while True:
+            if self.duration_s is not None and self.clock.now() - t0 >= self.duration_s:
+                result.reason = "duration"
+                return result
+            try:
+                item = self.source.next(self.poll_s)
+            except EndOfStream:
+                result.reason = "end of stream"
+                return result
+            if item is None:
+                cmd = core.tick(self.clock.now())
+                if cmd is not None:
+                    self._send(cmd)
+                self._events()
+                continue
+            if isinstance(item, SensorNotice):
+                if item.kind == "down":
+                    core.sensor_down(item.sensor, item.t_s, item.message)
+                    self._send(Command(0.0, 0.0, "stopped", f"{item.sensor} disconnected"))
+                    core.tick(item.t_s)
+                else:
+                    core.sensor_up(item.sensor, item.t_s)
+                # the log needs to know where the notice fell among the frames
+                for ev in core.events:
+                    ev.data.setdefault("after_seq", core.seq - 1)
+                self._events()
+                continue
+
+            frame = item
+            t_in = time.perf_counter()
+            seq, cmd = core.on_frame(frame)
+            self._send(cmd)
+            self.latency_s.append(time.perf_counter() - t_in)
+            self.frames[frame.sensor] = self.frames.get(frame.sensor, 0) + 1
+            pose = self.pose_fn() if self.pose_fn is not None else None
+            odo = self.base.odometry() if hasattr(self.base, "odometry") else None
+            dec = core.decision(seq, frame, cmd, pose=pose, odometry=odo)
+            self._emit("frame", seq, frame)
+            if frame.sensor in core.latest and core.latest[frame.sensor].seq == seq:
+                d = core.detectors[frame.sensor]
+                self._emit("detection", core.latest[frame.sensor], frame, d.model)
+            self._emit("decision", dec)
+            if pose is not None:
+                self._emit("pose", frame.t_s, pose)
+            if self.keep:
+                result.decisions.append(dec)
+            self._events()
+
+            if cmd.state == "fitting":
+                self._stop_motors()
+                dets = core.fit(frame.t_s, progress=self.progress)
+                self._events()
+                if dets is not None:
+                    for name, d in dets.items():
+                        self._emit("model", name, d.model, d.summary())
+                    if self.on_fitted is not None:
+                        self.on_fitted(dets)
+                    if hasattr(self.source, "drain_older_than"):
+                        self.source.drain_older_than(self.clock.now() - 0.3)
+                    if core.calibrate_only:
+                        result.reason = "calibrated"
+                        return result
+            if core.state == "fault":
+                self._stop_motors()
+                result.reason = "fault"
+                result.exit_code = 3
+                return result
+            hazards = self.base.hazards() if hasattr(self.base, "hazards") else ()
+            if hazards:
+                self._stop_motors()
+                msg = "; ".join(hazards)
+                core.fault(frame.t_s, f"drive base reports: {msg}")
+                self._events()
+                result.reason = "fault"
+                return result
+            if self.realtime:
+                ahead = (self.clock.now() - t0) - (time.monotonic() - wall0)
+                if ahead > 0:
+                    time.sleep(ahead)

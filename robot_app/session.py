@@ -1,0 +1,167 @@
+"""Sessions: the same runner put together for the simulator, the robot, or a recording.
+
+``SimSession``, ``RobotSession`` and ``replay_session`` differ only in the backends they
+plug in (architecture.md): a ``SimHub`` or hardware drivers or a recorded log for frames,
+a simulated, Create 2 or null base for commands. Each writes a session log
+(``robot_app.logbook``) and returns its summary.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drivers.errors import ConfigError
+from robot_app.config import AppConfig, SensorConfig
+from robot_app.core import Core
+from robot_app.logbook import SessionLog, new_session_dir
+from robot_app.policy import Mount, Policy, max_cruise_mps
+from robot_app.runner import Runner, RunResult
+
+log = logging.getLogger(__name__)
+
+
+def mounts_for(sensors: list[SensorConfig]) -> list[Mount]:
+    return [
+        Mount(s.name, tuple(s.position_m), s.yaw_deg, s.pitch_deg, s.roll_deg, s.range_m)
+        for s in sensors
+    ]
+
+
+def sensors_from_world(world, cfg: AppConfig) -> list[SensorConfig]:
+    """The world's mounts, with each sensor's range from the config (by name) or its
+    default ``range_m``."""
+    by_name = {s.name: s for s in cfg.sensors}
+    out = []
+    for m in world.sensors:
+        rng = by_name[m.name].range_m if m.name in by_name else cfg.range_m
+        out.append(
+            SensorConfig(m.name, None, tuple(m.position), m.yaw_deg, m.pitch_deg, m.roll_deg, rng)
+        )
+    return out
+
+
+def build_policy(
+    cfg: AppConfig, mounts: list[Mount], *, frame_period_s: float, decel_mps2: float
+) -> tuple[Policy, float]:
+    front = max((m.position_m[0] for m in mounts), default=0.0)
+    bound = max_cruise_mps(
+        mounts,
+        cfg.policy,
+        frame_period_s=frame_period_s,
+        decel_mps2=decel_mps2,
+        robot_front_m=front,
+    )
+    cruise = min(cfg.policy.cruise_mps, bound)
+    if cruise < cfg.policy.cruise_mps:
+        log.warning(
+            "cruise speed lowered from %.3f to %.3f m/s so that the robot stops "
+            "within its detection range",
+            cfg.policy.cruise_mps,
+            cruise,
+        )
+    return Policy(mounts, cfg.policy, cruise_mps=cruise), cruise
+
+
+def summarise(result: RunResult, runner: Runner, extra: dict[str, Any]) -> dict[str, Any]:
+    lat = np.array(runner.latency_s) * 1e3 if runner.latency_s else np.zeros(1)
+    dropped = extra.pop("frames_dropped", {})
+    sensors = sorted(set(result.frames) | set(dropped) | set(runner.core.sensors))
+    out = {
+        "reason": result.reason,
+        "exit_code": result.exit_code,
+        "duration_s": result.duration_s,
+        "frames": {s: result.frames.get(s, 0) for s in sensors},
+        "frames_dropped": {s: int(dropped.get(s, 0)) for s in sensors},
+        "faults": list(result.faults),
+        "latency_ms": {
+            "median": float(np.median(lat)),
+            "p99": float(np.percentile(lat, 99)),
+            "max": float(lat.max()),
+        },
+    }
+    out.update(extra)
+    return out
+
+
+class Counter:
+    """Counts stops and turns from the decisions (a sink)."""
+
+    def __init__(self) -> None:
+        self.avoid_entries = 0
+        self.stops = 0
+        self._prev: str | None = None
+        self._prev_v = None
+
+    def decision(self, dec) -> None:
+        st = dec.command.state
+        if st == "avoiding" and self._prev != "avoiding":
+            self.avoid_entries += 1
+        moving = abs(dec.command.v_mps) > 1e-9
+        if self._prev_v is True and not moving:
+            self.stops += 1
+        self._prev, self._prev_v = st, moving
+
+    def __getattr__(self, name: str) -> Callable[..., None]:  # the other sink methods
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return lambda *a, **k: None
+
+
+def make_log(
+    cfg: AppConfig, mode: str, log_dir: str | None, extra_config: dict | None = None
+) -> SessionLog:
+    d = new_session_dir(log_dir or cfg.log_dir, mode)
+    used = cfg.to_dict()
+    if extra_config:
+        used.update(extra_config)
+    return SessionLog(d, used)
+
+
+def distance_of(path: list[tuple[float, float, float]]) -> float:
+    if len(path) < 2:
+        return 0.0
+    xy = np.array([p[:2] for p in path])
+    return float(np.hypot(*np.diff(xy, axis=0).T).sum())
+
+
+def check_ranges(sensors: list[SensorConfig]) -> None:
+    for s in sensors:
+        if not (math.isfinite(s.range_m) and s.range_m > s.position_m[2]):
+            raise ConfigError(
+                f"sensor {s.name!r}: range_m {s.range_m} m does not reach the floor from "
+                f"{s.position_m[2]} m up"
+            )
+
+
+def rel_world(path: str | Path, config_source: str) -> Path:
+    """A world path as given, or relative to the config file's folder if that exists."""
+    p = Path(path)
+    if p.is_absolute() or p.exists():
+        return p
+    base = Path(config_source).parent
+    q = base / p
+    return q if q.exists() else p
+
+
+def session_paths(result_dir: Path) -> dict[str, str]:
+    return {"log": str(result_dir)}
+
+
+__all__ = [
+    "Core",
+    "Counter",
+    "build_policy",
+    "check_ranges",
+    "distance_of",
+    "make_log",
+    "mounts_for",
+    "rel_world",
+    "sensors_from_world",
+    "summarise",
+]
