@@ -23,6 +23,7 @@ examples:
 # the others.
 COMMANDS = (
     "sim",
+    "replay",
     "demo",
     "calibrate_emulator",
 )

@@ -58,6 +58,7 @@ def run_sim(
     check_ranges(sensors)
     if not sensors:
         raise ConfigError(f"{world_path}: the world's robot has no sensors")
+    cfg = cfg.replace(sensors=tuple(sensors))  # the log records the mounts as used
     rate = sim_cfg.sensor_rate_hz if sim_cfg else 4.0
     rays = rays_per_zone or (sim_cfg.rays_per_zone if sim_cfg else 256)
     env = SimEnv(
@@ -83,6 +84,7 @@ def run_sim(
                 "rays_per_zone": rays,
                 "sensor_rate_hz": rate,
                 "detector": cfg.detector.kind,
+                "decel_mps2": world.robot.max_accel_mps2,
             }
         },
     )

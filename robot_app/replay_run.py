@@ -1,0 +1,247 @@
+"""Replay a recorded session: its frames, in recorded order and times, through the same
+core (calibration, detection, policy), and compare the decisions with the recorded ones.
+
+With the session's own config the decisions must come out identical (``--check``);
+another config (a shorter range, another detector) shows what would have happened. The
+2D path is reconstructed in a pymunk world (empty, or ``--world``): the simulator's true
+pose for sim sessions, the base's odometry or the integrated commands for robot sessions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from drivers.clock import ManualClock
+from drivers.base import NullBase
+from drivers.errors import ConfigError, FrameLogError
+from drivers.framelog import FrameLogReader
+from robot_app.config import AppConfig, config_from_dict, load_config
+from robot_app.core import Core
+from robot_app.logbook import CONFIG, DECISIONS, EVENTS, FRAMES, read_decisions, read_events
+from robot_app.records import Decision
+from robot_app.runner import ReplaySource, Runner, SensorNotice
+from robot_app.session import Counter, build_policy, make_log, mounts_for, summarise
+
+log = logging.getLogger(__name__)
+
+RUN_KEYS = ("sim_run", "robot_run")
+
+
+def read_session_config(logdir: Path) -> tuple[AppConfig, dict[str, Any]]:
+    """The config a session used, and its run block (``sim_run`` or ``robot_run``)."""
+    path = Path(logdir) / CONFIG
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise ConfigError(f"{logdir}: not a session log ({CONFIG} unreadable: {err})") from err
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping")
+    run = {}
+    for k in RUN_KEYS:
+        if k in data:
+            run = dict(data.pop(k) or {}, mode=k.split("_")[0])
+    return config_from_dict(data, where=str(path)), run
+
+
+def notices_from_events(logdir: Path) -> list[SensorNotice]:
+    out = []
+    for ev in read_events(logdir):
+        if ev.kind in ("disconnect", "reconnect") and "sensor" in ev.data:
+            out.append(
+                SensorNotice(
+                    ev.data["sensor"],
+                    "down" if ev.kind == "disconnect" else "up",
+                    ev.t_s,
+                    ev.message,
+                    after_seq=ev.data.get("after_seq"),
+                )
+            )
+    return out
+
+
+def compare(recorded: list[Decision], replayed: list[Decision]) -> tuple[bool, str]:
+    """Whether every decision equals the recorded one; the first difference if not."""
+    for i, (a, b) in enumerate(zip(recorded, replayed, strict=False)):
+        if not a.same_decision(b):
+            return False, (
+                f"decision {i} (seq {a.seq}, t {a.t_s:.3f} s, sensor {a.sensor}) differs: recorded "
+                f"{a.command.state} v={a.command.v_mps:.3f} w={a.command.omega_radps:.3f} "
+                f"({a.command.reason}), replayed {b.command.state} v={b.command.v_mps:.3f} "
+                f"w={b.command.omega_radps:.3f} ({b.command.reason})"
+            )
+    if len(recorded) != len(replayed):
+        return False, f"recorded {len(recorded)} decisions, replayed {len(replayed)}"
+    return True, f"all {len(recorded)} decisions identical"
+
+
+def reconstruct_path(
+    decisions: list[Decision], world=None, robot_spec=None
+) -> tuple[list[tuple[float, float, float]], list[dict]]:
+    """Integrate the decisions' commands with the robot's kinematics in a pymunk space
+    (the world's obstacles, or none); returns the path and any contacts along it."""
+    from sim.robot import Robot
+    from sim.world import RobotSpec
+
+    spec = robot_spec or (world.robot if world is not None else RobotSpec())
+    if world is not None:
+        space, names = world.space()
+    else:
+        import pymunk
+
+        space, names = pymunk.Space(), {}
+    robot = Robot(spec, space)
+    path = [robot.state]
+    contacts: list[dict] = []
+    for a, b in zip(decisions, decisions[1:], strict=False):
+        dt = max(0.0, b.t_s - a.t_s)
+        steps = max(1, math.ceil(dt / 0.05))
+        for _ in range(steps):
+            robot.step(a.command.v_mps, a.command.omega_radps, dt / steps)
+        path.append(robot.state)
+        for shape in robot.contacts():
+            s = robot.state
+            contacts.append(
+                {"t_s": b.t_s, "name": names.get(shape, "obstacle"), "position": [s.x_m, s.y_m]}
+            )
+    return [(s.x_m, s.y_m, s.yaw_rad) for s in path], contacts
+
+
+def run_replay(
+    logdir: Path,
+    *,
+    config: Path | None = None,
+    world: Path | None = None,
+    log_dir: str | None = None,
+    realtime: bool = False,
+    sinks: list[Any] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Replay one session; the summary holds ``check`` (bool) and ``check_message``."""
+    logdir = Path(logdir)
+    for need in (CONFIG, FRAMES, DECISIONS, EVENTS):
+        if not (logdir / need).exists():
+            raise FrameLogError(f"{logdir}: not a session log (no {need})")
+    rec_cfg, run = read_session_config(logdir)
+    cfg = load_config(config) if config is not None else rec_cfg
+    if not cfg.sensors:
+        cfg = cfg.replace(sensors=rec_cfg.sensors)
+    if config is not None and cfg.sensors and rec_cfg.sensors:
+        # the mounts are physical facts of the recording; a config changes only ranges
+        by_name = {s.name: s for s in cfg.sensors}
+        cfg = cfg.replace(
+            sensors=tuple(
+                dataclasses.replace(s, range_m=by_name[s.name].range_m) if s.name in by_name else s
+                for s in rec_cfg.sensors
+            )
+        )
+    reader = FrameLogReader(logdir / FRAMES)
+    frames = reader.read_all()
+    if reader.torn_tail:
+        log.warning(
+            "%s: the frame log ends in a torn record (a crash); replaying what is complete", logdir
+        )
+    recorded = read_decisions(logdir)
+    sensors = list(cfg.sensors)
+    mounts = mounts_for(sensors)
+    rate = float(run.get("sensor_rate_hz", 0.0)) or None
+    period = 1.0 / rate if rate else cfg.policy.frame_period_s
+    decel = float(run.get("decel_mps2", cfg.base.max_decel_mps2))
+    policy, cruise = build_policy(cfg, mounts, frame_period_s=period, decel_mps2=decel)
+    core = Core(cfg, policy, [s.name for s in sensors], {s.name: s.range_m for s in sensors})
+    clock = ManualClock(frames[0].t_s if frames else 0.0)
+    source = _Clocked(ReplaySource(frames, notices_from_events(logdir)), clock)
+    session = make_log(cfg, "replay", log_dir, extra_config={"replay_of": str(logdir)})
+    counter = Counter()
+    all_sinks = [session, counter, *(sinks or [])]
+    w = None
+    if world is not None:
+        from sim.world import load_world
+
+        w = load_world(world)
+    for s in all_sinks:
+        s.start(
+            {
+                "mode": "replay",
+                "sensors": [dataclasses.asdict(s) for s in sensors],
+                "world": w,
+                "config": cfg.to_dict(),
+                "log_dir": str(session.dir),
+                "replay_of": str(logdir),
+            }
+        )
+    rec_pose = {d.seq: d.pose for d in recorded if d.pose is not None}
+    base = NullBase()
+    runner = Runner(
+        core,
+        source,
+        base,
+        clock,
+        all_sinks,
+        pose=lambda: rec_pose.get(core.seq - 1),
+        progress=progress,
+        realtime=realtime,
+        keep_decisions=True,
+    )
+    result = runner.run()
+    ok, message = compare(recorded, result.decisions)
+    if rec_pose:
+        path = [p for p in (d.pose for d in recorded) if p is not None]
+        contacts = []
+        if w is not None:
+            _, contacts = reconstruct_path(recorded, w)
+        path_kind = "true pose (simulation)"
+    elif any(d.odometry for d in recorded):
+        path = [d.odometry for d in recorded if d.odometry is not None]
+        contacts = []
+        path_kind = "odometry"
+    else:
+        path, contacts = reconstruct_path(recorded, w)
+        path_kind = "integrated commands"
+    from robot_app.session import distance_of
+
+    summary = summarise(
+        result,
+        runner,
+        {
+            "mode": "replay",
+            "replay_of": str(logdir),
+            "config": str(config) if config else "as recorded",
+            "check": ok,
+            "check_message": message,
+            "recorded_decisions": len(recorded),
+            "torn_tail": reader.torn_tail,
+            "path_from": path_kind,
+            "distance_m": distance_of(path),
+            "path_contacts": contacts,
+            "avoidance_entries": counter.avoid_entries,
+            "stops": counter.stops,
+            "cruise_mps": cruise,
+            "log_dir": str(session.dir),
+        },
+    )
+    session.write_summary(summary)
+    for s in all_sinks:
+        s.close()
+    summary["_path"] = path
+    return summary
+
+
+class _Clocked(ReplaySource):
+    """A replay source that sets the replay clock to each frame's recorded time."""
+
+    def __init__(self, inner: ReplaySource, clock: ManualClock) -> None:
+        self.inner, self.clock = inner, clock
+
+    def next(self, timeout_s: float):
+        item = self.inner.next(timeout_s)
+        self.clock.set(item.t_s)
+        return item
