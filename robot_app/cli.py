@@ -24,6 +24,7 @@ examples:
 COMMANDS = (
     "sim",
     "replay",
+    "robot",
     "demo",
     "calibrate_emulator",
 )

@@ -10,6 +10,7 @@ pose for sim sessions, the base's odometry or the integrated commands for robot 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import logging
 import math
 from collections.abc import Callable
@@ -18,8 +19,8 @@ from typing import Any
 
 import yaml
 
-from drivers.clock import ManualClock
 from drivers.base import NullBase
+from drivers.clock import ManualClock
 from drivers.errors import ConfigError, FrameLogError
 from drivers.framelog import FrameLogReader
 from robot_app.config import AppConfig, config_from_dict, load_config
@@ -101,7 +102,7 @@ def reconstruct_path(
     robot = Robot(spec, space)
     path = [robot.state]
     contacts: list[dict] = []
-    for a, b in zip(decisions, decisions[1:], strict=False):
+    for a, b in itertools.pairwise(decisions):
         dt = max(0.0, b.t_s - a.t_s)
         steps = max(1, math.ceil(dt / 0.05))
         for _ in range(steps):

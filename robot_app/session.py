@@ -90,15 +90,28 @@ def summarise(result: RunResult, runner: Runner, extra: dict[str, Any]) -> dict[
 
 
 class Counter:
-    """Counts stops and turns from the decisions (a sink)."""
+    """Counts stops and avoidance manoeuvres, and the distance driven (from odometry when
+    the base has it, else the commanded speed integrated over time), from the decisions."""
 
     def __init__(self) -> None:
         self.avoid_entries = 0
         self.stops = 0
+        self.distance_m = 0.0
+        self.distance_from = "commands"
         self._prev: str | None = None
         self._prev_v = None
+        self._last = None
 
     def decision(self, dec) -> None:
+        last, self._last = self._last, dec
+        if last is not None:
+            if dec.odometry is not None and last.odometry is not None:
+                self.distance_from = "odometry"
+                self.distance_m += math.hypot(
+                    dec.odometry[0] - last.odometry[0], dec.odometry[1] - last.odometry[1]
+                )
+            else:
+                self.distance_m += abs(last.command.v_mps) * max(0.0, dec.t_s - last.t_s)
         st = dec.command.state
         if st == "avoiding" and self._prev != "avoiding":
             self.avoid_entries += 1

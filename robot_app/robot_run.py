@@ -1,0 +1,183 @@
+"""Calibrate, then drive, on the robot: TMF8820s on serial ports, a Create 2 (or none).
+
+One reader thread per sensor; the host's monotonic clock. On any exit (Ctrl-C, SIGTERM, a
+fault, an exception) the motors are stopped first and the logs closed second: the
+``Runner`` stops them, and the base's own ``close()`` (which also sends Stop) runs before
+the session log closes.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import logging
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from drivers.base import DriveBase, NullBase
+from drivers.clock import MonotonicClock
+from drivers.errors import ConfigError
+from robot_app.calibration import load_calibration_frames, load_models, save_models
+from robot_app.config import AppConfig
+from robot_app.core import Core
+from robot_app.runner import Runner, ThreadedSource
+from robot_app.session import Counter, build_policy, check_ranges, make_log, mounts_for, summarise
+
+log = logging.getLogger(__name__)
+
+
+def open_base(cfg: AppConfig) -> DriveBase:
+    if cfg.base.type == "create2":
+        from drivers.create2.device import Create2
+
+        return Create2(
+            cfg.base.port, wheel_base_m=cfg.base.wheel_base_m, deadline_s=cfg.base.deadline_s
+        )
+    if cfg.base.type == "null":
+        return NullBase()
+    raise ConfigError(
+        f"{cfg.source}: base.type {cfg.base.type!r} is not a robot base (create2 or null)"
+    )
+
+
+def open_sensors(cfg: AppConfig, stack: contextlib.ExitStack) -> list:
+    from drivers.tmf8820.device import TMF8820
+
+    out = []
+    for s in cfg.sensors:
+        if not s.port:
+            raise ConfigError(f"{cfg.source}: sensors: {s.name!r} has no port")
+        out.append(stack.enter_context(TMF8820(s.port, name=s.name)))
+    return out
+
+
+def run_robot(
+    cfg: AppConfig,
+    *,
+    models: Path | None = None,
+    calibrate_only: bool = False,
+    append: Path | None = None,
+    duration_s: float | None = None,
+    log_dir: str | None = None,
+    sinks: list[Any] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """One session on the robot; returns its summary."""
+    if not cfg.sensors:
+        raise ConfigError(f"{cfg.source}: sensors: the robot needs at least one sensor")
+    check_ranges(list(cfg.sensors))
+    names = [s.name for s in cfg.sensors]
+    ranges = {s.name: s.range_m for s in cfg.sensors}
+    kind = cfg.detector.kind
+    detectors = load_models(models, names, kind=kind, ranges_m=ranges) if models else None
+    extra = load_calibration_frames(append) if append else None
+    mounts = mounts_for(list(cfg.sensors))
+    policy, cruise = build_policy(
+        cfg, mounts, frame_period_s=cfg.policy.frame_period_s, decel_mps2=cfg.base.max_decel_mps2
+    )
+    core = Core(
+        cfg,
+        policy,
+        names,
+        ranges,
+        detectors=detectors,
+        calibrate_only=calibrate_only,
+        extra_calibration=extra,
+    )
+    mode = "calibrate" if calibrate_only else "robot"
+    clock = MonotonicClock()
+    session = make_log(
+        cfg,
+        mode,
+        log_dir,
+        extra_config={
+            "robot_run": {
+                "models": str(models) if models else None,
+                "append": str(append) if append else None,
+                "decel_mps2": cfg.base.max_decel_mps2,
+            }
+        },
+    )
+    counter = Counter()
+    all_sinks = [session, counter, *(sinks or [])]
+
+    def fitted(dets) -> None:
+        frames = core.calibration_frames()
+        save_models(session.models_dir, dets, frames)
+        if append is not None:
+            save_models(append, dets, frames)
+
+    with contextlib.ExitStack() as stack:
+        stack.callback(_close_all, all_sinks)  # runs last: logs close after the motors stop
+        base = stack.enter_context(open_base(cfg))
+        sensors = open_sensors(cfg, stack)
+        source = ThreadedSource(
+            sensors,
+            clock,
+            reconnect_min_s=cfg.timeouts.reconnect_min_s,
+            reconnect_max_s=cfg.timeouts.reconnect_max_s,
+        )
+        stack.callback(source.close)
+        info = {
+            "mode": mode,
+            "sensors": [dataclasses.asdict(s) for s in cfg.sensors],
+            "world": None,
+            "config": cfg.to_dict(),
+            "cruise_mps": cruise,
+            "log_dir": str(session.dir),
+        }
+        for s in all_sinks:
+            s.start(info)
+        if detectors:
+            for name, d in detectors.items():
+                for s in all_sinks:
+                    s.model(name, d.model, d.summary())
+        runner = Runner(
+            core,
+            source,
+            base,
+            clock,
+            all_sinks,
+            duration_s=duration_s,
+            on_fitted=fitted,
+            progress=progress,
+        )
+        result = runner.run()
+        summary = summarise(
+            result,
+            runner,
+            {
+                "mode": mode,
+                "detector": kind,
+                "cruise_mps": cruise,
+                "distance_m": counter.distance_m,
+                "distance_from": counter.distance_from,
+                "avoidance_entries": counter.avoid_entries,
+                "stops": counter.stops,
+                "frames_dropped": {
+                    n: source.dropped.get(n, 0) + _driver_drops(sensors, n) for n in names
+                },
+                "models_dir": str(session.models_dir),
+                "log_dir": str(session.dir),
+            },
+        )
+        if result.reason == "fault" and result.exit_code == 0:
+            summary["exit_code"] = 3
+        session.write_summary(summary)
+    return summary
+
+
+def _driver_drops(sensors, name: str) -> int:
+    for s in sensors:
+        if s.name == name:
+            return int(getattr(s.stats, "frames_dropped", 0))
+    return 0
+
+
+def _close_all(sinks) -> None:
+    for s in sinks:
+        try:
+            s.close()
+        except Exception:
+            log.exception("closing %s", type(s).__name__)
