@@ -97,7 +97,7 @@ class PolicyConfig:
     backoff_mps: float = 0.08
     backoff_s: float = 1.5
     boxed_s: float = 6.0
-    side_deg: float = 18.0
+    side_deg: float = 15.0
     zone_threshold: float = 0.95
     enter_k: int = 2
     enter_n: int = 3

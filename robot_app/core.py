@@ -139,7 +139,7 @@ class Core:
         t = float(frame.t_s)
         if self.t0_s is None:
             self.t0_s = t
-        if frame.sensor not in self.last_frame_t and frame.sensor not in self.sensors:
+        if frame.sensor not in self.sensors:
             self._event(t, "info", f"ignoring a frame of unknown sensor {frame.sensor!r}")
             return seq, self._current_command(t)
         self.last_frame_t[frame.sensor] = t
@@ -229,6 +229,10 @@ class Core:
                     {"sensor": name, **summary},
                 )
             )
+        # staleness is judged afresh from the first frame after the fit: fitting takes
+        # time on the robot, and the frames that piled up meanwhile are dropped
+        self.t0_s = None
+        self.last_frame_t.clear()
         if self.calibrate_only:
             self._set_state(t_s, "stopped", "calibration done")
         else:

@@ -133,9 +133,12 @@ def run_replay(
             raise FrameLogError(f"{logdir}: not a session log (no {need})")
     rec_cfg, run = read_session_config(logdir)
     cfg = load_config(config) if config is not None else rec_cfg
-    if not cfg.sensors:
-        cfg = cfg.replace(sensors=rec_cfg.sensors)
-    if config is not None and cfg.sensors and rec_cfg.sensors:
+    if config is not None and not cfg.sensors:
+        # the mounts are physical facts of the recording; the new config's range applies
+        cfg = cfg.replace(
+            sensors=tuple(dataclasses.replace(s, range_m=cfg.range_m) for s in rec_cfg.sensors)
+        )
+    elif config is not None and rec_cfg.sensors:
         # the mounts are physical facts of the recording; a config changes only ranges
         by_name = {s.name: s for s in cfg.sensors}
         cfg = cfg.replace(

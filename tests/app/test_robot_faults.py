@@ -1,0 +1,211 @@
+"""The robot's code path on pty fakes: real TMF8820 and Create 2 drivers, real bytes.
+
+Every fault path ends with the fake Create 2 having received a stop.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from drivers.create2.fake import FakeCreate2
+from drivers.tmf8820.fake import FakeTMF8820
+from robot_app.config import load_config
+from robot_app.logbook import read_events
+from robot_app.robot_run import run_robot
+
+ROOT = Path(__file__).resolve().parents[2]
+NAMES = ("right", "centre", "left")
+
+
+def sim_frames(n=40, seed=0):
+    """Noisy frames of the clear floor, per sensor, from the stationary simulated robot."""
+    from sim.env import SimEnv
+    from sim.world import load_world
+
+    env = SimEnv(load_world(ROOT / "configs/worlds/default.yaml"), rays_per_zone=16, seed=seed)
+    out = {name: [] for name in NAMES}
+    while min(len(v) for v in out.values()) < n:
+        obs = env.step((0.0, 0.0))[0]
+        for name, f in obs.items():
+            out[name].append(f)
+    return out
+
+
+@pytest.fixture(scope="module")
+def frames():
+    return sim_frames()
+
+
+def write_config(tmp_path, fakes, base_port, **over):
+    doc = {
+        "sensors": [
+            {"name": n, "port": f.port, "position_m": [0.15, y, 0.1], "yaw_deg": yaw, "roll_deg": 0}
+            for (n, f), y, yaw in zip(fakes.items(), (-0.08, 0, 0.08), (-30, 0, 30))
+        ],
+        "base": {"type": "create2", "port": base_port},
+        "detector": {"target_fpr": 0.1},
+        "calibration": {"frames": 12, "time_limit_s": 20},
+        "timeouts": {"sensor_timeout_s": 0.6, "reconnect_min_s": 0.1, "reconnect_max_s": 0.2},
+        "log_dir": str(tmp_path / "logs"),
+    }
+    doc.update(over)
+    p = tmp_path / "robot.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    return load_config(p)
+
+
+class Rig:
+    def __init__(self, frames, fps=20.0):
+        self.base = FakeCreate2().start()
+        self.sensors = {n: FakeTMF8820(frames[n], fps=fps, loop=True).start() for n in NAMES}
+
+    def stopped(self, wait_s=2.0):
+        """The fake has received zero wheel speeds and Stop (its thread decodes bytes
+        asynchronously, so give it a moment)."""
+        return self.base.wait_for(
+            lambda st: st.left_mmps == 0 and st.right_mmps == 0 and st.mode == "off", wait_s
+        )
+
+    def close(self):
+        for f in self.sensors.values():
+            f.stop()
+        self.base.stop()
+
+
+@pytest.fixture
+def rig(frames):
+    r = Rig(frames)
+    yield r
+    r.close()
+
+
+def moved(rig):
+    return any(op == 145 and args != (0, 0) for _, op, args in rig.base.state.history)
+
+
+def test_calibrate_then_drive_on_the_fakes(rig, tmp_path):
+    cfg = write_config(tmp_path, rig.sensors, rig.base.port)
+    s = run_robot(cfg, duration_s=3.0)
+    assert s["exit_code"] == 0 and s["reason"] == "duration", s
+    assert all(v >= 12 for v in s["frames"].values())
+    assert moved(rig)  # it drove (calibration speed at least)
+    assert rig.base.wait_for(lambda st: st.mode == "off", 2.0) and rig.stopped()
+    models = Path(s["models_dir"])
+    assert (models / "models.json").exists()
+    # the saved models drive again without calibrating
+    s2 = run_robot(cfg, models=models, duration_s=1.0)
+    ev = read_events(Path(s2["log_dir"]))
+    assert not any(e.kind == "calibration" for e in ev)
+    assert rig.stopped()
+
+
+def test_an_unplugged_sensor_stops_the_robot(rig, tmp_path):
+    cfg = write_config(tmp_path, rig.sensors, rig.base.port)
+    threading.Timer(2.0, rig.sensors["left"].unplug).start()
+    s = run_robot(cfg, duration_s=4.0)
+    ev = read_events(Path(s["log_dir"]))
+    down = [e for e in ev if e.kind == "disconnect"]
+    assert down and down[0].data["sensor"] == "left"
+    # the decisions that follow the disconnect, until the sensor is back, are stops
+    decisions = [
+        json.loads(x) for x in (Path(s["log_dir"]) / "decisions.jsonl").read_text().splitlines()
+    ]
+    after_seq = down[0].data["after_seq"]
+    up = [e for e in ev if e.kind == "reconnect"]
+    until = up[0].data["after_seq"] if up else 10**9
+    held = [d for d in decisions if after_seq < d["seq"] <= until]
+    assert held and all(
+        d["command"]["v_mps"] == 0 and d["command"]["omega_radps"] == 0 for d in held
+    )
+    assert all(d["state"] == "stopped" for d in held)
+    assert rig.stopped()
+
+
+def test_a_stalled_sensor_stops_the_robot_until_it_is_fresh(rig, tmp_path):
+    cfg = write_config(tmp_path, rig.sensors, rig.base.port)
+    threading.Timer(2.0, lambda: rig.sensors["centre"].stall(1.5)).start()
+    s = run_robot(cfg, duration_s=5.0)
+    ev = read_events(Path(s["log_dir"]))
+    st = [e.data.get("new") for e in ev if e.kind == "state"]
+    assert "stopped" in st
+    i = st.index("stopped")
+    assert any(x in ("driving", "avoiding") for x in st[i + 1 :])  # it went on when fresh
+    assert rig.stopped()
+
+
+def test_unusable_calibration_frames_are_refused(tmp_path, frames):
+    import numpy as np
+
+    dead = [
+        f.__class__(**{**f.__dict__, "histograms": np.zeros((9, 128), np.uint32)})
+        for f in frames["centre"]
+    ]
+    bad = dict(frames, centre=dead)
+    r = Rig(bad)
+    try:
+        cfg = write_config(tmp_path, r.sensors, r.base.port)
+        s = run_robot(cfg, duration_s=10.0)
+        assert s["exit_code"] == 3 and s["reason"] == "fault"
+        assert any("centre" in f for f in s["faults"]), s["faults"]
+        assert r.stopped()
+    finally:
+        r.close()
+
+
+def test_an_exception_in_the_loop_stops_the_motors_first(rig, tmp_path):
+    cfg = write_config(tmp_path, rig.sensors, rig.base.port)
+    order = []
+
+    class Boom:
+        critical = True
+
+        def __getattr__(self, name):
+            return lambda *a, **k: None
+
+        def decision(self, dec):
+            if dec.command.state == "driving":
+                raise RuntimeError("a broken sink")
+
+        def close(self):
+            order.append(("close", rig.stopped()))
+
+    with pytest.raises(RuntimeError, match="broken sink"):
+        run_robot(cfg, duration_s=10.0, sinks=[Boom()])
+    assert rig.stopped()
+    assert order and order[0][1] is True  # the motors were stopped before the logs closed
+
+
+SIGINT_SCRIPT = textwrap.dedent("""
+    import json, sys, threading, time, os, signal, yaml
+    sys.path.insert(0, {root!r})
+    from tests.app.test_robot_faults import Rig, sim_frames, write_config
+    from pathlib import Path
+    from robot_app.cli import main
+    rig = Rig(sim_frames(30))
+    cfg = write_config(Path({tmp!r}), rig.sensors, rig.base.port)
+    threading.Timer(3.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
+    code = main(["calibrate-then-drive", "--config", str(Path({tmp!r}) / "robot.yaml")])
+    time.sleep(0.3)
+    print(json.dumps({{"code": code, "stopped": rig.stopped(), "moved": any(op == 145 and a != (0, 0) for _, op, a in rig.base.state.history)}}))
+    rig.close()
+""")
+
+
+@pytest.mark.parametrize("sig", ["SIGINT"])
+def test_ctrl_c_exits_130_with_the_motors_stopped(tmp_path, sig):
+    script = SIGINT_SCRIPT.format(root=str(ROOT), tmp=str(tmp_path))
+    out = subprocess.run(
+        [sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120
+    )
+    last = out.stdout.strip().splitlines()[-1]
+    res = json.loads(last)
+    assert res == {"code": 130, "stopped": True, "moved": True}, out.stderr[-2000:]
