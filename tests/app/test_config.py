@@ -55,17 +55,17 @@ def test_bad_values_name_file_and_key(doc, key):
 def test_file_errors_name_the_file(tmp_path):
     p = tmp_path / "bad.yaml"
     p.write_text("sensors: [\n")
-    with pytest.raises(ConfigError, match="bad.yaml"):
+    with pytest.raises(ConfigError, match=r"bad\.yaml"):
         load_config(p)
     b = tmp_path / "binary.yaml"
     b.write_bytes(b"\xff\xfe\x00\x01")
-    with pytest.raises(ConfigError, match="binary.yaml"):
+    with pytest.raises(ConfigError, match=r"binary\.yaml"):
         load_config(b)
-    with pytest.raises(ConfigError, match="missing.yaml"):
+    with pytest.raises(ConfigError, match=r"missing\.yaml"):
         load_config(tmp_path / "missing.yaml")
     t = tmp_path / "tag.yaml"
     t.write_text("log_dir: !!python/object/apply:os.system ['true']\n")
-    with pytest.raises(ConfigError, match="tag.yaml"):
+    with pytest.raises(ConfigError, match=r"tag\.yaml"):
         load_config(t)
 
 

@@ -102,7 +102,7 @@ def test_boxed_in_backs_off_then_turns():
     p = Policy(MOUNTS, CFG, cruise_mps=0.15)
     hot = np.full(9, 0.99)
     cmds = []
-    for k in range(3):
+    for _ in range(3):
         for s in ("right", "centre", "left"):
             cmds.append(p.step(det(s, 0.1 * len(cmds), True, hot)))
     back = [c for c in cmds if c.v_mps < 0]
