@@ -233,7 +233,8 @@ class Runner:
         self.poll_s = poll_s
         self.frames: dict[str, int] = {}
         self.last_command = Command(0.0, 0.0, core.state, "start")
-        self.latency_s: list[float] = []
+        self.latency_s: list[float] = []  # processing: frame in -> command sent
+        self.age_s: list[float] = []  # the frame's age on the run's clock when its command went out
 
     def _emit(self, what: str, *args) -> None:
         for s in self.sinks:
@@ -343,6 +344,7 @@ class Runner:
             seq, cmd = core.on_frame(frame)
             self._send(cmd)
             self.latency_s.append(time.perf_counter() - t_in)
+            self.age_s.append(self.clock.now() - frame.t_s)
             self.frames[frame.sensor] = self.frames.get(frame.sensor, 0) + 1
             pose = self.pose_fn() if self.pose_fn is not None else None
             odo = self.base.odometry() if hasattr(self.base, "odometry") else None

@@ -1,0 +1,204 @@
+"""Application benchmark: the loop's latency and CPU on the robot's code path, the
+headless simulator's speed, and a one-hour simulated soak.
+
+1. Three fake TMF8820s at 4 Hz on ptys (in a separate process, so their encoding does
+   not count), the real drivers with one reader thread each, a null base, models fitted
+   beforehand: frame-to-command latency (processing, and the frame's age when its command
+   goes out) and the robot process's CPU, for the histogram detector beside the two
+   distance-only baselines on the same frames (the baselines do less work).
+2. Headless simulation: simulated seconds per wall second on the default world, beside
+   the emulator's render alone (the loop's ceiling).
+3. Soak: one simulated hour (sessions back to back when one ends in an incident), RSS
+   sampled every simulated five minutes.
+
+    .venv/bin/python tests/benchmarks/bench_app.py [--seconds 20] [--soak-s 3600] [--skip-soak]
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import resource
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+NAMES = ("right", "centre", "left")
+
+
+def _fakes(conn, n_frames):
+    from drivers.tmf8820.fake import FakeTMF8820
+    from tests.app.test_robot_faults import sim_frames
+
+    frames = sim_frames(n_frames, seed=3)
+    fakes = [FakeTMF8820(frames[n], fps=4.0, loop=True).start() for n in NAMES]
+    conn.send([f.port for f in fakes])
+    conn.recv()  # run until told to stop
+    for f in fakes:
+        f.stop()
+
+
+def rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def bench_loop(seconds: float) -> None:
+    import yaml
+
+    from robot_app.config import load_config
+    from robot_app.robot_run import run_robot
+
+    parent, child = mp.Pipe()
+    proc = mp.Process(target=_fakes, args=(child, 60), daemon=True)
+    proc.start()
+    ports = parent.recv()
+    try:
+        tmp = Path(tempfile.mkdtemp())
+        print(f"loop: 3 fake sensors at 4 Hz on ptys, real drivers, null base, {seconds:g} s each")
+        print(
+            f"{'detector':>10} {'frames':>7} {'proc med':>9} {'proc p99':>9} {'age med':>8} {'age p99':>8} {'CPU %':>6}"
+        )
+        for kind in ("histogram", "peaks", "distances"):
+            doc = {
+                "sensors": [
+                    {"name": n, "port": p, "position_m": [0.15, y, 0.1], "yaw_deg": yaw}
+                    for n, p, y, yaw in zip(NAMES, ports, (-0.08, 0, 0.08), (-30, 0, 30))
+                ],
+                "base": {"type": "null"},
+                "detector": {"kind": kind, "target_fpr": 0.05},
+                "calibration": {"frames": 30, "time_limit_s": 60},
+                "log_dir": str(tmp / "logs"),
+            }
+            cfgp = tmp / f"{kind}.yaml"
+            cfgp.write_text(yaml.safe_dump(doc))
+            cfg = load_config(cfgp)
+            cal = run_robot(cfg, calibrate_only=True)
+            models = Path(cal["models_dir"])
+            import robot_app.runner as runner_mod
+
+            captured = {}
+            orig = runner_mod.Runner.run
+
+            def run(self, _orig=orig, captured=captured):
+                c0 = time.process_time()
+                w0 = time.monotonic()
+                out = _orig(self)
+                captured["cpu"] = (time.process_time() - c0) / (time.monotonic() - w0)
+                captured["lat"] = np.array(self.latency_s) * 1e3
+                captured["age"] = np.array(self.age_s) * 1e3
+                return out
+
+            runner_mod.Runner.run = run
+            try:
+                s = run_robot(cfg, models=models, duration_s=seconds)
+            finally:
+                runner_mod.Runner.run = orig
+            lat, age = captured["lat"], captured["age"]
+            print(
+                f"{kind:>10} {sum(s['frames'].values()):7d} {np.median(lat):8.2f}ms {np.percentile(lat, 99):8.2f}ms "
+                f"{np.median(age):7.2f}ms {np.percentile(age, 99):7.2f}ms {100 * captured['cpu']:6.2f}"
+            )
+    finally:
+        parent.send("stop")
+        proc.join(5)
+    print(
+        "  targets: p99 < 5 ms, < 5% of one core (CPU includes the three reader threads and logging)"
+    )
+
+
+def bench_sim(seconds: float) -> None:
+    from robot_app.commands.common import load_sim_config
+    from robot_app.sim_run import run_sim
+    from sim.emulator import TMF8820Emulator
+    from sim.env import SimEnv
+    from sim.world import load_world
+
+    world_path = ROOT / "configs/worlds/default.yaml"
+    cfg = load_sim_config(ROOT / "configs/sim.yaml")
+    t0 = time.monotonic()
+    s = run_sim(cfg, world_path=world_path, seed=0, duration_s=seconds, log_dir=tempfile.mkdtemp())
+    wall = time.monotonic() - t0
+    env = SimEnv(load_world(world_path), seed=0)
+    poses = [env.sensor_pose(m) for m in env.world.sensors]
+    emu: TMF8820Emulator = env.emulator
+    names = [m.name for m in env.world.sensors]
+    emu.render(poses, names=names)
+    n = 50
+    t1 = time.perf_counter()
+    for _ in range(n):
+        emu.render(poses, names=names)
+    render = (time.perf_counter() - t1) / n
+    ceiling = 1.0 / (4.0 * render)  # three sensors render together 4 times a simulated second
+    print(
+        f"headless sim, default world: {s['sim_time_s']:.1f} simulated s in {wall:.2f} s wall "
+        f"= {s['sim_time_s'] / wall:.1f}x real time (ended: {s['reason']}, {s['distance_m']:.2f} m)"
+    )
+    print(
+        f"  the emulator alone, all three sensors in one render ({1e3 * render:.2f} ms): "
+        f"{ceiling:.1f}x (the loop renders each sensor at its own phase); target >= 20x"
+    )
+
+
+def bench_soak(total_s: float) -> None:
+    from robot_app.commands.common import load_sim_config
+    from robot_app.sim_run import run_sim
+
+    cfg = load_sim_config(ROOT / "configs/sim.yaml")
+    worlds = [
+        ROOT / "configs/worlds" / w
+        for w in ("room.yaml", "default.yaml")
+        if (ROOT / "configs/worlds" / w).exists()
+    ]
+    done, seed, samples = 0.0, 0, [(0.0, rss_mb())]
+    t0 = time.monotonic()
+    while done < total_s:
+        chunk = min(300.0, total_s - done)
+        s = run_sim(
+            cfg, world_path=worlds[0], seed=seed, duration_s=chunk, log_dir=tempfile.mkdtemp()
+        )
+        done += max(s["sim_time_s"], 1.0)
+        seed += 1
+        samples.append((done, rss_mb()))
+        print(
+            f"  soak {done:7.0f} s simulated, RSS {samples[-1][1]:.1f} MB ({s['reason']})",
+            flush=True,
+        )
+    first = samples[1][1] if len(samples) > 1 else samples[0][1]
+    print(
+        f"soak: {done:.0f} simulated s in {time.monotonic() - t0:.0f} s wall; RSS after the first "
+        f"session {first:.1f} MB, at the end {samples[-1][1]:.1f} MB, max {max(s for _, s in samples):.1f} MB "
+        f"(peak {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.1f} MB)"
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--seconds", type=float, default=20.0, help="wall seconds of driving per detector"
+    )
+    ap.add_argument(
+        "--sim-s", type=float, default=60.0, help="simulated seconds for the speed figure"
+    )
+    ap.add_argument("--soak-s", type=float, default=3600.0, help="simulated seconds of soak")
+    ap.add_argument("--skip-soak", action="store_true")
+    args = ap.parse_args()
+    bench_loop(args.seconds)
+    bench_sim(args.sim_s)
+    if not args.skip_soak:
+        bench_soak(args.soak_s)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,140 @@
+"""Avoidance benchmark: every shipped world x seeds x simulated minutes, for the histogram
+detector and for the same policy fed by each distance-only baseline.
+
+Reports, per detector: distance covered, falls and collisions (per 100 m, by object type
+and height), and the distance against an obstacle-free run of the same length (an open
+floor, same detector). A run ends at its first incident. Runs on a process pool.
+
+    .venv/bin/python tests/benchmarks/bench_avoidance.py [--seeds 10] [--minutes 3] [--rays 256]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+DETECTORS = ("histogram", "peaks", "distances")
+OPEN_FLOOR = """
+name: open_floor
+seed: 0
+surface:
+  - {material: solid_carpet, rect: [-1.0, -30.0, 60.0, 30.0]}
+robot: {start: [0.0, 0.0, 0]}
+"""
+
+
+def one(job):
+    world, seed, detector, duration, rays = job
+    from robot_app.commands.common import load_sim_config
+    from robot_app.sim_run import run_sim
+
+    cfg = load_sim_config(ROOT / "configs/sim.yaml")
+    s = run_sim(
+        cfg,
+        world_path=world,
+        seed=seed,
+        duration_s=duration,
+        log_dir=tempfile.mkdtemp(),
+        detector=detector,
+        rays_per_zone=rays,
+    )
+    keys = (
+        "world",
+        "seed",
+        "detector",
+        "distance_m",
+        "collisions",
+        "falls",
+        "reason",
+        "sim_time_s",
+        "avoidance_entries",
+        "stops",
+    )
+    return {k: s[k] for k in keys}
+
+
+def report(runs: list[dict], worlds: list[str]) -> None:
+    free = {r["detector"]: r["distance_m"] for r in runs if r["world"] == "open_floor"}
+    print(
+        f"{'detector':>10} {'distance m':>11} {'per run':>8} {'vs free':>8} {'falls':>6} "
+        f"{'coll.':>6} {'coll>=2cm':>9} {'incid./100m':>11}  incidents by object (height m)"
+    )
+    for d in DETECTORS:
+        rs = [r for r in runs if r["detector"] == d and r["world"] != "open_floor"]
+        dist = sum(r["distance_m"] for r in rs)
+        falls = [f for r in rs for f in r["falls"]]
+        coll = [c for r in rs for c in r["collisions"]]
+        tall = [c for c in coll if c.get("height_m") is None or c["height_m"] >= 0.02]
+        by: dict[str, int] = defaultdict(int)
+        for c in coll + falls:
+            by[f"{c.get('type')}({c.get('height_m')})"] += 1
+        per = dist / max(len(rs), 1)
+        inc = 100.0 * (len(falls) + len(coll)) / max(dist, 1e-9)
+        print(
+            f"{d:>10} {dist:11.1f} {per:8.2f} {per / max(free.get(d, 0.0), 1e-9):8.0%} "
+            f"{len(falls):6d} {len(coll):6d} {len(tall):9d} {inc:11.2f}  {dict(by)}"
+        )
+    print()
+    for d in DETECTORS:
+        per_world: dict[str, list[float]] = defaultdict(list)
+        for r in runs:
+            if r["detector"] == d and r["world"] != "open_floor":
+                per_world[r["world"]].append(r["distance_m"])
+        cells = ", ".join(f"{w} {sum(v):.1f} m" for w, v in sorted(per_world.items()))
+        print(f"per world ({d}): {cells}")
+    print(
+        "obstacle-free run of the same length: "
+        + ", ".join(f"{k} {v:.2f} m" for k, v in free.items())
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--minutes", type=float, default=3.0)
+    ap.add_argument("--rays", type=int, default=256)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--worlds", nargs="*", default=None, help="world files (default: all shipped)")
+    ap.add_argument("--json", type=Path, default=None, help="also write the runs here")
+    args = ap.parse_args()
+    worlds = args.worlds or sorted(str(p) for p in (ROOT / "configs/worlds").glob("*.yaml"))
+    open_floor = Path(tempfile.mkdtemp()) / "open_floor.yaml"
+    open_floor.write_text(OPEN_FLOOR)
+    duration = 60.0 * args.minutes
+    jobs = [
+        (w, s, d, duration, args.rays) for d in DETECTORS for w in worlds for s in range(args.seeds)
+    ]
+    jobs += [(str(open_floor), 0, d, duration, args.rays) for d in DETECTORS]
+    t0 = time.monotonic()
+    runs = []
+    with ProcessPoolExecutor(args.workers) as pool:
+        for i, r in enumerate(pool.map(one, jobs, chunksize=1), 1):
+            runs.append(r)
+            print(
+                f"[{i}/{len(jobs)}] {r['world']:>12} seed {r['seed']:2d} {r['detector']:>9}: "
+                f"{r['distance_m']:6.2f} m, {r['reason']}",
+                file=sys.stderr,
+                flush=True,
+            )
+    print(
+        f"\n{len(worlds)} worlds x {args.seeds} seeds x {args.minutes:g} simulated min, "
+        f"{args.rays} rays/zone; {time.monotonic() - t0:.0f} s wall\n"
+    )
+    report(runs, worlds)
+    if args.json:
+        args.json.write_text(json.dumps(runs, indent=1, default=str))
+
+
+if __name__ == "__main__":
+    main()
