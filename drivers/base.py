@@ -10,7 +10,12 @@ from __future__ import annotations
 import abc
 import logging
 import math
+import numbers
 from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.errors import DriverError
 
 log = logging.getLogger(__name__)
 
@@ -21,10 +26,34 @@ class WheelSpeeds:
     right_mps: float
 
 
+def check_velocities(v_mps: float, omega_radps: float) -> None:
+    """``DriverError`` unless both velocities are finite real numbers."""
+    for name, value in (("v_mps", v_mps), ("omega_radps", omega_radps)):
+        if not is_real_number(value) or not math.isfinite(value):
+            raise DriverError(f"{name} must be a finite number, got {value!r}")
+
+
+def is_real_number(value: object) -> bool:
+    """A real number (Python or numpy), not a bool or a string."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool | np.bool_)
+
+
+def finite_in(name: str, value: object, lo: float, hi: float, *, lo_open: bool = False) -> float:
+    """``value`` as a float if it is a finite number in ``[lo, hi]`` (``(lo, hi]`` with
+    ``lo_open``); ``DriverError`` naming ``name`` otherwise (None, NaN, a string...)."""
+    if not is_real_number(value):
+        raise DriverError(f"{name} must be a number in [{lo}, {hi}], got {value!r}")
+    value = float(value)
+    low_ok = value > lo if lo_open else value >= lo
+    if not (math.isfinite(value) and low_ok and value <= hi):
+        bracket = "(" if lo_open else "["
+        raise DriverError(f"{name} must be a finite number in {bracket}{lo}, {hi}], got {value!r}")
+    return value
+
+
 def wheel_speeds(v_mps: float, omega_radps: float, wheel_base_m: float) -> WheelSpeeds:
     """Differential drive: left = v - omega*b/2, right = v + omega*b/2 (omega > 0: left turn)."""
-    if not (math.isfinite(v_mps) and math.isfinite(omega_radps)):
-        raise ValueError(f"velocities must be finite, got v={v_mps}, omega={omega_radps}")
+    check_velocities(v_mps, omega_radps)
     half = 0.5 * omega_radps * wheel_base_m
     return WheelSpeeds(v_mps - half, v_mps + half)
 
@@ -74,6 +103,7 @@ class NullBase(DriveBase):
         self.commands: list[tuple[float, float]] = []
 
     def drive(self, v_mps: float, omega_radps: float) -> None:
+        check_velocities(v_mps, omega_radps)
         if self._closed:
             return
         self.commands.append((float(v_mps), float(omega_radps)))

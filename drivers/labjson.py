@@ -6,6 +6,10 @@ One JSON list (optionally gzip-compressed, ``.json.gz``); each element is one ca
 ``temperature``, ``num_valid_results``, ``tick``, ``I2C_address``), and optional
 bookkeeping (``dist_to_plane`` metres, ``pose`` 4x4, ``time_captured``, ``joint_angles``).
 A malformed capture raises ``FrameLogError`` naming the file, the capture and the key.
+
+The read is bounded: at most ``max_bytes`` (default 256 MB, about 14,000 captures) of
+text, and a file that is not text (a NUL byte: ``/dev/zero``, a binary file) or does not
+start like a JSON list is refused within its first chunk, naming the file.
 """
 
 from __future__ import annotations
@@ -31,7 +35,13 @@ class LabCapture:
     pose: np.ndarray | None
 
 
-def read_lab_json(path: str | Path, *, sensor: str = "lab") -> list[LabCapture]:
+MAX_BYTES = 256 << 20
+_CHUNK = 1 << 20
+
+
+def read_lab_json(
+    path: str | Path, *, sensor: str = "lab", max_bytes: int = MAX_BYTES
+) -> list[LabCapture]:
     """Read every capture of a lab JSON file, in file order.
 
     ``t_s`` of each frame is its index in seconds (the file's own times are wall-clock
@@ -39,14 +49,38 @@ def read_lab_json(path: str | Path, *, sensor: str = "lab") -> list[LabCapture]:
     """
     path = Path(path)
     try:
-        opener = gzip.open if path.suffix == ".gz" else open
-        with opener(path, "rt", encoding="utf-8") as f:
-            data = json.load(f)
+        text = _read_text(path, max_bytes)
+        data = json.loads(text)
     except (OSError, EOFError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise FrameLogError(f"{path}: cannot read lab JSON ({err})") from err
     if not isinstance(data, list):
         raise FrameLogError(f"{path}: expected a JSON list of captures, got {type(data).__name__}")
     return [_capture(path, i, c, sensor) for i, c in enumerate(data)]
+
+
+def _read_text(path: Path, max_bytes: int) -> str:
+    """The file's text, refusing binary data and anything above ``max_bytes`` early."""
+    opener = gzip.open if path.suffix == ".gz" else open
+    parts, total = [], 0
+    with opener(path, "rb") as f:
+        while chunk := f.read(_CHUNK):
+            if not parts:
+                head = chunk.lstrip(b"\xef\xbb\xbf \t\r\n")
+                if head and head[:1] != b"[":
+                    raise FrameLogError(
+                        f"{path}: cannot read lab JSON (a list of captures starts with '[', "
+                        f"this file with {head[:8]!r})"
+                    )
+            nul = chunk.find(b"\x00")
+            if nul >= 0:
+                raise FrameLogError(f"{path}: binary data (a NUL byte at byte {total + nul})")
+            total += len(chunk)
+            if total > max_bytes:
+                raise FrameLogError(
+                    f"{path}: larger than {max_bytes} bytes; not reading a capture file that big"
+                )
+            parts.append(chunk)
+    return b"".join(parts).decode("utf-8")
 
 
 def _capture(path: Path, i: int, c: object, sensor: str) -> LabCapture:

@@ -7,9 +7,12 @@ manager, iteration, statistics); a backend fills ``_read_frame`` and ``_close``.
 from __future__ import annotations
 
 import abc
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+from drivers.base import is_real_number
+from drivers.errors import DriverError, EndOfStream, SensorDisconnected
 from drivers.tmf8820.frame import Frame
 from drivers.tmf8820.protocol import ParserStats
 
@@ -37,13 +40,16 @@ class RangeSensor(abc.ABC):
         """The next complete frame.
 
         Raises ``SensorTimeout``, ``SensorDisconnected``, or ``EndOfStream`` (a finite
-        source such as a replayed log has ended).
+        source such as a replayed log has ended); ``DriverError`` if ``timeout_s`` is not
+        a finite number >= 0 (NaN would never time out).
         """
         if self._closed:
-            from drivers.errors import SensorDisconnected
-
             raise SensorDisconnected(f"{self.name}: sensor is closed")
-        return self._read_frame(timeout_s)
+        if not (is_real_number(timeout_s) and math.isfinite(timeout_s) and timeout_s >= 0):
+            raise DriverError(
+                f"{self.name}: read_frame timeout_s must be a finite number >= 0, got {timeout_s!r}"
+            )
+        return self._read_frame(float(timeout_s))
 
     @abc.abstractmethod
     def _read_frame(self, timeout_s: float) -> Frame: ...
@@ -63,8 +69,6 @@ class RangeSensor(abc.ABC):
 
     def __iter__(self) -> Iterator[Frame]:
         """Frames until the backend ends (replay: end of log); other errors propagate."""
-        from drivers.errors import EndOfStream
-
         while True:
             try:
                 frame = self.read_frame()

@@ -3,7 +3,10 @@
 Opening sends Start then Safe with a pause after each (``mode_pause_s``; the OI needs
 time to change mode, 0.1 s is a conservative choice). No wheel moves until ``drive``.
 A watchdog thread sends zero wheel speeds if no command arrived within ``deadline_s``
-(default 0.3 s): a hung controller cannot leave the robot driving. ``close()`` sends zero
+(default 0.3 s): a hung controller cannot leave the robot driving. ``deadline_s`` must be
+a finite number in [0.05, 2.0] s and ``mode_pause_s`` in [0, 2.0] s (NaN, None, zero or
+a negative deadline would silence or spin the watchdog: ``DriverError``); ``drive``
+refuses non-finite velocities with ``DriverError`` and sends nothing. ``close()`` sends zero
 speeds, then Stop, and closes the port, on every path.
 """
 
@@ -15,11 +18,15 @@ import time
 
 import serial
 
-from drivers.base import DriveBase, wheel_speeds
+from drivers.base import DriveBase, check_velocities, finite_in, wheel_speeds
 from drivers.create2 import protocol as oi
 from drivers.errors import DriverError
 
 log = logging.getLogger(__name__)
+
+MIN_DEADLINE_S = 0.05  # below this the serial write itself takes a good part of it
+MAX_DEADLINE_S = 2.0  # at 0.5 m/s, a metre unwatched
+MAX_MODE_PAUSE_S = 2.0
 
 
 class Create2(DriveBase):
@@ -35,11 +42,10 @@ class Create2(DriveBase):
         transport: serial.SerialBase | None = None,
     ) -> None:
         super().__init__()
-        if not wheel_base_m > 0:
-            raise DriverError(f"wheel_base_m must be > 0, got {wheel_base_m}")
+        self.wheel_base_m = finite_in("wheel_base_m", wheel_base_m, 0.0, 10.0, lo_open=True)
+        self.deadline_s = finite_in("deadline_s", deadline_s, MIN_DEADLINE_S, MAX_DEADLINE_S)
+        mode_pause_s = finite_in("mode_pause_s", mode_pause_s, 0.0, MAX_MODE_PAUSE_S)
         self.port = port
-        self.wheel_base_m = wheel_base_m
-        self.deadline_s = deadline_s
         self._lock = threading.Lock()
         try:
             self._serial = transport or serial.serial_for_url(port, baudrate=baudrate, timeout=0.1)
@@ -67,6 +73,7 @@ class Create2(DriveBase):
     def drive(self, v_mps: float, omega_radps: float) -> None:
         if self._closed:
             raise DriverError("Create 2 is closed")
+        check_velocities(v_mps, omega_radps)
         w = wheel_speeds(v_mps, omega_radps, self.wheel_base_m)
         left, right = oi.clamp_wheels(w.left_mps, w.right_mps)
         self._write(oi.drive_direct(left, right))
