@@ -8,17 +8,23 @@ a finite number in [0.05, 2.0] s and ``mode_pause_s`` in [0, 2.0] s (NaN, None, 
 a negative deadline would silence or spin the watchdog: ``DriverError``); ``drive``
 refuses non-finite velocities with ``DriverError`` and sends nothing. ``close()`` sends zero
 speeds, then Stop, and closes the port, on every path.
+
+Time: the deadline is measured on ``clock`` (``drivers.clock``; default the host's
+monotonic clock, in simulation the simulated one), and the mode pauses are
+``clock.sleep``. The watchdog stays a real thread that looks every
+``min(0.05, deadline_s / 4)`` s of host time, so a hung caller is caught on the robot
+and a manual clock moved past the deadline is caught within one look.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
-import time
 
 import serial
 
 from drivers.base import DriveBase, check_velocities, finite_in, wheel_speeds
+from drivers.clock import Clock, MonotonicClock
 from drivers.create2 import protocol as oi
 from drivers.errors import DriverError
 
@@ -30,6 +36,10 @@ MAX_MODE_PAUSE_S = 2.0
 
 
 class Create2(DriveBase):
+    """An iRobot Create 2 on a serial port (``port``: a path or a pyserial URL; or an
+    injected ``transport``), driven with Drive Direct, stopped by its own deadline
+    watchdog when commands stop coming. ``deadline_stops`` counts the watchdog's stops."""
+
     def __init__(
         self,
         port: str,
@@ -40,8 +50,10 @@ class Create2(DriveBase):
         mode_pause_s: float = 0.1,
         full_mode: bool = False,
         transport: serial.SerialBase | None = None,
+        clock: Clock | None = None,
     ) -> None:
         super().__init__()
+        self._clock = clock if clock is not None else MonotonicClock()
         self.wheel_base_m = finite_in("wheel_base_m", wheel_base_m, 0.0, 10.0, lo_open=True)
         self.deadline_s = finite_in("deadline_s", deadline_s, MIN_DEADLINE_S, MAX_DEADLINE_S)
         mode_pause_s = finite_in("mode_pause_s", mode_pause_s, 0.0, MAX_MODE_PAUSE_S)
@@ -52,10 +64,10 @@ class Create2(DriveBase):
         except (serial.SerialException, OSError, ValueError) as err:
             raise DriverError(f"Create 2: cannot open {port}: {err}") from err
         self._write(bytes([oi.START]))
-        time.sleep(mode_pause_s)
+        self._clock.sleep(mode_pause_s)
         self._write(bytes([oi.FULL if full_mode else oi.SAFE]))
-        time.sleep(mode_pause_s)
-        self._last_command = time.monotonic()
+        self._clock.sleep(mode_pause_s)
+        self._last_command = self._clock.now()
         self._zeroed = True
         self.deadline_stops = 0
         self._stop_watchdog = threading.Event()
@@ -77,13 +89,13 @@ class Create2(DriveBase):
         w = wheel_speeds(v_mps, omega_radps, self.wheel_base_m)
         left, right = oi.clamp_wheels(w.left_mps, w.right_mps)
         self._write(oi.drive_direct(left, right))
-        self._last_command = time.monotonic()
+        self._last_command = self._clock.now()
         self._zeroed = left == 0 and right == 0
 
     def _watch(self) -> None:
         period = min(0.05, self.deadline_s / 4)
         while not self._stop_watchdog.wait(period):
-            if not self._zeroed and time.monotonic() - self._last_command > self.deadline_s:
+            if not self._zeroed and self._clock.now() - self._last_command > self.deadline_s:
                 log.warning("Create 2: no command for %.2f s, stopping the wheels", self.deadline_s)
                 self._zeroed = True
                 self.deadline_stops += 1

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import threading
-import time
 from dataclasses import dataclass, field
 
+from drivers.clock import Clock, MonotonicClock
 from drivers.create2 import protocol as oi
 from drivers.pty_device import PtyDevice
 
@@ -22,7 +22,8 @@ class FakeCreate2State:
 
 
 class FakeCreate2:
-    def __init__(self) -> None:
+    def __init__(self, *, clock: Clock | None = None) -> None:
+        self._clock = clock if clock is not None else MonotonicClock()
         self._pty = PtyDevice()
         self.port = self._pty.port
         self.state = FakeCreate2State()
@@ -40,7 +41,7 @@ class FakeCreate2:
             data = self._pty.read(0.02)
             if not data:
                 continue
-            now = time.monotonic()
+            now = self._clock.now()
             with self._cond:
                 for op, args in self._decoder.feed(data):
                     self.state.history.append((now, op, args))

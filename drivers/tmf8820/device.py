@@ -7,6 +7,12 @@ does all parsing; this class only moves bytes, keeps time and maps errors:
 - no complete frame within the timeout -> ``SensorTimeout``;
 - the port vanishes (unplugged cable; pyserial raises ``SerialException``, the OS
   ``OSError``) -> ``SensorDisconnected``, and ``reconnect()`` tries to open it again.
+
+Time: a frame's ``t_s`` is ``clock.now()`` (``drivers.clock``; default the host's
+monotonic clock, in simulation the simulated one) when its ``#Obj`` line arrived. The
+``timeout_s`` of ``read_frame`` bounds a real wait on a real port, so it is measured on
+the host's monotonic clock whatever ``clock`` is: a simulated clock that stands still
+must not make a read wait forever.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from collections import deque
 
 import serial
 
+from drivers.clock import Clock, MonotonicClock
 from drivers.errors import SensorDisconnected, SensorTimeout
 from drivers.sensor import RangeSensor, SensorStats
 from drivers.tmf8820.frame import Frame
@@ -39,12 +46,12 @@ class TMF8820(RangeSensor):
         name: str = "s0",
         baudrate: int = 1_000_000,
         transport: serial.SerialBase | None = None,
-        clock=time.monotonic,
+        clock: Clock | None = None,
     ) -> None:
         super().__init__(name)
         self.port = port
         self.baudrate = baudrate
-        self._clock = clock
+        self._clock = clock if clock is not None else MonotonicClock()
         self._parser_stats = ParserStats()
         self._splitter = LineSplitter(self._parser_stats)
         self._assembler = FrameAssembler(name, self._parser_stats)
@@ -65,7 +72,7 @@ class TMF8820(RangeSensor):
         return SensorStats(**parsed, bytes_read=self._bytes, reconnects=self._reconnects)
 
     def _read_frame(self, timeout_s: float) -> Frame:
-        deadline = self._clock() + timeout_s
+        deadline = time.monotonic() + timeout_s
         while not self._ready:
             if self._serial is None:
                 raise SensorDisconnected(f"{self.name}: {self.port} is disconnected")
@@ -76,12 +83,12 @@ class TMF8820(RangeSensor):
                 self._lost(err)
             if data:
                 self._bytes += len(data)
-                now = self._clock()
+                now = self._clock.now()
                 for line in self._splitter.feed(data):
                     frame = self._assembler.feed(line, now)
                     if frame is not None:
                         self._ready.append(frame)
-            if not self._ready and self._clock() >= deadline:
+            if not self._ready and time.monotonic() >= deadline:
                 raise SensorTimeout(
                     f"{self.name}: no complete frame within {timeout_s:.2f} s on {self.port}"
                 )

@@ -8,6 +8,12 @@ Frames come from a list (a log, an import) or a callable ``frame_source(i) -> Fr
 (``None``: as fast as the reader takes them). With ``wait_for_reader`` (default) the
 firmware starts when a reader opens the port, so tests see every byte; without it, it
 starts at once, like a board that was already running (the reader then resyncs).
+
+Pacing (``fps``) and ``stall`` run on ``clock`` (``drivers.clock``; default the host's
+monotonic clock): the fake waits with ``clock.sleep``. A ``ManualClock``'s sleep moves
+that clock at once, so with one the fake sends as fast as the reader takes frames and
+advances the clock by ``1 / fps`` a frame (share it only if that is meant). ``baud``
+pacing stays on host time: it models bytes on a real wire.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from drivers.clock import Clock, MonotonicClock
 from drivers.pty_device import PtyDevice
 from drivers.tmf8820.frame import Frame
 from drivers.tmf8820.protocol import STARTUP_LINES, encode_frame
@@ -27,6 +34,12 @@ log = logging.getLogger(__name__)
 
 
 class FakeTMF8820:
+    """The lab firmware on a pty: sends ``frames`` (a list, or ``i -> Frame | None``; None
+    ends the stream) as the exact text stream at ``fps`` frames a second on ``clock``,
+    with the fault knobs above. ``port`` is the path a ``TMF8820`` opens; ``start()`` (or
+    ``with``) runs it, ``stop()`` ends it and closes the pty; ``frames_sent`` and
+    ``faults`` count what it did, ``finished`` is set when the stream ended."""
+
     def __init__(
         self,
         frames: Sequence[Frame] | Callable[[int], Frame | None],
@@ -40,8 +53,10 @@ class FakeTMF8820:
         truncate_rate: float = 0.0,
         drop_subpacket_rate: float = 0.0,
         seed: int = 0,
+        clock: Clock | None = None,
     ) -> None:
         self._source = frames
+        self._clock = clock if clock is not None else MonotonicClock()
         self.fps = fps
         self.baud = baud
         self.startup = startup
@@ -70,8 +85,8 @@ class FakeTMF8820:
         return self
 
     def stall(self, seconds: float) -> None:
-        """Send nothing for ``seconds`` (a hung microcontroller)."""
-        self._stall_until = time.monotonic() + seconds
+        """Send nothing for ``seconds`` on the fake's clock (a hung microcontroller)."""
+        self._stall_until = self._clock.now() + seconds
 
     def inject(self, data: bytes) -> None:
         """Send ``data`` before the next frame."""
@@ -147,10 +162,9 @@ class FakeTMF8820:
                 if not self._send(("\n".join(STARTUP_LINES) + "\n").encode()):
                     return
             i = 0
-            next_t = time.monotonic()
+            next_t = self._clock.now()
             while not self._stop.is_set():
-                while time.monotonic() < self._stall_until and not self._stop.is_set():
-                    time.sleep(0.01)
+                self._wait_until(self._stall_until)
                 with self._lock:
                     pending, self._inject = self._inject, []
                 for data in pending:
@@ -165,10 +179,17 @@ class FakeTMF8820:
                 i += 1
                 if self.fps:
                     next_t += 1.0 / self.fps
-                    delay = next_t - time.monotonic()
-                    if delay > 0:
-                        self._stop.wait(delay)
+                    if next_t > self._clock.now():
+                        self._wait_until(next_t)
                     else:
-                        next_t = time.monotonic()
+                        next_t = self._clock.now()
         finally:
             self.finished.set()
+
+    def _wait_until(self, t: float) -> None:
+        """Wait until the clock reads ``t``, in slices, so ``stop()`` is never held up."""
+        while not self._stop.is_set():
+            left = t - self._clock.now()
+            if left <= 0:
+                return
+            self._clock.sleep(min(left, 0.02))

@@ -31,7 +31,9 @@ class Frame:
     sensor : str
         The sensor's name from the config (every TMF8820 reports I2C address 65).
     t_s : float
-        Host ``time.monotonic()`` when the frame completed (its ``#Obj`` line arrived).
+        The capturing clock's time (``drivers.clock``: the host's monotonic clock on the
+        robot, simulated time in simulation) when the frame completed (its ``#Obj`` line
+        arrived). A frame log keeps it as recorded.
     histograms : uint32 (9, 128)
         Zone histograms, zones 1..9 in firmware channel order (24-bit counts).
     reference : uint32 (128,)

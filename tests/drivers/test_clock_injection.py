@@ -1,0 +1,66 @@
+"""Every device and fake takes a ``drivers.clock`` clock: frames are stamped with it, the
+Create 2 deadline is measured on it, the fakes pace and stamp with it."""
+
+import time
+
+import pytest
+
+from drivers.clock import ManualClock
+from drivers.create2 import protocol as oi
+from drivers.create2.device import Create2
+from drivers.create2.fake import FakeCreate2
+from drivers.tmf8820.device import TMF8820
+from drivers.tmf8820.fake import FakeTMF8820
+
+
+def test_tmf8820_stamps_frames_with_its_clock(real_frames):
+    clock = ManualClock(1000.0)
+    with (
+        FakeTMF8820(real_frames[:3], fps=None) as fake,
+        TMF8820(fake.port, clock=clock) as dev,
+    ):
+        a = dev.read_frame(timeout_s=2.0)
+        clock.advance(2.5)
+        b = dev.read_frame(timeout_s=2.0)
+    assert a.t_s == 1000.0 and b.t_s == 1002.5
+
+
+def test_a_still_manual_clock_does_not_make_a_read_wait_forever(real_frames):
+    from drivers.errors import SensorTimeout
+
+    with FakeTMF8820([], fps=None) as fake, TMF8820(fake.port, clock=ManualClock()) as dev:
+        t = time.monotonic()
+        with pytest.raises(SensorTimeout):
+            dev.read_frame(timeout_s=0.2)
+        assert time.monotonic() - t < 2.0
+
+
+def test_fake_tmf8820_paces_on_its_clock(real_frames):
+    clock = ManualClock(0.0)
+    with FakeTMF8820(real_frames[:5], fps=2.0, clock=clock) as fake, TMF8820(fake.port) as dev:
+        t = time.monotonic()
+        got = [dev.read_frame(timeout_s=2.0) for _ in range(5)]
+        assert fake.finished.wait(2.0)
+        elapsed = time.monotonic() - t
+    assert len(got) == 5 and fake.frames_sent == 5
+    assert clock.now() == pytest.approx(2.5)  # five frames at 2 fps of simulated time
+    assert elapsed < 2.0  # not 2.5 s of host time
+
+
+def test_create2_deadline_runs_on_the_injected_clock():
+    clock = ManualClock(0.0)
+    with FakeCreate2(clock=clock) as fake:
+        base = Create2(fake.port, deadline_s=0.3, mode_pause_s=0.1, clock=clock)
+        assert clock.now() == pytest.approx(0.2)  # the two mode pauses, on the clock
+        base.drive(0.1, 0.0)
+        assert fake.wait_for(lambda s: s.left_mmps == 100)
+        time.sleep(0.45)  # host time past the deadline: the clock stood still, no stop
+        assert base.deadline_stops == 0 and fake.state.left_mmps == 100
+        clock.advance(0.31)
+        assert fake.wait_for(lambda s: s.left_mmps == 0, timeout_s=1.0)  # the real watchdog
+        assert base.deadline_stops == 1
+        base.close()
+        assert fake.wait_for(lambda s: s.mode == "off")
+    stamps = [h[0] for h in fake.state.history]
+    assert stamps == sorted(stamps) and stamps[-1] == pytest.approx(0.51)
+    assert [h[1] for h in fake.state.history][-1] == oi.STOP
