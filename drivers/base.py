@@ -2,7 +2,15 @@
 
 Contract (style.md): nothing moves in a constructor or destructor; ``stop()`` and
 ``close()`` always leave the wheels stopped; ``close()`` is idempotent; a base is a
-context manager whose exit stops the motors on every path, exceptions included.
+context manager whose exit stops the motors on every path, exceptions included. After
+``close()``, ``drive`` raises ``DriverError`` and ``stop`` does nothing (the wheels were
+stopped by ``close``). ``tests/drivers/contract.py`` checks all of this on a backend.
+
+What a backend provides: ``drive(v_mps, omega_radps)`` (required; refuse non-finite
+values with ``DriverError`` before sending anything: ``check_velocities``; raise
+``DriverError`` once closed), and optionally ``_close()`` (release resources; the wheels
+are already stopped), ``hazards()`` and ``odometry()`` (below). A base reports what its
+own sensors see; it decides no policy.
 """
 
 from __future__ import annotations
@@ -58,7 +66,23 @@ def wheel_speeds(v_mps: float, omega_radps: float, wheel_base_m: float) -> Wheel
     return WheelSpeeds(v_mps - half, v_mps + half)
 
 
+HAZARDS = (
+    "bump_left",
+    "bump_right",
+    "wheel_drop_left",
+    "wheel_drop_right",
+    "cliff_left",
+    "cliff_front_left",
+    "cliff_front_right",
+    "cliff_right",
+)
+"""Every hazard name a base may report, in this order."""
+
+
 class DriveBase(abc.ABC):
+    """A differential-drive base: velocity commands in, its own hazard sensors and
+    odometry out. Subclasses implement ``drive``; see the module docstring."""
+
     def __init__(self) -> None:
         self._closed = False
 
@@ -67,7 +91,21 @@ class DriveBase(abc.ABC):
         """Command linear (m/s, forward > 0) and angular (rad/s, left > 0) velocity."""
 
     def stop(self) -> None:
-        self.drive(0.0, 0.0)
+        """Zero wheel speeds (a no-op once closed: ``close`` stopped them)."""
+        if not self._closed:
+            self.drive(0.0, 0.0)
+
+    def hazards(self) -> tuple[str, ...]:
+        """The hazards the base's own sensors report now, a subset of ``HAZARDS`` in its
+        order (bumpers pressed, wheels dropped, cliff sensors over a drop). A base without
+        such sensors reports ``()``."""
+        return ()
+
+    def odometry(self) -> tuple[float, float, float] | None:
+        """``(x_m, y_m, yaw_rad)`` integrated from the base's wheel encoders since it was
+        opened (x forward at the start, y to the left, yaw counter-clockwise), or None if
+        the base has no encoders."""
+        return None
 
     def _close(self) -> None:  # noqa: B027 - optional hook
         """Release resources after the wheels were stopped."""
@@ -105,6 +143,6 @@ class NullBase(DriveBase):
     def drive(self, v_mps: float, omega_radps: float) -> None:
         check_velocities(v_mps, omega_radps)
         if self._closed:
-            return
+            raise DriverError("null base is closed")
         self.commands.append((float(v_mps), float(omega_radps)))
         log.debug("null base: v=%.3f m/s omega=%.3f rad/s", v_mps, omega_radps)

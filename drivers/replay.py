@@ -83,6 +83,10 @@ class ReplaySensor(RangeSensor):
         self._stats.frames += 1
         return dataclasses.replace(frame, sensor=self.name, t_s=self._clock())
 
+    def _reconnect(self) -> None:
+        """A log cannot vanish once read: reconnecting carries on where it was."""
+        self._stats.reconnects += 1
+
     def _mean_period(self) -> float:
         if len(self._frames) < 2:
             return 0.25

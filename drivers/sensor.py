@@ -1,7 +1,21 @@
 """The one interface every range-sensor backend implements (hardware, simulator, replay).
 
 Like python-can's bus: the base class owns the public contract (lifecycle, context
-manager, iteration, statistics); a backend fills ``_read_frame`` and ``_close``.
+manager, iteration, statistics, argument checks); a backend fills small private hooks:
+
+- ``_read_frame(timeout_s)`` (required): the next ``Frame``, named ``self.name``, with a
+  finite ``t_s`` that never goes back; raise ``SensorTimeout`` if none came within
+  ``timeout_s`` (already checked: finite, >= 0), ``SensorDisconnected`` if the source
+  vanished, ``EndOfStream`` if a finite source ended;
+- ``stats`` (required): a ``SensorStats``;
+- ``_reconnect()`` (optional): reopen the source after ``SensorDisconnected``; raise
+  ``SensorDisconnected`` if it is still gone. The default raises ``DriverError``
+  (this backend cannot reconnect);
+- ``_close()`` (optional): release resources; called once.
+
+After ``close()`` every backend behaves the same (the base class sees to it):
+``read_frame`` raises ``SensorDisconnected``, ``reconnect`` raises ``DriverError``,
+``close`` does nothing. ``tests/drivers/contract.py`` checks all of this on a backend.
 """
 
 from __future__ import annotations
@@ -53,6 +67,19 @@ class RangeSensor(abc.ABC):
 
     @abc.abstractmethod
     def _read_frame(self, timeout_s: float) -> Frame: ...
+
+    def reconnect(self) -> None:
+        """Reopen the source after ``SensorDisconnected`` (state from before is dropped).
+
+        Raises ``SensorDisconnected`` if the source is still gone, ``DriverError`` if the
+        sensor was closed (closing is final: make a new one) or cannot reconnect.
+        """
+        if self._closed:
+            raise DriverError(f"{self.name}: sensor is closed; a closed sensor is not reopened")
+        self._reconnect()
+
+    def _reconnect(self) -> None:
+        raise DriverError(f"{self.name}: {type(self).__name__} cannot reconnect")
 
     def _close(self) -> None:  # noqa: B027 - optional hook
         """Release the backend's resources (called once)."""

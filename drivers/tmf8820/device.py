@@ -107,7 +107,7 @@ class TMF8820(RangeSensor):
                 pass
         self._serial = None
 
-    def reconnect(self) -> None:
+    def _reconnect(self) -> None:
         """Close the port and open it again; raises ``SensorDisconnected`` if it is gone."""
         self._drop_transport()
         self._splitter.reset()
