@@ -22,6 +22,10 @@ class FakeCreate2State:
 
 
 class FakeCreate2:
+    """A Create 2 on a pty: decodes the Open Interface bytes a ``Create2`` sends and
+    records them in ``state`` (mode, wheel speeds, ``history`` of ``(t, opcode, args)``
+    stamped with ``clock``). ``wait_for(predicate)`` waits for a state."""
+
     def __init__(self, *, clock: Clock | None = None) -> None:
         self._clock = clock if clock is not None else MonotonicClock()
         self._pty = PtyDevice()
