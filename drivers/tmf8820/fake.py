@@ -10,10 +10,10 @@ firmware starts when a reader opens the port, so tests see every byte; without i
 starts at once, like a board that was already running (the reader then resyncs).
 
 Pacing (``fps``) and ``stall`` run on ``clock`` (``drivers.clock``; default the host's
-monotonic clock): the fake waits with ``clock.sleep``. A ``ManualClock``'s sleep moves
-that clock at once, so with one the fake sends as fast as the reader takes frames and
-advances the clock by ``1 / fps`` a frame (share it only if that is meant). ``baud``
-pacing stays on host time: it models bytes on a real wire.
+monotonic clock). The fake only reads the clock, never moves it: it waits (on host time,
+in short slices) until the clock reaches the next frame's due time, so with a
+``ManualClock`` it sends at the simulated rate its owner sets by advancing the clock.
+``baud`` pacing stays on host time: it models bytes on a real wire.
 """
 
 from __future__ import annotations
@@ -187,9 +187,10 @@ class FakeTMF8820:
             self.finished.set()
 
     def _wait_until(self, t: float) -> None:
-        """Wait until the clock reads ``t``, in slices, so ``stop()`` is never held up."""
+        """Wait until the clock reads ``t``; host-time slices, so ``stop()`` is never held
+        up and a manual clock is only ever moved by its owner."""
         while not self._stop.is_set():
             left = t - self._clock.now()
             if left <= 0:
                 return
-            self._clock.sleep(min(left, 0.02))
+            self._stop.wait(min(left, 0.01))

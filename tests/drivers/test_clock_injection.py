@@ -35,16 +35,24 @@ def test_a_still_manual_clock_does_not_make_a_read_wait_forever(real_frames):
         assert time.monotonic() - t < 2.0
 
 
-def test_fake_tmf8820_paces_on_its_clock(real_frames):
+def test_fake_tmf8820_paces_on_its_clock_and_never_moves_it(real_frames):
+    from drivers.errors import SensorTimeout
+
     clock = ManualClock(0.0)
     with FakeTMF8820(real_frames[:5], fps=2.0, clock=clock) as fake, TMF8820(fake.port) as dev:
-        t = time.monotonic()
-        got = [dev.read_frame(timeout_s=2.0) for _ in range(5)]
-        assert fake.finished.wait(2.0)
-        elapsed = time.monotonic() - t
-    assert len(got) == 5 and fake.frames_sent == 5
-    assert clock.now() == pytest.approx(2.5)  # five frames at 2 fps of simulated time
-    assert elapsed < 2.0  # not 2.5 s of host time
+        dev.read_frame(timeout_s=2.0)  # due at once
+        with pytest.raises(SensorTimeout):  # the next is due at 0.5 s of the clock
+            dev.read_frame(timeout_s=0.3)
+        assert clock.now() == 0.0 and fake.frames_sent == 1
+        clock.advance(0.5)
+        dev.read_frame(timeout_s=2.0)
+        clock.advance(10.0)  # far behind: the one due is sent, then the pace restarts
+        got = [dev.read_frame(timeout_s=2.0) for _ in range(2)]
+        with pytest.raises(SensorTimeout):
+            dev.read_frame(timeout_s=0.3)
+        clock.advance(0.5)
+        got.append(dev.read_frame(timeout_s=2.0))
+    assert len(got) == 3 and fake.frames_sent == 5 and clock.now() == 11.0
 
 
 def test_create2_deadline_runs_on_the_injected_clock():
