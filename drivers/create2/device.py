@@ -1,13 +1,22 @@
-"""``Create2``: the drive base over the Open Interface, with a command deadline.
+"""``Create2``: the drive base over the Open Interface, with a command deadline and the
+robot's sensor stream.
 
 Opening sends Start then Safe with a pause after each (``mode_pause_s``; the OI needs
-time to change mode, 0.1 s is a conservative choice). No wheel moves until ``drive``.
-A watchdog thread sends zero wheel speeds if no command arrived within ``deadline_s``
-(default 0.3 s): a hung controller cannot leave the robot driving. ``deadline_s`` must be
-a finite number in [0.05, 2.0] s and ``mode_pause_s`` in [0, 2.0] s (NaN, None, zero or
-a negative deadline would silence or spin the watchdog: ``DriverError``); ``drive``
-refuses non-finite velocities with ``DriverError`` and sends nothing. ``close()`` sends zero
-speeds, then Stop, and closes the port, on every path.
+time to change mode, 0.1 s is a conservative choice), then asks for the sensor stream
+(``stream=True``: bumps and wheel drops, the four cliff sensors, both wheel encoders,
+every 15 ms). No wheel moves until ``drive``. A watchdog thread sends zero wheel speeds
+if no command arrived within ``deadline_s`` (default 0.3 s): a hung controller cannot
+leave the robot driving. ``deadline_s`` must be a finite number in [0.05, 2.0] s and
+``mode_pause_s`` in [0, 2.0] s (NaN, None, zero or a negative deadline would silence or
+spin the watchdog: ``DriverError``); ``drive`` refuses non-finite velocities with
+``DriverError`` and sends nothing. ``close()`` sends zero speeds, then Stop, and closes
+the port, on every path.
+
+A reader thread parses the stream (``protocol.StreamParser``): ``hazards()`` gives the
+bumpers, wheel drops and cliff sensors of the latest frame, ``odometry()`` the pose
+integrated from the encoder counts (wrap-safe), ``stream_age_s()`` how old the latest
+frame is. The driver reports; what to do about a hazard is the caller's policy. (In
+Safe mode the robot itself also stops and drops to Passive on a cliff or wheel drop.)
 
 Time: the deadline is measured on ``clock`` (``drivers.clock``; default the host's
 monotonic clock, in simulation the simulated one), and the mode pauses are
@@ -19,6 +28,7 @@ and a manual clock moved past the deadline is caught within one look.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 
 import serial
@@ -35,10 +45,39 @@ MAX_DEADLINE_S = 2.0  # at 0.5 m/s, a metre unwatched
 MAX_MODE_PAUSE_S = 2.0
 
 
+class Odometry:
+    """Differential-drive dead reckoning from raw encoder counts (midpoint rule)."""
+
+    def __init__(self, wheel_base_m: float, m_per_count: float = oi.M_PER_COUNT) -> None:
+        self.wheel_base_m, self.m_per_count = wheel_base_m, m_per_count
+        self._last: tuple[int, int] | None = None
+        self.x_m = self.y_m = self.yaw_rad = 0.0
+
+    def update(self, left_counts: int, right_counts: int) -> None:
+        if self._last is not None:
+            dl = oi.encoder_delta(left_counts, self._last[0]) * self.m_per_count
+            dr = oi.encoder_delta(right_counts, self._last[1]) * self.m_per_count
+            ds, dyaw = 0.5 * (dl + dr), (dr - dl) / self.wheel_base_m
+            mid = self.yaw_rad + 0.5 * dyaw
+            self.x_m += ds * math.cos(mid)
+            self.y_m += ds * math.sin(mid)
+            self.yaw_rad = math.remainder(self.yaw_rad + dyaw, math.tau)
+        self._last = (left_counts, right_counts)
+
+    @property
+    def started(self) -> bool:
+        return self._last is not None
+
+    def pose(self) -> tuple[float, float, float]:
+        return (self.x_m, self.y_m, self.yaw_rad)
+
+
 class Create2(DriveBase):
     """An iRobot Create 2 on a serial port (``port``: a path or a pyserial URL; or an
     injected ``transport``), driven with Drive Direct, stopped by its own deadline
-    watchdog when commands stop coming. ``deadline_stops`` counts the watchdog's stops."""
+    watchdog when commands stop coming, reading the robot's sensor stream.
+    ``deadline_stops`` counts the watchdog's stops, ``stream_stats`` the stream frames
+    (good, bad, bytes skipped)."""
 
     def __init__(
         self,
@@ -49,6 +88,7 @@ class Create2(DriveBase):
         deadline_s: float = 0.3,
         mode_pause_s: float = 0.1,
         full_mode: bool = False,
+        stream: bool = True,
         transport: serial.SerialBase | None = None,
         clock: Clock | None = None,
     ) -> None:
@@ -58,7 +98,15 @@ class Create2(DriveBase):
         self.deadline_s = finite_in("deadline_s", deadline_s, MIN_DEADLINE_S, MAX_DEADLINE_S)
         mode_pause_s = finite_in("mode_pause_s", mode_pause_s, 0.0, MAX_MODE_PAUSE_S)
         self.port = port
-        self._lock = threading.Lock()
+        self._lock = threading.Lock()  # one writer at a time on the port
+        self._cmd_lock = threading.Lock()  # a command and its bookkeeping, vs the watchdog
+        self._state_lock = threading.Lock()  # what the reader thread last parsed
+        self.stream_stats = oi.StreamStats()
+        self._parser = oi.StreamParser(self.stream_stats)
+        self._odometry = Odometry(self.wheel_base_m)
+        self._latest: dict[int, int] = {}
+        self._latest_t: float | None = None
+        self.stream_error: str | None = None
         try:
             self._serial = transport or serial.serial_for_url(port, baudrate=baudrate, timeout=0.1)
         except (serial.SerialException, OSError, ValueError) as err:
@@ -70,9 +118,14 @@ class Create2(DriveBase):
         self._last_command = self._clock.now()
         self._zeroed = True
         self.deadline_stops = 0
-        self._stop_watchdog = threading.Event()
+        self._stop_threads = threading.Event()
         self._watchdog = threading.Thread(target=self._watch, name="create2-deadline", daemon=True)
         self._watchdog.start()
+        self._reader: threading.Thread | None = None
+        if stream:
+            self._reader = threading.Thread(target=self._read, name="create2-stream", daemon=True)
+            self._reader.start()
+            self._write(oi.stream_command(oi.STREAM_IDS))
 
     def _write(self, data: bytes) -> None:
         try:
@@ -88,14 +141,18 @@ class Create2(DriveBase):
         check_velocities(v_mps, omega_radps)
         w = wheel_speeds(v_mps, omega_radps, self.wheel_base_m)
         left, right = oi.clamp_wheels(w.left_mps, w.right_mps)
-        self._write(oi.drive_direct(left, right))
-        self._last_command = self._clock.now()
-        self._zeroed = left == 0 and right == 0
+        with self._cmd_lock:
+            self._write(oi.drive_direct(left, right))
+            self._last_command = self._clock.now()
+            self._zeroed = left == 0 and right == 0
 
     def _watch(self) -> None:
         period = min(0.05, self.deadline_s / 4)
-        while not self._stop_watchdog.wait(period):
-            if not self._zeroed and self._clock.now() - self._last_command > self.deadline_s:
+        while not self._stop_threads.wait(period):
+            with self._cmd_lock:
+                late = self._clock.now() - self._last_command > self.deadline_s
+                if self._zeroed or not late:
+                    continue
                 log.warning("Create 2: no command for %.2f s, stopping the wheels", self.deadline_s)
                 self._zeroed = True
                 self.deadline_stops += 1
@@ -104,17 +161,61 @@ class Create2(DriveBase):
                 except DriverError as err:
                     log.error("%s", err)
 
+    # -- the sensor stream -------------------------------------------------------------
+    def _read(self) -> None:
+        while not self._stop_threads.is_set():
+            try:
+                data = self._serial.read(max(1, min(self._serial.in_waiting, 4096)))
+            except (serial.SerialException, OSError, TypeError, AttributeError) as err:
+                if not self._stop_threads.is_set():
+                    self.stream_error = f"{self.port}: sensor stream lost: {err}"
+                    log.error("Create 2: %s", self.stream_error)
+                return
+            if not data:
+                continue
+            packets = self._parser.feed(data)
+            if not packets:
+                continue
+            now = self._clock.now()
+            with self._state_lock:
+                for packet in packets:
+                    self._latest.update(packet.values)
+                    v = packet.values
+                    if oi.LEFT_ENCODER in v and oi.RIGHT_ENCODER in v:
+                        self._odometry.update(v[oi.LEFT_ENCODER], v[oi.RIGHT_ENCODER])
+                self._latest_t = now
+
+    def hazards(self) -> tuple[str, ...]:
+        """Bumpers, wheel drops and cliff sensors active in the latest stream frame."""
+        with self._state_lock:
+            return oi.hazards_of(self._latest)
+
+    def odometry(self) -> tuple[float, float, float] | None:
+        """``(x_m, y_m, yaw_rad)`` from the encoders since the first stream frame; None
+        before the first frame arrived or with ``stream=False``."""
+        with self._state_lock:
+            return self._odometry.pose() if self._odometry.started else None
+
+    def stream_age_s(self) -> float | None:
+        """Seconds on the clock since the latest stream frame (None: none yet)."""
+        with self._state_lock:
+            t = self._latest_t
+        return None if t is None else self._clock.now() - t
+
     def _stop_for_close(self) -> None:
-        self._stop_watchdog.set()
+        self._stop_threads.set()
         try:
-            self._write(oi.drive_direct(0, 0))
+            with self._cmd_lock:
+                self._write(oi.drive_direct(0, 0))
+                self._zeroed = True
             self._write(bytes([oi.STOP]))
         except DriverError as err:
             log.error("Create 2: could not stop the wheels on close: %s", err)
 
     def _close(self) -> None:
-        if self._watchdog.is_alive():
-            self._watchdog.join(timeout=1.0)
+        for thread in (self._watchdog, self._reader):
+            if thread is not None and thread.is_alive():
+                thread.join(timeout=1.0)
         try:
             self._serial.close()
         except (serial.SerialException, OSError):

@@ -1,4 +1,13 @@
-"""A fake Create 2 on a pty: decodes the Open Interface bytes, records mode and wheels."""
+"""A fake Create 2 on a pty: decodes the Open Interface bytes it receives, records the
+mode and wheel speeds, and sends the sensor stream the robot would send.
+
+Once asked (Stream, opcode 148) it sends a stream frame of the requested packets every
+15 ms of its clock: bumps and wheel drops, cliff sensors (knobs ``set_bump``,
+``set_wheel_drop``, ``set_cliff``) and encoder counts integrated from the wheel speeds on
+the same clock (508.8 counts a revolution of a 72 mm wheel, signed 16-bit, wrapping).
+Like the real robot in Safe mode, a cliff or a wheel drop stops the motors and drops to
+Passive, where Drive Direct is ignored until Safe or Full again (``safe_mode_reacts``).
+"""
 
 from __future__ import annotations
 
@@ -14,48 +23,182 @@ _MODES = {oi.START: "passive", oi.SAFE: "safe", oi.FULL: "full", oi.STOP: "off"}
 
 @dataclass
 class FakeCreate2State:
+    """What the fake has received and what its motors and sensors do now.
+
+    ``left_mmps``/``right_mmps`` are the motors (zeroed by Stop and by Safe mode's own
+    reaction); ``last_speeds`` is the last Drive Direct received, ``(left, right)`` mm/s
+    (None before the first); ``history`` every command as ``(t, opcode, args)`` on the
+    fake's clock.
+    """
+
     mode: str = "off"
     left_mmps: int = 0
     right_mmps: int = 0
-    history: list = field(default_factory=list)  # (t, opcode, args)
+    last_speeds: tuple[int, int] | None = None
+    history: list = field(default_factory=list)
     unknown_opcodes: int = 0
+    stream_ids: tuple[int, ...] = ()
+    streaming: bool = False
+    frames_sent: int = 0
+    bump: tuple[bool, bool] = (False, False)  # left, right
+    wheel_drop: tuple[bool, bool] = (False, False)  # left, right
+    cliff: tuple[bool, bool, bool, bool] = (False, False, False, False)  # L, FL, FR, R
+    left_counts: float = 0.0
+    right_counts: float = 0.0
+
+    @property
+    def commands(self) -> list[tuple[int, tuple]]:
+        """Every command received, ``(opcode, args)``, in order."""
+        return [(op, args) for _, op, args in self.history]
+
+    def values(self) -> dict[int, int]:
+        bits = (
+            int(self.bump[1])
+            | int(self.bump[0]) << 1
+            | int(self.wheel_drop[1]) << 2
+            | int(self.wheel_drop[0]) << 3
+        )
+        table = {
+            oi.BUMPS_WHEEL_DROPS: bits,
+            oi.CLIFF_LEFT: int(self.cliff[0]),
+            oi.CLIFF_FRONT_LEFT: int(self.cliff[1]),
+            oi.CLIFF_FRONT_RIGHT: int(self.cliff[2]),
+            oi.CLIFF_RIGHT: int(self.cliff[3]),
+            oi.LEFT_ENCODER: round(self.left_counts),
+            oi.RIGHT_ENCODER: round(self.right_counts),
+        }
+        return {pid: table[pid] for pid in self.stream_ids}
 
 
 class FakeCreate2:
-    """A Create 2 on a pty: decodes the Open Interface bytes a ``Create2`` sends and
-    records them in ``state`` (mode, wheel speeds, ``history`` of ``(t, opcode, args)``
-    stamped with ``clock``). ``wait_for(predicate)`` waits for a state."""
+    """A Create 2 on a pty (``port``): ``start()`` (or ``with``) runs it, ``stop()`` ends
+    it. ``state`` is a ``FakeCreate2State``; ``wait_for(predicate)`` waits until
+    ``predicate(state)`` holds. The stream and the encoders run on ``clock`` (default
+    the host's monotonic clock); the fake only reads it, so with a ``ManualClock`` frames
+    come as its owner advances it (one frame per 15 ms step, a late one carries the whole
+    step's encoder counts). ``corrupt_every`` sends every n-th frame with a bad checksum.
+    """
 
-    def __init__(self, *, clock: Clock | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        clock: Clock | None = None,
+        safe_mode_reacts: bool = True,
+        corrupt_every: int = 0,
+    ) -> None:
         self._clock = clock if clock is not None else MonotonicClock()
+        self.safe_mode_reacts = safe_mode_reacts
+        self.corrupt_every = corrupt_every
         self._pty = PtyDevice()
         self.port = self._pty.port
         self.state = FakeCreate2State()
         self._decoder = oi.OIDecoder()
         self._stop = threading.Event()
         self._cond = threading.Condition()
-        self._thread = threading.Thread(target=self._run, name="fake-create2", daemon=True)
+        self._t_motion = self._clock.now()
+        self._threads = [
+            threading.Thread(target=self._run, name="fake-create2", daemon=True),
+            threading.Thread(target=self._emit, name="fake-create2-stream", daemon=True),
+        ]
 
     def start(self) -> FakeCreate2:
-        self._thread.start()
+        for t in self._threads:
+            t.start()
         return self
+
+    # -- knobs -------------------------------------------------------------------------
+    def set_bump(self, left: bool, right: bool) -> None:
+        with self._cond:
+            self.state.bump = (bool(left), bool(right))
+
+    def set_wheel_drop(self, left: bool, right: bool) -> None:
+        with self._cond:
+            self.state.wheel_drop = (bool(left), bool(right))
+            self._safety()
+
+    def set_cliff(
+        self,
+        left: bool = False,
+        front_left: bool = False,
+        front_right: bool = False,
+        right: bool = False,
+    ) -> None:
+        with self._cond:
+            self.state.cliff = (bool(left), bool(front_left), bool(front_right), bool(right))
+            self._safety()
+
+    # -- the robot ---------------------------------------------------------------------
+    def _safety(self) -> None:
+        """Safe mode: a cliff or a wheel drop stops the motors, the OI goes Passive."""
+        s = self.state
+        if self.safe_mode_reacts and s.mode == "safe" and (any(s.cliff) or any(s.wheel_drop)):
+            self._integrate()
+            s.mode, s.left_mmps, s.right_mmps = "passive", 0, 0
+
+    def _integrate(self) -> None:
+        """Encoder counts for the motion since the last call, on the fake's clock."""
+        now = self._clock.now()
+        dt = max(0.0, now - self._t_motion)
+        self._t_motion = now
+        per_mm = 1.0 / (oi.M_PER_COUNT * 1000.0)
+        s = self.state
+        s.left_counts = _wrap(s.left_counts + s.left_mmps * dt * per_mm)
+        s.right_counts = _wrap(s.right_counts + s.right_mmps * dt * per_mm)
 
     def _run(self) -> None:
         while not self._stop.is_set():
             data = self._pty.read(0.02)
             if not data:
                 continue
-            now = self._clock.now()
             with self._cond:
+                now = self._clock.now()
                 for op, args in self._decoder.feed(data):
-                    self.state.history.append((now, op, args))
-                    if op in _MODES:
-                        self.state.mode = _MODES[op]
-                    elif op == oi.DRIVE_DIRECT:
-                        self.state.left_mmps, self.state.right_mmps = args
-                    else:
-                        self.state.unknown_opcodes += 1
+                    self._command(now, op, args)
                 self._cond.notify_all()
+
+    def _command(self, now: float, op: int, args: tuple) -> None:
+        s = self.state
+        s.history.append((now, op, args))
+        if op in _MODES:
+            self._integrate()
+            s.mode = _MODES[op]
+            if op == oi.STOP:
+                s.left_mmps = s.right_mmps = 0
+                s.streaming = False
+            self._safety()
+        elif op == oi.DRIVE_DIRECT:
+            s.last_speeds = args
+            if s.mode in ("safe", "full"):
+                self._integrate()
+                s.left_mmps, s.right_mmps = args
+        elif op == oi.STREAM:
+            if s.mode != "off" and all(pid in oi.PACKET_BYTES for pid in args):
+                s.stream_ids, s.streaming = args, bool(args)
+        elif op == oi.PAUSE_RESUME:
+            s.streaming = bool(args[0]) and bool(s.stream_ids) and s.mode != "off"
+        else:
+            s.unknown_opcodes += 1
+
+    def _emit(self) -> None:
+        next_t = self._clock.now() + oi.STREAM_PERIOD_S
+        while not self._stop.is_set():
+            now = self._clock.now()
+            if now < next_t:
+                self._stop.wait(min(next_t - now, 0.005))
+                continue
+            next_t = max(next_t + oi.STREAM_PERIOD_S, now)
+            with self._cond:
+                if not self.state.streaming:
+                    continue
+                self._integrate()
+                frame = oi.encode_stream_frame(self.state.values())
+                self.state.frames_sent += 1
+                n = self.state.frames_sent
+                self._cond.notify_all()
+            if self.corrupt_every and n % self.corrupt_every == 0:
+                frame = frame[:-1] + bytes([(frame[-1] + 1) & 0xFF])
+            if self._pty.reader_present() and not self._pty.write(frame, self._stop):
+                return
 
     def wait_for(self, predicate, timeout_s: float = 2.0) -> bool:
         """Wait until ``predicate(state)`` holds."""
@@ -64,8 +207,9 @@ class FakeCreate2:
 
     def stop(self) -> None:
         self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout=2.0)
+        for t in self._threads:
+            if t.is_alive():
+                t.join(timeout=2.0)
         self._pty.close()
 
     def __enter__(self) -> FakeCreate2:
@@ -73,3 +217,8 @@ class FakeCreate2:
 
     def __exit__(self, *exc) -> None:
         self.stop()
+
+
+def _wrap(counts: float) -> float:
+    """Keep counts in the signed 16-bit range the robot reports (it wraps)."""
+    return (counts + 32768.0) % 65536.0 - 32768.0
