@@ -1,6 +1,7 @@
 """The Create 2 sensor stream: golden bytes, a resynchronising parser, odometry, and the
 device and its fake on a real pty (the robot's byte stream, not a mock)."""
 
+import contextlib
 import math
 import time
 
@@ -8,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from drivers.base import HAZARDS
 from drivers.clock import ManualClock
 from drivers.create2 import protocol as oi
 from drivers.create2.device import Create2, Odometry
@@ -43,16 +45,7 @@ def test_parse_golden_and_hazard_names():
     assert packet.values == {7: 6, 43: -2, 44: 300}
     assert packet.hazards() == ("bump_left", "wheel_drop_right")
     every = {7: 0b1111, 9: 1, 10: 1, 11: 1, 12: 1}
-    assert oi.hazards_of(every) == (
-        "bump_left",
-        "bump_right",
-        "wheel_drop_left",
-        "wheel_drop_right",
-        "cliff_left",
-        "cliff_front_left",
-        "cliff_front_right",
-        "cliff_right",
-    )
+    assert oi.hazards_of(every) == HAZARDS and len(HAZARDS) == 8
     assert oi.hazards_of({7: 0, 9: 0, 43: 5}) == ()
 
 
@@ -146,7 +139,9 @@ def _step(fake, clock, dt):
     assert fake.wait_for(lambda s: s.frames_sent > n)
 
 
-def test_odometry_from_the_fakes_encoders_on_a_manual_clock():
+@contextlib.contextmanager
+def _on_a_manual_clock():
+    """A fake on a manual clock, a device reading its stream (host-time deadline 2 s)."""
     clock = ManualClock(0.0)
     with (
         FakeCreate2(clock=clock) as fake,
@@ -155,43 +150,36 @@ def test_odometry_from_the_fakes_encoders_on_a_manual_clock():
         assert fake.wait_for(lambda s: s.streaming)
         _step(fake, clock, 0.015)
         assert _until(lambda: base.odometry() is not None)
-        base.drive(0.2, 0.0)
-        assert fake.wait_for(lambda s: s.left_mmps == 200)
-        for _ in range(10):
-            _step(fake, clock, 0.1)
-        n = fake.state.frames_sent
-        assert _until(lambda: base.stream_stats.frames >= n)
-        x, y, yaw = base.odometry()
+        yield fake, base, clock
+
+
+def _drive_for(fake, base, clock, v_mps, omega_radps, steps, dt):
+    """Command, step the fake's clock, and return the odometry once every frame is read."""
+    for k in range(steps):
+        if k % 10 == 0:
+            n = len(fake.state.history)
+            base.drive(v_mps, omega_radps)  # also keeps the deadline fed
+            assert fake.wait_for(lambda s, n=n: len(s.history) > n)
+        _step(fake, clock, dt)
+    n = fake.state.frames_sent
+    assert _until(lambda: base.stream_stats.frames >= n)
+    return base.odometry()
+
+
+def test_odometry_from_the_fakes_encoders_on_a_manual_clock():
+    with _on_a_manual_clock() as (fake, base, clock):
+        x, y, yaw = _drive_for(fake, base, clock, 0.2, 0.0, 10, 0.1)
+        assert fake.state.left_mmps == fake.state.right_mmps == 200
         assert x == pytest.approx(0.2, abs=0.002) and abs(y) < 1e-9 and abs(yaw) < 1e-9
-        base.drive(0.0, 1.0)  # turn in place: wheels -+117.5 mm/s
-        assert fake.wait_for(lambda s: s.right_mmps == 118)
-        for _ in range(10):
-            _step(fake, clock, 0.1)
-        n = fake.state.frames_sent
-        assert _until(lambda: base.stream_stats.frames >= n)
-        x2, y2, yaw2 = base.odometry()
+        x2, y2, yaw2 = _drive_for(fake, base, clock, 0.0, 1.0, 10, 0.1)  # wheels -+117.5 mm/s
+        assert (fake.state.left_mmps, fake.state.right_mmps) == (-118, 118)
         assert yaw2 == pytest.approx(2 * 0.118 / 0.235, abs=0.01)  # rounded to mm/s
         assert x2 == pytest.approx(x, abs=0.002) and abs(y2) < 0.002
 
 
 def test_encoders_wrap_over_a_long_drive_and_odometry_follows():
-    clock = ManualClock(0.0)
-    with (
-        FakeCreate2(clock=clock) as fake,
-        Create2(fake.port, mode_pause_s=0.0, deadline_s=2.0) as base,
-    ):
-        assert fake.wait_for(lambda s: s.streaming)
-        _step(fake, clock, 0.015)
-        assert _until(lambda: base.odometry() is not None)
-        base.drive(0.5, 0.0)
-        assert fake.wait_for(lambda s: s.left_mmps == 500)
-        for k in range(40):  # 20 m: the counts wrap past 32767 once
-            _step(fake, clock, 1.0)
-            if k % 10 == 9:
-                base.drive(0.5, 0.0)  # keep the (host-time) deadline fed
-        n = fake.state.frames_sent
-        assert _until(lambda: base.stream_stats.frames >= n)
-        x, y, _ = base.odometry()
+    with _on_a_manual_clock() as (fake, base, clock):
+        x, y, _ = _drive_for(fake, base, clock, 0.5, 0.0, 40, 1.0)  # 20 m: counts wrap once
     assert x == pytest.approx(20.0, abs=0.01) and abs(y) < 1e-6
 
 
