@@ -32,7 +32,7 @@ def test_demo_prints_the_auroc_table_and_saves_a_model(tmp_path):
 
 def test_demo_with_a_distance_outside_the_data_is_a_clear_error():
     r = run("demo", "--distance", "3.0")
-    assert r.returncode == 1
+    assert r.returncode == 2  # a usage error
     assert "robot-app: error:" in r.stderr and "--distance 3.0" in r.stderr
 
 
@@ -56,4 +56,4 @@ def test_calibrate_emulator_dry_run_reproduces_the_committed_constants():
 
 def test_calibrate_emulator_without_the_file_is_a_clear_error(tmp_path):
     r = run("calibrate-emulator", str(tmp_path / "missing.json"))
-    assert r.returncode == 1 and "no such capture file" in r.stderr
+    assert r.returncode == 2 and "no such capture file" in r.stderr
