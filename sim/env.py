@@ -1,14 +1,4 @@
-"""``SimEnv``: the simulator behind a small, stable, Gymnasium-style interface.
-
-``reset(seed=...) -> (observations, info)``; ``step((v_mps, omega_radps)) ->
-(observations, terminated, truncated, info)``. Observations map sensor names to the
-``Frame`` each sensor completed during the step (sensors run at their own rate and
-phase, so most steps deliver none or one). ``terminated`` is a collision (the footprint
-touches an obstacle) or a fall (the centre leaves the surface, or drops into a divot
-deeper than the clearance), with ``info["reason"]``; ``truncated`` is the time limit.
-One seeded ``numpy.random.Generator`` drives everything: same seed and commands, same
-frames.
-"""
+"""``SimEnv``: the simulator behind Gymnasium's ``reset``/``step`` contract."""
 
 from __future__ import annotations
 
@@ -18,11 +8,40 @@ import numpy as np
 
 from drivers.errors import SimError
 from sim.emulator import Pose, TMF8820Emulator, rotation_ypr
+from sim.incidents import Incident, footprint_incident, ground_incident
 from sim.robot import Robot
+from sim.space import build_space
 from sim.world import SensorMount, World
 
 
 class SimEnv:
+    """A world, a differential-drive robot and its TMF8820s, stepped in fixed time steps.
+
+    Follows Gymnasium's ``Env`` API (without depending on it):
+
+    - ``reset(seed=None, options=None) -> (observation, info)`` puts the robot back at the
+      world's start; a given ``seed`` reseeds the one ``numpy.random.Generator`` that
+      drives sensor noise, timing jitter and vibration.
+    - ``step((v_mps, omega_radps)) -> (observation, reward, terminated, truncated, info)``
+      advances ``dt_s``. ``reward`` is always ``0.0``: this is a simulator for testing an
+      avoidance policy, not a learning task. ``terminated`` is an incident (a fall or a
+      collision, ``sim.incidents``), after which ``step`` raises ``SimError`` until
+      ``reset``; ``truncated`` is ``t_s >= max_time_s`` (stepping on is allowed).
+
+    How it differs from a Gymnasium ``Env``: there are no ``observation_space`` and
+    ``action_space`` objects; the observation is a dict, sensor name -> the ``Frame`` each
+    sensor completed during the step (sensors run at ``sensor_rate_hz``, phased evenly, so
+    most steps deliver none or one); the action is a ``(v_mps, omega_radps)`` pair, limited
+    by the robot's speed and acceleration.
+
+    ``info``: ``t_s``, ``pose`` ``(x_m, y_m, yaw_rad)``, ``v_mps``, ``omega_radps``,
+    ``incident`` (None, or on termination the dict of ``Incident.to_dict()``: ``kind``
+    ``"collision"``/``"fall"``, ``type``, ``height_m``, ``position`` ``[x, y]``, ``name``,
+    ``contact``) and ``reason`` (the incident in words, or None).
+
+    Same seed and same commands give the same frames (tested).
+    """
+
     def __init__(
         self,
         world: World,
@@ -42,9 +61,10 @@ class SimEnv:
         self.max_time_s = max_time_s
         self._seed = seed
         self.scene = world.scene()
+        self._order = {id(ob): i for i, ob in enumerate(world.obstacles)}
         self.reset(seed=seed)
 
-    def reset(self, seed: int | None = None) -> tuple[dict, dict]:
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[dict, dict]:
         if seed is not None:
             self._seed = seed
         self.rng = np.random.default_rng(self._seed)
@@ -55,13 +75,21 @@ class SimEnv:
             seed=self.world.seed,
         )
         self.emulator.rng = self.rng  # one generator for noise, jitter and vibration
-        self.space, self._names = self.world.space()
-        self.robot = Robot(self.world.robot, self.space)
+        spec = self.world.robot
+        self.space, self._owners = build_space(
+            self.world.obstacles, spec.clearance_m, spec.height_m
+        )
+        self.robot = Robot(spec, self.space)
         self.t_s = 0.0
         n = len(self.world.sensors)
         self._next_frame = np.array([self.period_s * (k + 1) / n for k in range(n)])
-        self.done_reason: str | None = None
+        self.incident: Incident | None = None
+        self._over: str | None = None
         return {}, self.info()
+
+    @property
+    def done_reason(self) -> str | None:
+        return None if self.incident is None else self.incident.describe()
 
     def info(self) -> dict:
         s = self.robot.state
@@ -70,6 +98,7 @@ class SimEnv:
             "pose": (s.x_m, s.y_m, s.yaw_rad),
             "v_mps": s.v_mps,
             "omega_radps": s.omega_radps,
+            "incident": None if self.incident is None else self.incident.to_dict(),
             "reason": self.done_reason,
         }
 
@@ -86,18 +115,21 @@ class SimEnv:
             yaw, pitch, roll = yaw + dy, pitch + dp, roll + dr
         return Pose(pos, rotation_ypr(yaw, pitch, roll))
 
-    def step(self, command: tuple[float, float]) -> tuple[dict, bool, bool, dict]:
-        if self.done_reason is not None:
-            raise SimError(f"episode is over ({self.done_reason}); call reset()")
+    def step(self, command: tuple[float, float]) -> tuple[dict, float, bool, bool, dict]:
+        if self._over is not None:
+            raise SimError(f"episode is over ({self._over}); call reset()")
         v, omega = (float(c) for c in command)
         if not (math.isfinite(v) and math.isfinite(omega)):
             raise SimError(f"command must be finite, got {command!r}")
         self.robot.step(v, omega, self.dt_s)
         self.t_s += self.dt_s
         obs = self._frames()
-        terminated = self._check_end()
+        self.incident = self._incident()
+        terminated = self.incident is not None
         truncated = not terminated and self.t_s >= self.max_time_s
-        return obs, terminated, truncated, self.info()
+        if terminated:
+            self._over = self.incident.describe()
+        return obs, 0.0, terminated, truncated, self.info()
 
     def _frames(self) -> dict:
         due = np.flatnonzero(self._next_frame <= self.t_s + 1e-9)
@@ -110,17 +142,9 @@ class SimEnv:
         self._next_frame[due] += self.period_s
         return {f.sensor: f for f in frames}
 
-    def _check_end(self) -> bool:
-        hit = self.robot.contacts()
-        if hit:
-            self.done_reason = f"collision with {self._names.get(hit[0], 'an obstacle')}"
-            return True
+    def _incident(self) -> Incident | None:
+        hit = footprint_incident(self.robot.hits(), self._owners, self._order)
+        if hit is not None:
+            return hit
         s = self.robot.state
-        z = self.scene.surface_z(np.array([[s.x_m, s.y_m]]))[0]
-        if not np.isfinite(z):
-            self.done_reason = "fall: off the edge of the surface"
-            return True
-        if z < -self.world.robot.clearance_m:
-            self.done_reason = f"fall: into a drop {-z * 100:.1f} cm deep"
-            return True
-        return False
+        return ground_incident(self.world, self.scene, s.x_m, s.y_m, s.yaw_rad)

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 import pymunk
 
-from sim.world import OBSTACLE_CATEGORY, ROBOT_CATEGORY, RobotSpec
+from sim.space import OBSTACLE_CATEGORY, ROBOT_CATEGORY
+from sim.world import RobotSpec
 
 
 @dataclass(frozen=True)
@@ -25,6 +26,9 @@ class RobotState:
 
 
 class Robot:
+    """The robot's body in a pymunk ``space``: ``place``, ``step(v, omega, dt)``, and what
+    its footprint touches (``hits``, ``contacts``)."""
+
     def __init__(self, spec: RobotSpec, space: pymunk.Space) -> None:
         self.spec = spec
         self.space = space
@@ -58,8 +62,12 @@ class Robot:
         self.body.angular_velocity = self.omega
         self.space.step(dt)
 
+    def hits(self) -> list[pymunk.ShapeQueryInfo]:
+        """Every static shape the footprint overlaps, with the contact points."""
+        return [q for q in self.space.shape_query(self.shape) if q.shape is not None]
+
     def contacts(self) -> list[pymunk.Shape]:
-        return [q.shape for q in self.space.shape_query(self.shape) if q.shape is not None]
+        return [q.shape for q in self.hits()]
 
     @property
     def state(self) -> RobotState:

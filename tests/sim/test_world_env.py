@@ -1,4 +1,5 @@
 import math
+from pathlib import Path
 
 import numpy as np
 import pymunk
@@ -12,13 +13,13 @@ from sim.bridge import FirmwareFeed
 from sim.env import SimEnv
 from sim.world import load_world, load_world_dict
 
-WORLDS = ["configs/worlds/default.yaml", "configs/worlds/cliff.yaml", "configs/worlds/floors.yaml"]
+WORLDS = sorted(str(p) for p in Path("configs/worlds").glob("*.yaml"))
 
 
 @pytest.mark.parametrize("path", WORLDS)
 def test_shipped_worlds_load_and_round_trip(path):
     w = load_world(path)
-    again = load_world_dict(yaml.safe_load(yaml.safe_dump(w.to_dict())))
+    again = load_world_dict(yaml.safe_load(yaml.safe_dump(w.to_dict())), base_dir=w.base_dir)
     assert again.to_dict() == w.to_dict()
     assert len(again.obstacles) == len(w.obstacles)
     assert [m.name for m in w.sensors] == ["right", "centre", "left"]
@@ -65,7 +66,7 @@ def test_bad_world_files_name_the_file_and_key(tmp_path, edit, message):
 
 def test_not_yaml_and_missing(tmp_path):
     (tmp_path / "x.yaml").write_text("a: [1, 2")
-    with pytest.raises(ConfigError, match="not valid YAML"):
+    with pytest.raises(ConfigError, match=r"x\.yaml: world file is not valid YAML"):
         load_world(tmp_path / "x.yaml")
     with pytest.raises(ConfigError, match="cannot read"):
         load_world(tmp_path / "none.yaml")
@@ -73,7 +74,8 @@ def test_not_yaml_and_missing(tmp_path):
 
 def _run(env, command, max_steps=2000):
     for _ in range(max_steps):
-        _, term, trunc, info = env.step(command)
+        _, reward, term, trunc, info = env.step(command)
+        assert reward == 0.0
         if term or trunc:
             return term, trunc, info
     raise AssertionError("episode did not end")
@@ -83,6 +85,8 @@ def test_driving_into_an_object_is_a_collision():
     env = SimEnv(load_world("configs/worlds/default.yaml"), rays_per_zone=16)
     term, trunc, info = _run(env, (0.3, 0.0))
     assert term and not trunc and info["reason"].startswith("collision with bottle_cap")
+    assert info["incident"]["kind"] == "collision"
+    assert info["incident"]["type"] == "bottle_cap"
     with pytest.raises(SimError, match="episode is over"):
         env.step((0.1, 0.0))
 
@@ -90,7 +94,12 @@ def test_driving_into_an_object_is_a_collision():
 def test_driving_off_the_table_is_a_fall_and_time_runs_out():
     env = SimEnv(load_world("configs/worlds/cliff.yaml"), rays_per_zone=16)
     term, _, info = _run(env, (0.3, 0.0))
-    assert term and info["reason"].startswith("fall") and info["pose"][0] > 0.79
+    # the caster, 0.13 m ahead of the centre, goes over the edge at x = 0.8 first
+    assert term and info["reason"].startswith("fall")
+    # (one step moves 0.3 m/s x 0.05 s)
+    assert info["incident"]["contact"] == "caster" and info["incident"]["type"] == "edge"
+    assert 0.8 - 0.13 <= info["pose"][0] < 0.8 - 0.13 + 0.015
+    assert info["incident"]["position"][0] >= 0.8 and info["incident"]["height_m"] == -0.75
     env = SimEnv(load_world("configs/worlds/cliff.yaml"), rays_per_zone=16, max_time_s=1.0)
     term, trunc, _ = _run(env, (0.0, 0.5))
     assert trunc and not term

@@ -1,0 +1,259 @@
+"""Strict YAML reading: every error names the file, the key path and what was needed.
+
+Two layers, used by the simulator's world files and the application's configs alike:
+
+- ``load_yaml(path, what="world file")``: the file's text through ``yaml.safe_load``
+  (never code from data), refusing what YAML would otherwise accept quietly: duplicate
+  keys (YAML keeps the last), files that are not UTF-8 text (binary), files larger than
+  ``max_bytes`` (1 MB by default). Every failure is a ``ConfigError`` naming the file.
+- ``Reader(data, where, path)``: reads one mapping key by key with types and ranges;
+  ``done()`` refuses keys nobody asked for. The messages explain YAML 1.1's surprises:
+  ``3e-2`` (no dot) is text, ``yes``/``no``/``on``/``off`` are booleans.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from drivers.errors import ConfigError
+
+MAX_YAML_BYTES = 1_000_000
+
+# YAML 1.1 (PyYAML) needs a dot in a float: "3e-2" and "1E5" are read as strings
+_NUMBER_TEXT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
+_BOOL_HINT = "(YAML 1.1 reads yes/no/on/off/true/false as booleans: quote it)"
+
+
+class _StrictLoader(yaml.SafeLoader):
+    """``SafeLoader`` that refuses a key given twice in one mapping."""
+
+    def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict:
+        if isinstance(node, yaml.MappingNode):
+            seen: dict = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue  # "<<: *base" then overriding a key is what merges are for
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.setdefault(key, key_node.start_mark)
+                except TypeError:
+                    continue  # unhashable: the base class raises its own clear error
+                if first is not key_node.start_mark:
+                    raise yaml.constructor.ConstructorError(
+                        "while constructing a mapping",
+                        node.start_mark,
+                        f"duplicate key {key!r} (first given on line {first.line + 1})",
+                        key_node.start_mark,
+                    )
+        return super().construct_mapping(node, deep=deep)
+
+
+def load_yaml(path: str | Path, what: str = "world file", *, max_bytes: int = MAX_YAML_BYTES):
+    """The document in ``path`` (``yaml.safe_load`` semantics, duplicate keys refused).
+
+    Raises ``ConfigError`` naming the file: unreadable, larger than ``max_bytes``, not
+    UTF-8 text, or not valid YAML.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            raw = fh.read(max_bytes + 1)
+    except (OSError, ValueError) as err:
+        raise ConfigError(f"{path}: cannot read {what}: {err}") from err
+    if len(raw) > max_bytes:
+        raise ConfigError(f"{path}: {what} is larger than {max_bytes} bytes; refusing it")
+    if b"\x00" in raw:
+        at = raw.index(b"\x00")
+        raise ConfigError(f"{path}: {what} is binary, not YAML text (NUL byte at offset {at})")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ConfigError(
+            f"{path}: {what} is not UTF-8 text (byte offset {err.start}); is it binary?"
+        ) from err
+    return parse_yaml(text, f"{path}", what)
+
+
+def parse_yaml(text: str, where: str = "<text>", what: str = "world file"):
+    """``text`` as one YAML document, with ``load_yaml``'s rules and errors."""
+    try:
+        return yaml.load(text, Loader=_StrictLoader)  # a SafeLoader subclass
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{where}: {what} is not valid YAML: {err}") from err
+    except RecursionError as err:
+        raise ConfigError(f"{where}: {what} is nested too deeply") from err
+
+
+class Reader:
+    """Reads one mapping; ``done()`` refuses keys nobody asked for."""
+
+    def __init__(self, data: Any, where: str, path: str) -> None:
+        if not isinstance(data, dict):
+            raise ConfigError(
+                f"{where}: {path or 'top level'}: expected a mapping, got {_kind(data)}"
+            )
+        self.data, self.where, self.path = data, where, path
+        self._seen: set = set()
+
+    def _key(self, key: str) -> str:
+        return f"{self.path}.{key}" if self.path else str(key)
+
+    def location(self, key: str) -> str:
+        """``"file: path.to.key"``, for messages about the key's value."""
+        return f"{self.where}: {self._key(key)}"
+
+    def fail(self, key: str, msg: str) -> ConfigError:
+        return ConfigError(f"{self.location(key)}: {msg}")
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def raw(self, key: str, default: Any = ..., *, required: bool = False) -> Any:
+        self._seen.add(key)
+        if key not in self.data:
+            if required or default is ...:
+                raise self.fail(key, "is required")
+            return default
+        return self.data[key]
+
+    def number(
+        self,
+        key: str,
+        default: Any = ...,
+        *,
+        min: float | None = None,
+        max: float | None = None,
+        allow_none: bool = False,
+    ) -> float | None:
+        v = self.raw(key, default)
+        if v is None and allow_none:
+            return None
+        if not _is_number(v):
+            raise self.fail(key, f"expected a number, got {_show(v)}")
+        if min is not None and v < min:
+            raise self.fail(key, f"must be >= {min}, got {v}")
+        if max is not None and v > max:
+            raise self.fail(key, f"must be <= {max}, got {v}")
+        return float(v)
+
+    def integer(
+        self, key: str, default: Any = ..., *, min: int | None = None, max: int | None = None
+    ) -> int:
+        v = self.raw(key, default)
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.fail(key, f"expected an integer, got {_show(v)}")
+        if min is not None and v < min:
+            raise self.fail(key, f"must be >= {min}, got {v}")
+        if max is not None and v > max:
+            raise self.fail(key, f"must be <= {max}, got {v}")
+        return v
+
+    def boolean(self, key: str, default: Any = ...) -> bool:
+        v = self.raw(key, default)
+        if not isinstance(v, bool):
+            raise self.fail(key, f"expected true or false, got {_show(v)}")
+        return v
+
+    def string(self, key: str, default: Any = ..., *, choices=None) -> str:
+        v = self.raw(key, default)
+        if not isinstance(v, str):
+            hint = f" {_BOOL_HINT}" if isinstance(v, bool) else ""
+            raise self.fail(key, f"expected a string, got {v!r}{hint}")
+        if choices is not None and v not in choices:
+            raise self.fail(key, f"must be one of {sorted(choices)}, got {v!r}")
+        return v
+
+    def vector(
+        self,
+        key: str,
+        n: int | tuple[int, ...],
+        default: Any = ...,
+        *,
+        min: float | None = None,
+        max: float | None = None,
+    ) -> list[float]:
+        v = self.raw(key, default)
+        sizes = (n,) if isinstance(n, int) else n
+        if not isinstance(v, list | tuple) or len(v) not in sizes or not all(map(_is_number, v)):
+            raise self.fail(
+                key,
+                f"expected a list of {' or '.join(map(str, sizes))} numbers, got {_show(v)}",
+            )
+        for x in v:
+            if min is not None and x < min:
+                raise self.fail(key, f"every value must be >= {min}, got {x}")
+            if max is not None and x > max:
+                raise self.fail(key, f"every value must be <= {max}, got {x}")
+        return [float(x) for x in v]
+
+    def points(
+        self,
+        key: str,
+        min_points: int = 2,
+        *,
+        max_points: int = 10_000,
+        bound: float | None = None,
+    ) -> list[list[float]]:
+        """A list of finite ``[x, y]`` points; ``bound``: every coordinate within +-bound."""
+        v = self.raw(key)
+        if not isinstance(v, list) or not min_points <= len(v) <= max_points:
+            raise self.fail(key, f"expected a list of {min_points} to {max_points} [x, y] points")
+        out = []
+        for i, p in enumerate(v):
+            if not isinstance(p, list | tuple) or len(p) != 2 or not all(map(_is_number, p)):
+                raise self.fail(f"{key}[{i}]", f"expected finite [x, y], got {_show(p)}")
+            if bound is not None and not all(abs(x) <= bound for x in p):
+                raise self.fail(f"{key}[{i}]", f"coordinates must be within +-{bound}, got {p}")
+            out.append([float(p[0]), float(p[1])])
+        return out
+
+    def items(self, key: str) -> list[Reader]:
+        v = self.raw(key, [])
+        if v is None:
+            return []
+        if not isinstance(v, list):
+            raise self.fail(key, f"expected a list, got {_kind(v)}")
+        return [Reader(item, self.where, f"{self._key(key)}[{i}]") for i, item in enumerate(v)]
+
+    def child(self, key: str) -> Reader | None:
+        v = self.raw(key, None)
+        return None if v is None else Reader(v, self.where, self._key(key))
+
+    def done(self) -> None:
+        extra = sorted((k for k in self.data if k not in self._seen), key=repr)
+        if extra:
+            raise self.fail(
+                extra[0], f"unknown key (expected one of {sorted(self._seen, key=str)})"
+            )
+
+
+def _is_number(v: Any) -> bool:
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return False
+    return math.isfinite(v) if isinstance(v, float) else abs(v) < 10**300
+
+
+def _show(v: Any) -> str:
+    """``repr(v)``, with why YAML 1.1 made it what it is when that is the surprise."""
+    if isinstance(v, str) and _NUMBER_TEXT.match(v.strip()):
+        if "e" in v.lower() and "." not in v:
+            return (
+                f"the string {v!r} (YAML 1.1 reads a number with an exponent but no dot, "
+                f"like 3e-2, as text: write 3.0e-2 or 0.03)"
+            )
+        return f"the string {v!r} (quoted: write the number without quotes)"
+    if isinstance(v, bool):
+        return f"{v!r} {_BOOL_HINT}"
+    if isinstance(v, float) and not math.isfinite(v):
+        return f"{v!r} (must be finite)"
+    text = repr(v)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _kind(v: Any) -> str:
+    return type(v).__name__
