@@ -45,8 +45,8 @@ class _StrictLoader(yaml.SafeLoader):
                     continue  # unhashable: the base class raises its own clear error
                 if first is not key_node.start_mark:
                     raise yaml.constructor.ConstructorError(
-                        "while constructing a mapping",
-                        node.start_mark,
+                        None,
+                        None,
                         f"duplicate key {key!r} (first given on line {first.line + 1})",
                         key_node.start_mark,
                     )
@@ -84,9 +84,18 @@ def parse_yaml(text: str, where: str = "<text>", what: str = "world file"):
     try:
         return yaml.load(text, Loader=_StrictLoader)  # a SafeLoader subclass
     except yaml.YAMLError as err:
-        raise ConfigError(f"{where}: {what} is not valid YAML: {err}") from err
+        raise ConfigError(f"{where}: {what} is not valid YAML: {_yaml_message(err)}") from err
     except RecursionError as err:
         raise ConfigError(f"{where}: {what} is nested too deeply") from err
+
+
+def _yaml_message(err: yaml.YAMLError) -> str:
+    """PyYAML's message on one line: where, what, and in what."""
+    mark = getattr(err, "problem_mark", None)
+    if not isinstance(err, yaml.MarkedYAMLError) or mark is None:
+        return " ".join(str(err).split())
+    context = f" ({err.context})" if err.context else ""
+    return f"line {mark.line + 1}, column {mark.column + 1}: {err.problem}{context}"
 
 
 class Reader:
