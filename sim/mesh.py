@@ -46,6 +46,7 @@ def load_triangles(path: str | Path, where: str = "") -> np.ndarray:
         raise ConfigError(f"{prefix}{path}: cannot read mesh file: {err}") from err
     if len(raw) > MAX_FILE_BYTES:
         raise ConfigError(f"{prefix}{path}: mesh file is larger than {MAX_FILE_BYTES} bytes")
+    _check_format(raw, kind, prefix, path)
     import trimesh  # imported here: only worlds with meshes need it
 
     try:
@@ -54,6 +55,31 @@ def load_triangles(path: str | Path, where: str = "") -> np.ndarray:
     except Exception as err:  # trimesh raises many kinds on malformed files
         raise ConfigError(f"{prefix}{path}: not a readable {kind.upper()} mesh: {err}") from err
     return _checked(tri.reshape(-1, 3, 3) if tri.size else tri.reshape(0, 3, 3), prefix, path)
+
+
+def _check_format(raw: bytes, kind: str, prefix: str, path: Path) -> None:
+    """Refuse what trimesh would guess at (it may fall back to optional text decoders)."""
+    if kind == "stl":
+        if len(raw) >= 84:
+            n = int.from_bytes(raw[80:84], "little")
+            if len(raw) == 84 + 50 * n:
+                return  # binary STL of n triangles
+        if raw.lstrip()[:5].lower() == b"solid" and _is_text(raw):
+            return  # ASCII STL
+        raise ConfigError(
+            f"{prefix}{path}: not an STL file (neither a binary STL whose size matches its "
+            f"triangle count, nor ASCII text starting with 'solid')"
+        )
+    if not _is_text(raw):
+        raise ConfigError(f"{prefix}{path}: not an OBJ file (not UTF-8 text)")
+
+
+def _is_text(raw: bytes) -> bool:
+    try:
+        raw.decode("utf-8")
+    except UnicodeDecodeError:
+        return False
+    return b"\x00" not in raw
 
 
 def _checked(tri: np.ndarray, prefix: str, path: Path) -> np.ndarray:
