@@ -53,6 +53,20 @@ class _StrictLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
+def read_bytes(path: str | Path, what: str, *, max_bytes: int, where: str = "") -> bytes:
+    """The bytes of ``path``, refusing a file larger than ``max_bytes`` without reading
+    it all; errors are ``ConfigError`` naming ``where`` (if given), the file and ``what``."""
+    prefix = f"{where}: {path}" if where else f"{path}"
+    try:
+        with Path(path).open("rb") as fh:
+            raw = fh.read(max_bytes + 1)
+    except (OSError, ValueError) as err:
+        raise ConfigError(f"{prefix}: cannot read {what}: {err}") from err
+    if len(raw) > max_bytes:
+        raise ConfigError(f"{prefix}: {what} is larger than {max_bytes} bytes; refusing it")
+    return raw
+
+
 def load_yaml(path: str | Path, what: str = "world file", *, max_bytes: int = MAX_YAML_BYTES):
     """The document in ``path`` (``yaml.safe_load`` semantics, duplicate keys refused).
 
@@ -60,13 +74,7 @@ def load_yaml(path: str | Path, what: str = "world file", *, max_bytes: int = MA
     UTF-8 text, or not valid YAML.
     """
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            raw = fh.read(max_bytes + 1)
-    except (OSError, ValueError) as err:
-        raise ConfigError(f"{path}: cannot read {what}: {err}") from err
-    if len(raw) > max_bytes:
-        raise ConfigError(f"{path}: {what} is larger than {max_bytes} bytes; refusing it")
+    raw = read_bytes(path, what, max_bytes=max_bytes)
     if b"\x00" in raw:
         at = raw.index(b"\x00")
         raise ConfigError(f"{path}: {what} is binary, not YAML text (NUL byte at offset {at})")

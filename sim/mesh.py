@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from drivers.errors import ConfigError
+from drivers.schema import read_bytes
 
 log = logging.getLogger(__name__)
 
@@ -39,13 +40,7 @@ def load_triangles(path: str | Path, where: str = "") -> np.ndarray:
         raise ConfigError(
             f"{prefix}{path}: a mesh must be an STL or OBJ file ({', '.join(FORMATS)})"
         )
-    try:
-        with path.open("rb") as fh:
-            raw = fh.read(MAX_FILE_BYTES + 1)
-    except (OSError, ValueError) as err:
-        raise ConfigError(f"{prefix}{path}: cannot read mesh file: {err}") from err
-    if len(raw) > MAX_FILE_BYTES:
-        raise ConfigError(f"{prefix}{path}: mesh file is larger than {MAX_FILE_BYTES} bytes")
+    raw = read_bytes(path, "mesh file", max_bytes=MAX_FILE_BYTES, where=where)
     _check_format(raw, kind, prefix, path)
     import trimesh  # imported here: only worlds with meshes need it
 
