@@ -371,3 +371,18 @@ def test_random_bytes_as_a_world_file_raise_nothing_but_config_error(tmp_path_fa
         load_world(p)
     except ConfigError as err:
         assert "r.yaml" in str(err)
+
+
+def test_the_reader_and_the_loader_do_not_import_the_emulator():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from sim.world import load_world\n"
+        "w = load_world('configs/worlds/default.yaml')\n"
+        "assert 'sim.emulator' not in sys.modules, 'emulator imported'\n"
+        "from sim import emulate_plane\n"
+        "assert 'sim.emulator' in sys.modules\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
