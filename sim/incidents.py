@@ -65,27 +65,29 @@ def ground_incident(world, scene, x: float, y: float, yaw_rad: float) -> Inciden
     """The fall or step under the robot at pose ``(x, y, yaw_rad)``, or None."""
     spec = world.robot
     names = list(spec.contact_points())
-    contacts = to_world(x, y, yaw_rad, np.array(list(spec.contact_points().values())))
-    top = scene.top_region(contacts)
-    z = scene.surface_z(contacts)
+    points = np.concatenate([np.array(list(spec.contact_points().values())), _ring(spec.radius_m)])
+    xy = to_world(x, y, yaw_rad, points)
+    top = scene.top_region(xy)  # one region lookup for the contacts and the outline
+    zs = np.array([z for z, _, _ in scene.regions] + [np.nan])
+    z = zs[top]
     for k, name in enumerate(names):
-        pos = (float(contacts[k, 0]), float(contacts[k, 1]))
+        pos = (float(xy[k, 0]), float(xy[k, 1]))
         if top[k] < 0:
             depth = world.below[0] if world.below is not None else math.inf
             return Incident("fall", "edge", -depth, pos, "edge", name)
         if z[k] < -spec.clearance_m:
             return Incident("fall", "divot", float(z[k]), pos, f"surface[{top[k]}]", name)
-    a = np.linspace(0.0, 2 * math.pi, OUTLINE_POINTS, endpoint=False)
-    ring = spec.radius_m * np.stack([np.cos(a), np.sin(a)], axis=1)
-    outline = np.concatenate([to_world(x, y, yaw_rad, ring), contacts])
-    z = scene.surface_z(outline)
-    raised = np.flatnonzero(np.nan_to_num(z, nan=-np.inf) > spec.clearance_m)
+    raised = np.flatnonzero((top >= 0) & (z > spec.clearance_m))
     if raised.size:
         k = int(raised[0])
-        i = int(scene.top_region(outline[k : k + 1])[0])
-        pos = (float(outline[k, 0]), float(outline[k, 1]))
-        return Incident("collision", "step", float(z[k]), pos, f"surface[{i}]", "footprint")
+        pos = (float(xy[k, 0]), float(xy[k, 1]))
+        return Incident("collision", "step", float(z[k]), pos, f"surface[{top[k]}]", "footprint")
     return None
+
+
+def _ring(radius_m: float) -> np.ndarray:
+    a = np.linspace(0.0, 2 * math.pi, OUTLINE_POINTS, endpoint=False)
+    return radius_m * np.stack([np.cos(a), np.sin(a)], axis=1)
 
 
 def footprint_incident(hits, owners: dict, order: dict) -> Incident | None:
