@@ -90,7 +90,11 @@ def load_yaml(path: str | Path, what: str = "world file", *, max_bytes: int = MA
 def parse_yaml(text: str, where: str = "<text>", what: str = "world file"):
     """``text`` as one YAML document, with ``load_yaml``'s rules and errors."""
     try:
-        return yaml.load(text, Loader=_StrictLoader)  # a SafeLoader subclass
+        loader = _StrictLoader(text)  # a SafeLoader subclass: no Python objects from data
+        try:
+            return loader.get_single_data()
+        finally:
+            loader.dispose()
     except yaml.YAMLError as err:
         raise ConfigError(f"{where}: {what} is not valid YAML: {_yaml_message(err)}") from err
     except RecursionError as err:

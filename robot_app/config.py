@@ -36,10 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from drivers.errors import ConfigError
-from sim.schema import Reader
+from drivers.schema import Reader, load_yaml
 
 DETECTORS = ("histogram", "peaks", "distances")
 BASES = ("create2", "null", "sim")
@@ -157,20 +154,8 @@ def _plain(v):
 
 # -- loading -----------------------------------------------------------------------------
 def load_config(path: str | Path) -> AppConfig:
-    """Read and validate a config file."""
-    path = Path(path)
-    try:
-        text = path.read_bytes()
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read config file: {err.strerror or err}") from err
-    if len(text) > 1 << 20:
-        raise ConfigError(f"{path}: config file is larger than 1 MB")
-    try:
-        data = yaml.safe_load(text.decode("utf-8"))
-    except UnicodeDecodeError as err:
-        raise ConfigError(f"{path}: not a text (UTF-8) file") from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+    """Read and validate a config file (``yaml.safe_load`` rules, duplicate keys refused)."""
+    data = load_yaml(path, "config file")
     return config_from_dict({} if data is None else data, where=str(path))
 
 

@@ -72,6 +72,8 @@ class RealtimeWorld:
                     self.hub._step()
                 except EndOfStream:
                     break
+                if self.hub.incident is not None:
+                    self._report(self.hub.incident)
                 with self._cond:
                     for name, q in self.hub._pending.items():
                         while q:
@@ -83,6 +85,18 @@ class RealtimeWorld:
             with self._cond:
                 self._stop.set()
                 self._cond.notify_all()
+
+    def _report(self, inc: dict) -> None:
+        """An incident reaches the robot's code the way it would on a Create 2: through
+        its bumper, wheel-drop or cliff sensors in the Open Interface stream."""
+        if inc["kind"] == "collision":
+            self.fake_base.set_bump(True, True)
+        elif inc.get("contact") in ("left_wheel", "right_wheel"):
+            self.fake_base.set_wheel_drop(
+                inc["contact"] == "left_wheel", inc["contact"] == "right_wheel"
+            )
+        else:
+            self.fake_base.set_cliff(front_left=True, front_right=True)
 
     def source(self, name: str) -> Callable[[int], Any]:
         def next_frame(i: int):

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 from collections import deque
 
-from drivers.base import DriveBase
+from drivers.base import HAZARDS, DriveBase
 from drivers.clock import ManualClock
 from drivers.errors import DriverError, EndOfStream, SensorDisconnected, SensorTimeout
 from drivers.sensor import RangeSensor, SensorStats
@@ -41,11 +41,7 @@ class SimHub:
     def _step(self) -> None:
         if self.incident is not None:
             raise EndOfStream(f"simulation ended: {self.incident['message']}")
-        out = self.env.step(self.command)
-        if len(out) == 5:
-            obs, _reward, terminated, _truncated, info = out
-        else:
-            obs, terminated, _truncated, info = out
+        obs, _reward, terminated, _truncated, info = self.env.step(self.command)
         for name, frame in sorted(obs.items(), key=lambda kv: kv[1].t_s):
             self._pending[name].append(frame)
         self.clock.set(self.env.t_s)
@@ -53,11 +49,8 @@ class SimHub:
         self.distance_m += ((x - self._last_xy[0]) ** 2 + (y - self._last_xy[1]) ** 2) ** 0.5
         self._last_xy = (x, y)
         if terminated:
-            incident = dict(info.get("incident") or {})
-            reason = info.get("reason") or "episode ended"
-            incident.setdefault("kind", "collision" if "collision" in reason else "fall")
-            incident.setdefault("position", [x, y])
-            incident["message"] = reason
+            incident = dict(info["incident"])
+            incident["message"] = info.get("reason") or incident["kind"]
             incident["t_s"] = self.env.t_s
             self.incident = incident
 
@@ -121,10 +114,20 @@ class SimBase(DriveBase):
         self.hub.command = (0.0, 0.0)
 
     def hazards(self) -> tuple[str, ...]:
+        """The incident as a Create 2 would report it: a collision is a bump, a wheel
+        over a drop a wheel drop, the caster over a drop the front cliff sensors."""
         inc = self.hub.incident
         if inc is None:
             return ()
-        return (f"{inc['kind']}: {inc['message']}",)
+        if inc["kind"] == "collision":
+            found = {"bump_left", "bump_right"}
+        elif inc.get("contact") == "left_wheel":
+            found = {"wheel_drop_left"}
+        elif inc.get("contact") == "right_wheel":
+            found = {"wheel_drop_right"}
+        else:
+            found = {"cliff_front_left", "cliff_front_right"}
+        return tuple(h for h in HAZARDS if h in found)
 
     def odometry(self) -> tuple[float, float, float] | None:
         return None
