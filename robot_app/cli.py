@@ -80,6 +80,15 @@ def main(argv: list[str] | None = None) -> int:
         where = f" ({err.filename})" if getattr(err, "filename", None) else ""
         print(f"robot-app: error: {err.strerror or err}{where}", file=sys.stderr)
         return 1
+    except Exception as err:
+        if args.verbose:
+            raise
+        print(
+            f"robot-app: internal error: {type(err).__name__}: {err} "
+            "(the motors were stopped; run with -v for the traceback)",
+            file=sys.stderr,
+        )
+        return 1
 
 
 if __name__ == "__main__":

@@ -100,6 +100,11 @@ def test_calibrate_then_drive_on_the_fakes(rig, tmp_path):
     assert rig.base.wait_for(lambda st: st.mode == "off", 2.0) and rig.stopped()
     models = Path(s["models_dir"])
     assert (models / "models.json").exists()
+    # the session recorded through the pty fakes replays to the same decisions
+    from robot_app.replay_run import run_replay
+
+    rep = run_replay(Path(s["log_dir"]), log_dir=str(tmp_path / "replays"))
+    assert rep["check"], rep["check_message"]
     # the saved models drive again without calibrating
     s2 = run_robot(cfg, models=models, duration_s=1.0)
     ev = read_events(Path(s2["log_dir"]))

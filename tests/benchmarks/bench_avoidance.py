@@ -95,6 +95,12 @@ def report(runs: list[dict], worlds: list[str]) -> None:
         "obstacle-free run of the same length: "
         + ", ".join(f"{k} {v:.2f} m" for k, v in free.items())
     )
+    clear = [r for r in runs if r["world"] == "open_floor"]
+    rates = [
+        f"{r['detector']} {600.0 * r['avoidance_entries'] / max(r['sim_time_s'], 1e-9):.1f}"
+        for r in clear
+    ]
+    print("false avoidance on the clear open floor, per 10 simulated min: " + ", ".join(rates))
 
 
 def main() -> None:
