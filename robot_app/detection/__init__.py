@@ -6,11 +6,18 @@ exception tree; no I/O module, no clock. See ``SurfaceModel`` for the entry poin
 
 from .ambient import ambient_level
 from .baselines import DistanceModel, PeakModel
+from .checks import check_calibration_frames
 from .detector import MixtureDetector
 from .mixture import SphericalMixture
 from .peaks import spline_peak_bins
 from .preprocess import preprocess
-from .ranges import bin_to_range, range_to_bin, trim_for_range, trim_range_m
+from .ranges import (
+    bin_to_range,
+    range_to_bin,
+    trim_for_range,
+    trim_range_m,
+    zone_trims_for_range,
+)
 from .surface_model import SurfaceModel
 
 __all__ = [
@@ -21,9 +28,11 @@ __all__ = [
     "SurfaceModel",
     "ambient_level",
     "bin_to_range",
+    "check_calibration_frames",
     "preprocess",
     "range_to_bin",
     "spline_peak_bins",
     "trim_for_range",
     "trim_range_m",
+    "zone_trims_for_range",
 ]

@@ -17,6 +17,7 @@ import numpy as np
 
 from drivers.errors import ModelError
 
+from .checks import check_calibration_frames
 from .detector import MixtureDetector
 from .peaks import spline_peak_bins
 from .preprocess import as_histograms, check_trim
@@ -30,6 +31,8 @@ class DistanceModel(MixtureDetector):
         d = as_histograms(x, name="distances")
         if d.ndim != 2:
             raise ModelError(f"expected distances of shape (n, zones), got {d.shape}")
+        if 0 in d.shape:
+            raise ModelError(f"no distances: got shape {d.shape}")
         if fitting:
             self.n_zones_ = int(d.shape[1])
         elif d.shape[1] != self.n_zones_:
@@ -41,7 +44,7 @@ class PeakModel(MixtureDetector):
     """Planar-surface model on spline histogram peaks (metres), input ``H (n, zones, bins)``.
 
     ``window`` is where the peak is searched, by default the method's trim window, so both
-    methods see the same range.
+    methods see the same range (validated into ``window_`` by ``fit``).
     """
 
     _param_names = ("window", *MixtureDetector._param_names)
@@ -52,7 +55,7 @@ class PeakModel(MixtureDetector):
         components: Iterable[int] = range(1, 16),
         target_fpr: float = 0.05,
         random_state: int | None = 0,
-        **kwargs,
+        **kwargs,  # selection, conformal, n_folds, reg_covar, n_init, max_iter
     ) -> None:
         super().__init__(
             components=components, target_fpr=target_fpr, random_state=random_state, **kwargs
@@ -63,5 +66,11 @@ class PeakModel(MixtureDetector):
         h = as_histograms(x)
         self._histogram_shape(h, fitting=fitting)
         if fitting:
-            self.window = check_trim(self.window, h.shape[2])
-        return bin_to_range(spline_peak_bins(h, tuple(self.window)))
+            self.window_ = check_trim(self.window, h.shape[2])
+            check_calibration_frames(h, name=type(self).__name__, trim=self.window_)
+        return bin_to_range(spline_peak_bins(h, self.window_))
+
+    def _check_loaded(self) -> None:
+        if not hasattr(self, "n_bins_") or not hasattr(self, "window_"):
+            raise ModelError("the model lacks its histogram size or peak window")
+        check_trim(self.window_, self.n_bins_)

@@ -1,21 +1,50 @@
-"""What every planar-surface detector shares: the AIC sweep, calibration and scoring.
+"""What every planar-surface detector shares: model selection, conformal calibration, scoring.
 
-A detector turns its input into a feature matrix ``(n, k)`` whose columns split into equal
-groups, one per zone (``_features``); everything else is common:
+A detector turns its input into a feature matrix ``(n, k)`` whose columns split into
+contiguous groups, one per zone (``_features``, ``_groups``); everything else is common.
 
-- ``fit``: a spherical mixture for every component count in ``components`` (capped so that
-  every cross-validation fold can fit it), keep the one of least AIC, then refit it on
-  ``n_folds`` contiguous folds to get *out-of-fold* log-likelihoods of the calibration
-  frames. Those are the reference distribution of "planar" scores. Contiguous folds (not
-  shuffled) because calibration frames come from one drive: neighbours look alike, and a
-  shuffled split would make new ground look more familiar than it is.
-- The planar p-value of a frame is its rank among the reference scores,
-  ``(1 + #{ref <= ll}) / (n + 1)``; ``deviation_probability = 1 - p``. ``is_deviation`` is
-  ``p <= target_fpr``, which keeps the false-positive rate on planar frames at or below
-  ``target_fpr`` when they resemble the calibration frames (a conformal test).
-  The smallest possible p-value is ``1 / (n + 1)``: with fewer than ``1/target_fpr - 1``
-  calibration frames ``is_deviation`` can never fire, and ``fit`` warns.
-- The same holds per zone, from the exact marginal of the mixture over the zone.
+Model selection (``selection``): a spherical mixture is fitted for component counts from
+``components`` (capped so that every calibration fold can fit them) and one is kept:
+
+- ``"aic"``: the paper's Eq. 4, least ``2 rho - 2 sum log L`` over every count (as the
+  paper's tables were made). On histograms it tends to run to the largest count: a
+  component holding one frame shrinks to the variance floor and gains more likelihood
+  than AIC charges for its ~k parameters.
+- ``"bic"`` (default): least ``rho ln(n) - 2 sum log L``; the count sweep stops once three
+  counts in a row are no better than the best.
+- ``"cv"``: most held-out log-likelihood over ``n_folds`` contiguous folds (same stop).
+
+Whichever is used, ``fit`` warns when the choice is the largest count tried.
+
+Calibration (``conformal``): the reference scores and the query scores come from the same
+models. ``"cross"`` (default, cross-conformal / CV+): the frames are cut into ``n_folds``
+contiguous folds (calibration frames come from one drive, neighbours look alike, and a
+shuffled split would make new ground look more familiar than it is); for each fold a
+model is selected *and* fitted on the other folds only, scores its own fold, and scores
+every query. A query's p-value is
+
+    p = (1 + sum_k #{i in fold k : s_k(x_i) <= s_k(x)}) / (n + 1)
+
+with ``s_k`` the log-likelihood under fold model ``k``. ``"split"``: one model selected
+and fitted on the first half of the frames, the second half its reference (the same
+formula with one fold).
+
+Guarantee (for exchangeable frames, marginal over the calibration set and the query; a
+frame from a drive over the same floor is close to that, not exactly): with
+``conformal="split"``, ``P(p <= a) <= a`` for every ``a`` (split conformal; Vovk et al.
+2005, Bates et al. 2023). With ``"cross"``, ``P(p <= a) <= 2a + (1 - K/n) / (K + 1)``
+in the worst case (the CV+ bound of Barber, Candes, Ramdas & Tibshirani 2021,
+Theorem 4); in practice it is close to ``a`` (tests/benchmarks/bench_calibration.py
+measures it over many calibration draws). ``is_deviation = p <= target_fpr``. The
+smallest possible p-value is ``1 / (n_ref + 1)``: with fewer reference frames than
+``1/target_fpr - 1`` (19 at 0.05) ``is_deviation`` can never fire, and ``fit`` warns.
+
+Zones: each zone's marginal log-likelihood (exact for a spherical mixture) gets a p-value
+the same way (``zone_p_value``), for steering. The frame-level p-value (``p_value``, the
+one ``is_deviation`` uses) is the conformal p-value of the joint log-likelihood over all
+zones: one statistic, so its guarantee holds for the frame, whatever zone deviates.
+Reacting to *any* zone's p-value instead tests nine times and can see up to nine times
+``target_fpr``.
 """
 
 from __future__ import annotations
@@ -28,10 +57,14 @@ import numpy as np
 
 from drivers.errors import ModelError
 
-from .mixture import SphericalMixture, aic, fit_spherical
-from .persistence import load_detector, save_detector
+from .mixture import SphericalMixture, aic, bic, fit_spherical
+from .persistence import fingerprint, load_detector, save_detector
 
 log = logging.getLogger(__name__)
+
+SELECTIONS = ("bic", "cv", "aic")
+CONFORMALS = ("cross", "split")
+_PATIENCE = 3  # bic / cv: stop the sweep after this many counts no better than the best
 
 
 class MixtureDetector:
@@ -41,6 +74,8 @@ class MixtureDetector:
         "components",
         "target_fpr",
         "random_state",
+        "selection",
+        "conformal",
         "n_folds",
         "reg_covar",
         "n_init",
@@ -53,6 +88,8 @@ class MixtureDetector:
         components: Iterable[int] = range(1, 16),
         target_fpr: float = 0.05,
         random_state: int | None = 0,
+        selection: str = "bic",
+        conformal: str = "cross",
         n_folds: int = 5,
         reg_covar: float = 1e-6,
         n_init: int = 1,
@@ -61,21 +98,48 @@ class MixtureDetector:
         self.components = components
         self.target_fpr = target_fpr
         self.random_state = random_state
+        self.selection = selection
+        self.conformal = conformal
         self.n_folds = n_folds
         self.reg_covar = reg_covar
         self.n_init = n_init
         self.max_iter = max_iter
 
+    # -- scikit-learn estimator protocol ----------------------------------------------
+    def get_params(self, deep: bool = True) -> dict:
+        """The constructor parameters, as stored (``sklearn.base.clone`` relies on it)."""
+        return {name: getattr(self, name) for name in self._param_names}
+
+    def set_params(self, **params) -> MixtureDetector:
+        """Set constructor parameters by name; returns ``self``."""
+        for name, value in params.items():
+            if name not in self._param_names:
+                raise ModelError(
+                    f"{type(self).__name__} has no parameter {name!r}; "
+                    f"known: {list(self._param_names)}"
+                )
+            setattr(self, name, value)
+        return self
+
     # -- subclass hooks -------------------------------------------------------------
     def _features(self, x: np.ndarray, *, fitting: bool) -> np.ndarray:
-        """Input -> feature matrix ``(n, n_zones_ * per_zone)``; validates the input."""
+        """Input -> feature matrix ``(n, k)``; validates the input."""
         raise NotImplementedError
+
+    def _check_loaded(self) -> None:
+        """Validate what ``load`` restored (subclasses check their learned windows)."""
+
+    def _groups(self) -> int | tuple[int, ...]:
+        """How the features split into zones: a count of equal groups, or their sizes."""
+        return self.n_zones_
 
     def _histogram_shape(self, h: np.ndarray, *, fitting: bool) -> None:
         """Check ``h (n, zones, bins)``; remember the shape when fitting, else compare."""
         if h.ndim != 3:
             hint = " (one frame? pass H[None])" if h.ndim == 2 else ""
             raise ModelError(f"expected histograms of shape (n, zones, bins), got {h.shape}{hint}")
+        if 0 in h.shape:
+            raise ModelError(f"no histograms: got shape {h.shape}")
         if fitting:
             self.n_zones_, self.n_bins_ = int(h.shape[1]), int(h.shape[2])
         elif h.shape[1:] != (self.n_zones_, self.n_bins_):
@@ -86,42 +150,116 @@ class MixtureDetector:
 
     # -- fitting -------------------------------------------------------------------
     def fit(self, x: np.ndarray) -> MixtureDetector:
-        """Fit the surface model to frames of a deviation-free plane; returns ``self``."""
+        """Fit the surface model to frames of a deviation-free plane; returns ``self``.
+
+        ``x``: the detector's input for ``n >= 2`` planar frames (``(n, zones, bins)``
+        raw counts for histogram models).
+        """
         self._check_params()
         feats = self._features(x, fitting=True)
         n = feats.shape[0]
         if n < 2:
             raise ModelError(f"fit needs at least 2 frames, got {n}")
         n_folds = min(int(self.n_folds), n)
-        largest = n - math.ceil(n / n_folds)  # smallest training fold
+        folds = _calibration_folds(n, n_folds, self.conformal)
+        largest = n - max(len(f) for f in folds)  # the smallest training set
+        if self.selection == "cv":
+            largest -= math.ceil(largest / n_folds)  # inner folds of that training set
         tried = sorted({int(c) for c in self.components if 1 <= int(c) <= largest})
         if not tried:
             raise ModelError(
                 f"no component count in {list(self.components)} fits {n} frames "
-                f"with {n_folds} folds (at most {largest})"
+                f"with {n_folds} folds (at most {max(largest, 0)})"
             )
-        fits = [self._fit_mixture(feats, c) for c in tried]
-        scores = np.array([aic(m, feats) for m in fits])
-        best = int(np.argmin(scores))  # ties: the first, i.e. the fewest components
-        self.mixture_ = fits[best]
-        self.n_components_ = tried[best]
+        c, mixture, crit, aics = self._select(feats, tried)
+        self.mixture_ = mixture
+        self.n_components_ = c
         self.components_tried_ = np.array(tried)
-        self.aic_ = scores
+        self.criterion_ = crit
+        self.aic_ = aics
         self.n_frames_ = n
-        oof_zone, oof = self._out_of_fold(feats, self.n_components_, n_folds)
-        self.calibration_log_likelihood_ = np.sort(oof)
-        self.calibration_zone_log_likelihood_ = np.sort(oof_zone, axis=0)
-        if 1.0 / (n + 1) > self.target_fpr:
+        if len(tried) > 1 and c == tried[-1]:
             log.warning(
-                "%d calibration frames: the smallest p-value is 1/%d = %.3f > target_fpr %.3f, "
+                "%s chose %d components, the largest tried (%s): the criterion may not have "
+                "a minimum in range; consider selection='bic' or 'cv', or more components",
+                self.selection,
+                c,
+                tried,
+            )
+        self._calibrate(feats, folds, tried)
+        n_ref = self.calibration_log_likelihood_.shape[0]
+        if 1.0 / (n_ref + 1) > self.target_fpr:
+            log.warning(
+                "%d reference frames: the smallest p-value is 1/%d = %.3f > target_fpr %.3f, "
                 "so is_deviation can never fire; collect at least %d frames",
-                n,
-                n + 1,
-                1.0 / (n + 1),
+                n_ref,
+                n_ref + 1,
+                1.0 / (n_ref + 1),
                 self.target_fpr,
-                math.ceil(1.0 / self.target_fpr) - 1,
+                (math.ceil(1.0 / self.target_fpr) - 1) * (n // n_ref),
             )
         return self
+
+    def _select(
+        self, feats: np.ndarray, tried: list[int]
+    ) -> tuple[int, SphericalMixture, np.ndarray, np.ndarray]:
+        """Choose a count on ``feats`` by ``selection``: ``(c, mixture, criterion, aic)``.
+
+        ``criterion`` and ``aic`` hold one value per count tried (NaN where the sweep
+        stopped early); lower criterion is better.
+        """
+        crit = np.full(len(tried), np.nan)
+        aics = np.full(len(tried), np.nan)
+        fits: dict[int, SphericalMixture] = {}
+        best = 0
+        for j, c in enumerate(tried):
+            if self.selection == "cv":
+                crit[j] = -2.0 * self._held_out_log_likelihood(feats, c)
+            else:
+                fits[c] = self._fit_mixture(feats, c)
+                aics[j] = aic(fits[c], feats)
+                crit[j] = aics[j] if self.selection == "aic" else bic(fits[c], feats)
+            if crit[j] < crit[best]:  # ties: the first, i.e. the fewest components
+                best = j
+            if self.selection != "aic" and j - best >= _PATIENCE:
+                break
+        c = tried[best]
+        mixture = fits.get(c) or self._fit_mixture(feats, c)
+        if self.selection == "cv":
+            aics[best] = aic(mixture, feats)
+        return c, mixture, crit, aics
+
+    def _held_out_log_likelihood(self, feats: np.ndarray, c: int) -> float:
+        n = feats.shape[0]
+        total = 0.0
+        for held in np.array_split(np.arange(n), min(int(self.n_folds), n)):
+            train = np.setdiff1d(np.arange(n), held)
+            total += float(self._fit_mixture(feats[train], c).log_density(feats[held]).sum())
+        return total
+
+    def _calibrate(self, feats: np.ndarray, folds: list[np.ndarray], tried: list[int]) -> None:
+        """Fold models (each selected and fitted without its fold) and their references."""
+        n = feats.shape[0]
+        models, comps, fold_of = [], [], np.full(n, -1, dtype=np.int64)
+        joint, zone = [], []
+        for k, held in enumerate(folds):
+            train = np.setdiff1d(np.arange(n), held)
+            cap = len(train)
+            if self.selection == "cv":
+                cap -= math.ceil(cap / min(int(self.n_folds), cap))
+            c, m, _, _ = self._select(feats[train], [t for t in tried if t <= cap])
+            models.append(m)
+            comps.append(c)
+            fold_of[held] = k
+            z, j = m.group_log_density(feats[held], self._groups())
+            zone.append(z)
+            joint.append(j)
+        order = np.concatenate(folds)
+        self.fold_mixtures_ = models
+        self.fold_components_ = np.array(comps, dtype=np.int64)
+        self.calibration_fold_ = fold_of[order]
+        self.calibration_log_likelihood_ = np.concatenate(joint)
+        self.calibration_zone_log_likelihood_ = np.concatenate(zone, axis=0)
 
     def _fit_mixture(self, feats: np.ndarray, c: int) -> SphericalMixture:
         return fit_spherical(
@@ -133,25 +271,32 @@ class MixtureDetector:
             max_iter=self.max_iter,
         )
 
-    def _out_of_fold(
-        self, feats: np.ndarray, c: int, n_folds: int
-    ) -> tuple[np.ndarray, np.ndarray]:
-        n = feats.shape[0]
-        zone = np.empty((n, self.n_zones_))
-        joint = np.empty(n)
-        for held in np.array_split(np.arange(n), n_folds):
-            train = np.setdiff1d(np.arange(n), held)
-            m = self._fit_mixture(feats[train], c)
-            zone[held], joint[held] = m.group_log_density(feats[held], self.n_zones_)
-        return zone, joint
-
     def _check_params(self) -> None:
-        if not 0.0 < float(self.target_fpr) < 1.0:
+        try:
+            fpr, folds, reg = float(self.target_fpr), int(self.n_folds), float(self.reg_covar)
+            n_init, max_iter = int(self.n_init), int(self.max_iter)
+            counts = [int(c) for c in self.components]
+        except (TypeError, ValueError) as err:
+            raise ModelError(
+                f"{type(self).__name__}: a parameter has the wrong type ({err})"
+            ) from err
+        if not 0.0 < fpr < 1.0:
             raise ModelError(f"target_fpr must be in (0, 1), got {self.target_fpr!r}")
-        if int(self.n_folds) < 2:
+        if folds < 2:
             raise ModelError(f"n_folds must be at least 2, got {self.n_folds!r}")
-        if not float(self.reg_covar) >= 0.0:
+        if not reg >= 0.0:
             raise ModelError(f"reg_covar must be >= 0, got {self.reg_covar!r}")
+        if n_init < 1 or max_iter < 1:
+            raise ModelError(f"n_init and max_iter must be >= 1, got {n_init}, {max_iter}")
+        if not counts:
+            raise ModelError("components must list at least one component count")
+        if self.selection not in SELECTIONS:
+            raise ModelError(f"selection must be one of {SELECTIONS}, got {self.selection!r}")
+        if self.conformal not in CONFORMALS:
+            raise ModelError(f"conformal must be one of {CONFORMALS}, got {self.conformal!r}")
+        rs = self.random_state
+        if rs is not None and (isinstance(rs, bool) or not isinstance(rs, int | np.integer)):
+            raise ModelError(f"random_state must be an integer or None, got {rs!r}")
 
     # -- scoring -------------------------------------------------------------------
     def _check_fitted(self) -> None:
@@ -161,10 +306,10 @@ class MixtureDetector:
 
     def _scores(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         self._check_fitted()
-        return self.mixture_.group_log_density(self._features(x, fitting=False), self.n_zones_)
+        return self.mixture_.group_log_density(self._features(x, fitting=False), self._groups())
 
     def log_likelihood(self, x: np.ndarray) -> np.ndarray:
-        """Log-likelihood of each frame under the surface model, ``(n,)``."""
+        """Log-likelihood of each frame under the surface model (all frames), ``(n,)``."""
         self._check_fitted()
         return self.mixture_.log_density(self._features(x, fitting=False))
 
@@ -173,48 +318,113 @@ class MixtureDetector:
         return self._scores(x)[0]
 
     def planar_p_value(self, x: np.ndarray) -> np.ndarray:
-        """Rank of each frame's log-likelihood among the calibration frames', ``(n,)``."""
-        self._check_fitted()
-        return _p_value(self.calibration_log_likelihood_, self.log_likelihood(x))
+        """The frame-level conformal p-value of each frame, ``(n,)`` (see the module doc)."""
+        return self.score(x)["p_value"]
 
     def deviation_probability(self, x: np.ndarray) -> np.ndarray:
-        """``1 - planar p-value`` of each frame, in [0, 1], ``(n,)``."""
-        return 1.0 - self.planar_p_value(x)
+        """``1 - p_value`` of each frame, in [0, 1], ``(n,)``."""
+        return self.score(x)["deviation_probability"]
 
     def is_deviation(self, x: np.ndarray) -> np.ndarray:
-        """Whether each frame's planar p-value is at most ``target_fpr``, ``(n,)`` bool."""
-        return self.planar_p_value(x) <= self.target_fpr
+        """``p_value <= target_fpr`` per frame, ``(n,)`` bool (guarantee: module doc)."""
+        return self.score(x)["is_deviation"]
 
     def zone_deviation_probability(self, x: np.ndarray) -> np.ndarray:
-        """Per-zone ``1 - p-value`` against the zones' calibration scores, ``(n, zones)``."""
-        self._check_fitted()
-        return 1.0 - self._zone_p_values(self.zone_log_likelihood(x))
+        """Per-zone ``1 - zone_p_value``, ``(n, zones)``."""
+        return self.score(x)["zone_deviation_probability"]
 
     def score(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        """Everything the runner needs for a batch in one pass over the features."""
-        zone, joint = self._scores(x)
-        p = _p_value(self.calibration_log_likelihood_, joint)
-        zone_p = self._zone_p_values(zone)
+        """Everything the runner needs for a batch, in one pass over the features.
+
+        Returns a dict of arrays:
+
+        - ``log_likelihood (n,)``, ``zone_log_likelihood (n, zones)``: under the model
+          fitted on all calibration frames (``mixture_``);
+        - ``p_value (n,)``: the frame-level conformal p-value (joint log-likelihood under
+          every fold model, ranked among that fold's reference frames);
+          ``deviation_probability = 1 - p_value``; ``is_deviation = p_value <=
+          target_fpr``, whose false-positive rate on planar frames the module docstring
+          bounds;
+        - ``zone_p_value (n, zones)``, ``zone_deviation_probability = 1 - zone_p_value``:
+          the same per zone, each valid for its zone alone (for steering).
+        """
+        self._check_fitted()
+        feats = self._features(x, fitting=False)
+        groups = self._groups()
+        zone, joint = self.mixture_.group_log_density(feats, groups)
+        count = np.zeros(joint.shape[0])
+        zone_count = np.zeros(zone.shape)
+        for k, (ref, zone_ref) in enumerate(self._references()):
+            zk, jk = self.fold_mixtures_[k].group_log_density(feats, groups)
+            count += np.searchsorted(ref, jk, side="right")
+            for z in range(zone.shape[1]):
+                zone_count[:, z] += np.searchsorted(zone_ref[:, z], zk[:, z], side="right")
+        n_ref = self.calibration_log_likelihood_.shape[0]
+        p = (1.0 + count) / (n_ref + 1.0)
+        zone_p = (1.0 + zone_count) / (n_ref + 1.0)
         return {
             "log_likelihood": joint,
             "zone_log_likelihood": zone,
+            "p_value": p,
+            "zone_p_value": zone_p,
             "deviation_probability": 1.0 - p,
             "is_deviation": p <= self.target_fpr,
             "zone_deviation_probability": 1.0 - zone_p,
         }
 
-    def _zone_p_values(self, zone: np.ndarray) -> np.ndarray:
-        """Each zone's score ranked among that zone's calibration scores, ``(n, zones)``."""
-        ref = self.calibration_zone_log_likelihood_
-        return np.stack([_p_value(ref[:, z], zone[:, z]) for z in range(ref.shape[1])], axis=1)
+    def _references(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per fold: its frames' sorted joint and per-zone (column-sorted) scores."""
+        cached = self.__dict__.get("_reference_cache")
+        if cached is None or cached[0] is not self.calibration_log_likelihood_:
+            fold = self.calibration_fold_
+            refs = [
+                (
+                    np.sort(self.calibration_log_likelihood_[fold == k]),
+                    np.sort(self.calibration_zone_log_likelihood_[fold == k], axis=0),
+                )
+                for k in range(len(self.fold_mixtures_))
+            ]
+            cached = (self.calibration_log_likelihood_, refs)
+            self._reference_cache = cached
+        return cached[1]
+
+    # -- description -----------------------------------------------------------------
+    def summary(self) -> dict:
+        """What was fitted, as plain values (for logs and session records).
+
+        Keys: ``class``, ``n_components``, ``components_tried``, ``selection``,
+        ``conformal``, ``fold_components``, ``target_fpr``, ``n_frames``,
+        ``n_reference``, ``min_p_value`` (``1/(n_reference+1)``), ``expected_fpr``
+        (the largest attainable p-value at or below ``target_fpr``, which is the
+        false-positive rate of exchangeable planar frames up to the cross-conformal
+        slack) and ``fingerprint``; subclasses add theirs (``trim``, ``range_m``).
+        """
+        self._check_fitted()
+        n_ref = int(self.calibration_log_likelihood_.shape[0])
+        return {
+            "class": type(self).__name__,
+            "n_components": int(self.n_components_),
+            "components_tried": [int(c) for c in self.components_tried_],
+            "selection": self.selection,
+            "conformal": self.conformal,
+            "fold_components": [int(c) for c in self.fold_components_],
+            "target_fpr": float(self.target_fpr),
+            "n_frames": int(self.n_frames_),
+            "n_reference": n_ref,
+            "min_p_value": 1.0 / (n_ref + 1),
+            "expected_fpr": math.floor(float(self.target_fpr) * (n_ref + 1) + 1e-9) / (n_ref + 1),
+            "fingerprint": self.fingerprint(),
+        }
 
     # -- persistence ---------------------------------------------------------------
-    def get_params(self) -> dict:
-        out = {}
-        for name in self._param_names:
-            v = getattr(self, name)
-            out[name] = list(v) if isinstance(v, range | tuple | list) else v
-        return out
+    def fingerprint(self) -> str:
+        """Hex SHA-256 over the class, parameters, learned sizes and arrays.
+
+        The same digest ``save`` writes into the model file (and ``load`` checks), so a
+        session log can say exactly which model made a decision.
+        """
+        self._check_fitted()
+        return fingerprint(self)
 
     def save(self, path) -> None:
         """Write the fitted model to ``path`` (``.npz`` arrays + JSON metadata, no pickle)."""
@@ -227,7 +437,8 @@ class MixtureDetector:
         return load_detector(path, cls)
 
 
-def _p_value(reference_sorted: np.ndarray, scores: np.ndarray) -> np.ndarray:
-    n = reference_sorted.shape[0]
-    rank = np.searchsorted(reference_sorted, scores, side="right")
-    return (1.0 + rank) / (n + 1.0)
+def _calibration_folds(n: int, n_folds: int, conformal: str) -> list[np.ndarray]:
+    """Contiguous reference blocks: ``n_folds`` of them (cross), or the second half (split)."""
+    if conformal == "split":
+        return [np.arange(n // 2, n)]
+    return np.array_split(np.arange(n), n_folds)

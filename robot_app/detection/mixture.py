@@ -1,7 +1,12 @@
 """Spherical Gaussian mixtures: fitting with scikit-learn's EM, scoring with numpy.
 
 The paper (Eq. 3) models a flattened pre-processed frame with ``c`` components, each with
-a mean per bin, one variance and a weight. ``SphericalMixture`` holds exactly that and
+a mean per bin, one variance and a weight. As the paper's code did, Eq. 3 is implemented
+as scikit-learn's ``GaussianMixture(covariance_type="spherical")``: the density of a
+frame is a *sum over components of a product over bins*,
+``sum_c w_c prod_b N(x_b; mu_cb, var_c)``, one mixture over the whole frame; not one
+mixture per bin (a product over bins of sums over components), as the formula in the
+paper can be read. ``SphericalMixture`` holds exactly that and
 scores it with vectorised numpy (it agrees with ``GaussianMixture.score_samples`` to
 1e-9 relative; a test checks). It also gives exact marginals over groups of dimensions:
 the marginal of a spherical mixture over a zone's bins is the mixture of the same weights,
@@ -12,6 +17,7 @@ deviation is.
 from __future__ import annotations
 
 import functools
+import itertools
 import logging
 import warnings
 from dataclasses import dataclass
@@ -19,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
+from threadpoolctl import threadpool_limits
 
 from drivers.errors import ModelError
 
@@ -63,14 +70,22 @@ class SphericalMixture:
         comp = self.n_features * self._half_log_norm - self._half_precision * np.maximum(sq, 0.0)
         return _logsumexp(comp + self._log_weights, axis=1)
 
-    def group_log_density(self, x: np.ndarray, n_groups: int) -> tuple[np.ndarray, np.ndarray]:
-        """Marginal log-densities over ``n_groups`` equal, contiguous groups of features.
+    def group_log_density(
+        self, x: np.ndarray, groups: int | tuple[int, ...]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Marginal log-densities over contiguous groups of features (the zones).
 
-        Returns ``(per_group (n, n_groups), joint (n,))``.
+        ``groups`` is either a number of equal groups or the size of each group in order
+        (per-zone trim windows keep different numbers of bins). The marginal of a spherical
+        mixture over a group is the mixture of the same weights, the group's slice of the
+        means and the same variances. Returns ``(per_group (n, n_groups), joint (n,))``.
         """
+        if not isinstance(groups, int | np.integer):
+            return self._unequal_group_log_density(x, tuple(int(g) for g in groups))
+        n_groups = int(groups)
         x, size = self._check(x, n_groups)
         n = x.shape[0]
-        groups = np.empty((n, n_groups))
+        out_groups = np.empty((n, n_groups))
         joint = np.empty(n)
         step = max(1, _CHUNK_ELEMENTS // max(1, self.n_components * self.n_features))
         for s in range(0, n, step):
@@ -84,11 +99,30 @@ class SphericalMixture:
             comp = size * self._half_log_norm[:, None] - self._half_precision[:, None] * np.maximum(
                 sq, 0.0
             )
-            groups[s : s + step] = _logsumexp(comp + self._log_weights[:, None], axis=1)
+            out_groups[s : s + step] = _logsumexp(comp + self._log_weights[:, None], axis=1)
             # The joint exactly as log_density computes it (not the sum over groups, which
             # differs in the last bits), so score() and log_likelihood() always agree.
             joint[s : s + step] = self._joint(x[s : s + step])
-        return groups, joint
+        return out_groups, joint
+
+    def _unequal_group_log_density(
+        self, x: np.ndarray, sizes: tuple[int, ...]
+    ) -> tuple[np.ndarray, np.ndarray]:
+        x = np.asarray(x, dtype=np.float64)
+        if x.ndim != 2 or x.shape[1] != self.n_features or sum(sizes) != self.n_features:
+            raise ModelError(
+                f"expected {self.n_features} features in groups {sizes}, got shape {x.shape}"
+            )
+        n = x.shape[0]
+        out_groups = np.empty((n, len(sizes)))
+        edges = np.concatenate([[0], np.cumsum(sizes)])
+        for g, (a, b) in enumerate(itertools.pairwise(edges)):
+            xg, mg = x[:, a:b], self.means[:, a:b]
+            sq = np.einsum("ns,ns->n", xg, xg)[:, None] - 2.0 * (xg @ mg.T)
+            sq += np.einsum("cs,cs->c", mg, mg)
+            comp = (b - a) * self._half_log_norm - self._half_precision * np.maximum(sq, 0.0)
+            out_groups[:, g] = _logsumexp(comp + self._log_weights, axis=1)
+        return out_groups, self.log_density(x)
 
     def _check(self, x: np.ndarray, n_groups: int) -> tuple[np.ndarray, int]:
         x = np.asarray(x, dtype=np.float64)
@@ -158,7 +192,9 @@ def fit_spherical(
         n_init=n_init,
         max_iter=max_iter,
     )
-    with warnings.catch_warnings(record=True) as caught:
+    # A calibration fit is small (tens to hundreds of frames): k-means' OpenMP threads
+    # cost more than they save (4x slower on two busy cores), so one thread.
+    with warnings.catch_warnings(record=True) as caught, threadpool_limits(1):
         warnings.simplefilter("always", ConvergenceWarning)
         gm.fit(x)
     if any(issubclass(w.category, ConvergenceWarning) for w in caught):
@@ -173,6 +209,12 @@ def aic(mixture: SphericalMixture, x: np.ndarray) -> float:
     scikit-learn counts one parameter fewer, a constant that never changes the choice.)
     """
     return 2.0 * mixture.n_parameters - 2.0 * float(mixture.log_density(x).sum())
+
+
+def bic(mixture: SphericalMixture, x: np.ndarray) -> float:
+    """Bayesian information criterion ``rho * ln(n) - 2*sum(log L)`` with the paper's ``rho``."""
+    n = x.shape[0]
+    return mixture.n_parameters * float(np.log(n)) - 2.0 * float(mixture.log_density(x).sum())
 
 
 def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:

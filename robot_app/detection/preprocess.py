@@ -114,3 +114,70 @@ def preprocess(
         # Where the norm is zero every value of ``out`` already is (all bins equal).
         np.divide(out, l1, out=out, where=l1 > 0)
     return out[..., kept]
+
+
+def check_zone_trims(
+    trim, n_zones: int, n_bins: int
+) -> tuple[tuple[int, int], ...] | tuple[int, int]:
+    """Validate ``trim``: one ``(start, stop)`` for all zones, or one per zone.
+
+    Returns the single window as ``(start, stop)`` or the per-zone ones as a tuple of
+    ``n_zones`` windows.
+    """
+    try:
+        items = list(trim)
+    except TypeError as err:
+        raise ModelError(
+            f"trim must be (start, stop) or {n_zones} such pairs, got {trim!r}"
+        ) from err
+    if len(items) == 2 and all(np.ndim(v) == 0 for v in items):
+        return check_trim(trim, n_bins)
+    if len(items) != n_zones:
+        raise ModelError(
+            f"trim must be (start, stop) or one pair per zone ({n_zones}), got {len(items)} items"
+        )
+    out = []
+    for z, t in enumerate(items):
+        try:
+            out.append(check_trim(t, n_bins))
+        except ModelError as err:
+            raise ModelError(f"trim of zone {z}: {err}") from err
+    return tuple(out)
+
+
+def zone_features(
+    histograms: np.ndarray,
+    trims: tuple[tuple[int, int], ...],
+    *,
+    sigma: float = 5.0,
+    ambient: bool = True,
+    normalize: bool = True,
+    norm: str = "ambient_removed",
+    norm_range: str = "histogram",
+) -> np.ndarray:
+    """``preprocess`` with a window per zone: ``(n, zones, bins)`` -> ``(n, sum of widths)``.
+
+    Zone ``z`` keeps bins ``trims[z]``; with ``norm_range="trim"`` its norm is taken over
+    its own window. The zones' kept bins are concatenated in zone order.
+    """
+    h = as_histograms(histograms)
+    full = preprocess(
+        h,
+        sigma=sigma,
+        trim=None,
+        ambient=ambient,
+        normalize=False,
+        norm=norm,
+        norm_range="histogram",
+    )
+    parts = []
+    for z, (start, stop) in enumerate(trims):
+        out = full[:, z]
+        if normalize:
+            basis = out if norm == "ambient_removed" else h[:, z]
+            if norm_range == "trim":
+                basis = basis[:, start:stop]
+            l1 = np.abs(basis).sum(axis=-1, keepdims=True)
+            out = np.divide(out, l1, out=np.array(out), where=l1 > 0)
+        parts.append(out[:, start:stop])
+    return np.concatenate(parts, axis=1)

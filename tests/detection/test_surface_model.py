@@ -1,8 +1,11 @@
+import logging
+
 import numpy as np
 import pytest
 
 from drivers.errors import ModelError
-from robot_app.detection import SurfaceModel
+from robot_app.detection import PeakModel, SurfaceModel, bin_to_range, zone_trims_for_range
+from robot_app.detection.mixture import aic, fit_spherical
 from tests.conftest import synthetic_frames
 
 
@@ -38,34 +41,12 @@ def test_deterministic_for_a_seed():
     np.testing.assert_array_equal(a.log_likelihood(h), b.log_likelihood(h))
 
 
-def test_aic_finds_the_number_of_surfaces():
-    # Three surfaces seen from the same pose: pulses at different shapes (known truth).
-    rng = np.random.default_rng(2)
-    h = np.concatenate(
-        [synthetic_frames(30, rng, peak_bin=p, counts=2e6) for p in (25.0, 32.0, 40.0)]
-    )
-    m = SurfaceModel(components=range(1, 8)).fit(h)
-    assert m.n_components_ == 3
-
-
 def test_components_are_capped_by_the_frames():
     h = synthetic_frames(6, np.random.default_rng(3))
     m = SurfaceModel().fit(h)
     assert m.components_tried_.max() <= 6 - 2  # 5 folds of 6 frames: smallest train is 4
     with pytest.raises(ModelError, match="at least 2 frames"):
         SurfaceModel().fit(h[:1])
-
-
-def test_achieved_false_positive_rate_on_held_out_planar_frames():
-    rng = np.random.default_rng(4)
-    fit = synthetic_frames(100, rng, albedo_sd=0.2)
-    held = synthetic_frames(3000, rng, albedo_sd=0.2)
-    m = SurfaceModel(target_fpr=0.05).fit(fit)
-    fpr = m.is_deviation(held).mean()
-    # Conformal guarantee: <= target on exchangeable frames; the folds make it conservative.
-    assert 0.0 < fpr <= 0.05 + 3 * np.sqrt(0.05 * 0.95 / 3000)
-    p = m.deviation_probability(held)
-    assert p.min() >= 0.0 and p.max() <= 1.0
 
 
 def test_deviations_score_low_and_zone_marginals_say_where():
@@ -131,3 +112,184 @@ def test_bad_parameters_are_named():
         SurfaceModel(norm="max").fit(h)
     with pytest.raises(ModelError, match="component"):
         SurfaceModel(components=[50]).fit(h)
+    with pytest.raises(ModelError, match="selection"):
+        SurfaceModel(selection="hqic").fit(h)
+    with pytest.raises(ModelError, match="conformal"):
+        SurfaceModel(conformal="full").fit(h)
+    with pytest.raises(ModelError, match="sigma"):
+        SurfaceModel(sigma="abc").fit(h)
+    with pytest.raises(ModelError, match="random_state"):
+        SurfaceModel(random_state=1.5).fit(h)
+
+
+@pytest.mark.parametrize("shape", [(0, 9, 128), (3, 0, 128), (3, 9, 0)])
+def test_empty_input_is_a_model_error(shape):
+    with pytest.raises(ModelError, match=r"no histograms|none to fit"):
+        SurfaceModel().fit(np.zeros(shape))
+    m = SurfaceModel(components=[1]).fit(synthetic_frames(10, np.random.default_rng(0)))
+    if shape[1:] == (9, 128):
+        with pytest.raises(ModelError, match="no histograms"):
+            m.score(np.zeros(shape))
+
+
+def test_bic_finds_the_number_of_surfaces_where_cv_and_aic_may_not():
+    # Three surfaces seen from the same pose (known truth), shuffled. With the variance
+    # floor far below the spread (reg_covar=1e-9) AIC's singleton components appear in a
+    # fold; BIC finds three in the full model and in every fold model.
+    rng = np.random.default_rng(2)
+    h = np.concatenate(
+        [synthetic_frames(30, rng, peak_bin=p, counts=2e6) for p in (25.0, 32.0, 40.0)]
+    )
+    h = h[rng.permutation(len(h))]
+    for reg in (1e-6, 1e-9):
+        m = SurfaceModel(components=range(1, 8), reg_covar=reg).fit(h)
+        assert m.n_components_ == 3
+        assert m.fold_components_.tolist() == [3] * 5
+
+
+def test_aic_is_kept_exactly_for_the_papers_tables():
+    h = synthetic_frames(30, np.random.default_rng(11), albedo_sd=0.2)
+    m = SurfaceModel(selection="aic", components=range(1, 6)).fit(h)
+    x = m._features(h, fitting=False)
+    expect = [aic(fit_spherical(x, c, random_state=0), x) for c in range(1, 6)]
+    np.testing.assert_allclose(m.aic_, expect, rtol=1e-12)
+    assert m.n_components_ == 1 + int(np.argmin(expect))
+    np.testing.assert_array_equal(m.criterion_, m.aic_)
+
+
+def test_a_choice_at_the_end_of_the_range_warns(caplog):
+    rng = np.random.default_rng(2)
+    h = np.concatenate(
+        [synthetic_frames(20, rng, peak_bin=p, counts=2e6) for p in (25.0, 32.0, 40.0)]
+    )
+    with caplog.at_level(logging.WARNING, logger="robot_app.detection.detector"):
+        m = SurfaceModel(components=[1, 2]).fit(h)
+    assert m.n_components_ == 2
+    assert "the largest tried" in caplog.text
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger="robot_app.detection.detector"):
+        SurfaceModel(components=range(1, 6)).fit(h)
+    assert "the largest tried" not in caplog.text
+
+
+def _fpr_over_draws(conformal, n, draws, alpha, seed):
+    rng = np.random.default_rng(seed)
+    rates = []
+    for _ in range(draws):
+        fit = synthetic_frames(n, rng, albedo_sd=0.2)
+        test = synthetic_frames(200, rng, albedo_sd=0.2)
+        m = SurfaceModel(trim=(24, 36), components=[1, 2], conformal=conformal, target_fpr=alpha)
+        s = m.fit(fit).score(test)
+        assert np.array_equal(s["is_deviation"], s["p_value"] <= alpha)
+        rates.append(s["is_deviation"].mean())
+    return np.array(rates)
+
+
+@pytest.mark.parametrize(("conformal", "seed"), [("cross", 21), ("split", 22)])
+def test_false_positive_rate_holds_over_calibration_draws(conformal, seed):
+    # The guarantee is marginal over calibration sets: the mean over draws. 40 frames:
+    # p-values step by 1/41 (cross) or 1/21 (split), so the exact level at 0.1 is 4/41 or
+    # 2/21. Per draw the rate spreads (sd ~0.04), the mean of 30 draws by ~0.01.
+    rates = _fpr_over_draws(conformal, 40, 30, 0.1, seed)
+    level = (4 / 41) if conformal == "cross" else (2 / 21)
+    assert rates.mean() <= level + 0.03, rates
+    assert rates.mean() >= level - 0.04, rates  # not trivially conservative
+
+
+def test_score_keys_and_their_relations():
+    rng = np.random.default_rng(7)
+    m = SurfaceModel(target_fpr=0.1).fit(synthetic_frames(40, rng))
+    h = np.concatenate(
+        [synthetic_frames(20, rng), synthetic_frames(5, rng, bump_zone=2, bump_counts=5e4)]
+    )
+    s = m.score(h)
+    assert set(s) == {
+        "log_likelihood",
+        "zone_log_likelihood",
+        "p_value",
+        "zone_p_value",
+        "deviation_probability",
+        "is_deviation",
+        "zone_deviation_probability",
+    }
+    assert s["p_value"].shape == (25,) and s["zone_p_value"].shape == (25, 9)
+    np.testing.assert_array_equal(s["deviation_probability"], 1.0 - s["p_value"])
+    np.testing.assert_array_equal(s["zone_deviation_probability"], 1.0 - s["zone_p_value"])
+    np.testing.assert_array_equal(s["is_deviation"], s["p_value"] <= 0.1)
+    grid = s["p_value"] * 41
+    np.testing.assert_allclose(grid, np.round(grid))  # ranks among 40 reference frames
+    assert s["p_value"].min() >= 1 / 41 and s["p_value"].max() <= 1.0
+    assert s["is_deviation"][20:].all()
+    assert np.argmin(s["zone_p_value"][20:].mean(0)) == 2
+
+
+def test_fit_keeps_the_constructor_parameters_and_clone_works():
+    from sklearn.base import clone
+
+    m = SurfaceModel(trim=[13, 60], components=range(1, 4), random_state=np.int64(3))
+    m.fit(synthetic_frames(20, np.random.default_rng(0)))
+    assert m.trim == [13, 60] and m.trim_ == (13, 60)
+    c = clone(m)
+    assert not hasattr(c, "mixture_")
+    assert c.get_params(deep=True) == m.get_params(deep=True)
+    assert c.set_params(target_fpr=0.2) is c and c.target_fpr == 0.2
+    with pytest.raises(ModelError, match="no parameter"):
+        c.set_params(bogus=1)
+    p = PeakModel(window=[13, 60], components=[1, 2]).fit(
+        synthetic_frames(20, np.random.default_rng(1))
+    )
+    assert p.window == [13, 60] and p.window_ == (13, 60)
+    assert clone(p).get_params() == p.get_params()
+
+
+def test_per_zone_trims_from_a_range():
+    trims = zone_trims_for_range(0.4)
+    assert len(trims) == 9
+    for z, (start, stop) in enumerate(trims):
+        assert start == 13
+        assert bin_to_range(stop - 1, zone=z) <= 0.4 < bin_to_range(stop, zone=z)
+    assert len({t[1] for t in trims}) > 1  # the zones differ
+    rng = np.random.default_rng(12)
+    m = SurfaceModel(trim=trims, norm_range="trim", components=range(1, 4)).fit(
+        synthetic_frames(30, rng)
+    )
+    assert m.trim_ == trims and m.mixture_.n_features == sum(b - a for a, b in trims)
+    far = synthetic_frames(50, rng, bump_zone=4, bump_bin=trims[4][1] + 3, bump_counts=2e4)
+    near = synthetic_frames(50, rng, bump_zone=4, bump_bin=trims[4][1] - 8, bump_counts=2e4)
+    assert m.is_deviation(far).mean() < 0.2
+    assert m.is_deviation(near).mean() > 0.9
+    s = m.summary()
+    assert s["trim"] == [list(t) for t in trims]
+    assert all(0.4 - 1 / 69.0 <= r <= 0.4 for r in s["range_m"])  # one bin
+    with pytest.raises(ModelError, match="zone 3"):
+        SurfaceModel(trim=[(13, 40)] * 3 + [(50, 20)] + [(13, 40)] * 5).fit(
+            synthetic_frames(20, rng)
+        )
+    with pytest.raises(ModelError, match="one pair per zone"):
+        SurfaceModel(trim=[(13, 40)] * 4).fit(synthetic_frames(20, rng))
+
+
+def test_summary_and_fingerprint():
+    rng = np.random.default_rng(13)
+    h = synthetic_frames(30, rng)
+    m = SurfaceModel(trim=(13, 60), components=range(1, 4)).fit(h)
+    s = m.summary()
+    for key in (
+        "n_components",
+        "selection",
+        "target_fpr",
+        "n_frames",
+        "trim",
+        "range_m",
+        "expected_fpr",
+        "fold_components",
+        "fingerprint",
+    ):
+        assert key in s, key
+    assert s["n_frames"] == 30 and s["selection"] == "bic" and s["trim"] == [13, 60]
+    assert s["expected_fpr"] == pytest.approx(1 / 31)
+    fp = m.fingerprint()
+    assert len(fp) == 64 and int(fp, 16) >= 0 and s["fingerprint"] == fp
+    assert SurfaceModel(trim=(13, 60), components=range(1, 4)).fit(h).fingerprint() == fp
+    m.target_fpr = 0.1
+    assert m.fingerprint() != fp

@@ -1,0 +1,135 @@
+"""Is a batch of calibration frames usable? Clear errors instead of a model that flags all.
+
+A dead, blinded, stuck or saturated sensor gives frames that scikit-learn fits with at
+most convergence warnings, and the model then calls every real frame a deviation.
+``check_calibration_frames`` refuses them first, naming the sensor, the frame and why.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drivers.errors import ModelError
+
+from .ambient import kde_mode
+from .preprocess import as_histograms
+
+COUNT_CEILING = 2**24 - 1  # the TMF8820 sends 24-bit bin counts
+FLAT_TOP_BINS = 3  # this many equal bins at a zone's maximum: a clipped (piled-up) peak
+FLAT_TOP_MIN_COUNTS = 1000.0  # ... when the maximum is this far above ambient
+RETURN_SIGMAS = 6.0  # a return: some kept bin this many Poisson sigmas above ambient ...
+RETURN_MIN_COUNTS = 20.0  # ... and at least this many counts above it
+
+
+def check_calibration_frames(
+    H: np.ndarray,
+    *,
+    name: str = "sensor",
+    trim: tuple[int, int] | tuple[tuple[int, int], ...] | None = (13, 73),
+    sigma: float = 5.0,
+) -> None:
+    """Raise ``ModelError`` naming ``name`` and the reason if frames cannot calibrate a model.
+
+    Parameters
+    ----------
+    H : array (n, zones, bins)
+        Raw counts of the calibration frames.
+    name : str
+        The sensor's name, used in the message.
+    trim : (start, stop), one such window per zone, or None (all bins)
+        Where the floor must show: a zone with no return above ambient inside its window
+        in any frame never sees the floor (nor anything else) in the detection range.
+    sigma : float
+        KDE bandwidth of the ambient estimate, in counts.
+
+    Refused: no frames; NaN, infinite or negative counts; a frame whose counts are all
+    zero (a dead sensor) or whose every zone is constant (a flat frame); counts at the
+    24-bit ceiling or a zone peak clipped flat over ``FLAT_TOP_BINS`` bins (saturation,
+    pile-up flat tops); two identical frames (a stuck sensor or a repeated read: real
+    frames carry shot noise and never repeat); a zone all zero in every frame; a zone with
+    no return (``RETURN_SIGMAS`` Poisson sigmas and ``RETURN_MIN_COUNTS`` above its
+    ambient) inside its trim window in any frame.
+    """
+    where = f"{name}: calibration frames"
+    arr = np.asarray(H)
+    if arr.ndim != 3:
+        raise ModelError(f"{where} must have shape (n, zones, bins), got {arr.shape}")
+    n, n_zones, n_bins = arr.shape
+    if n == 0 or n_zones == 0 or n_bins == 0:
+        raise ModelError(f"{where}: none to fit (shape {arr.shape})")
+    try:
+        h = as_histograms(arr, name="counts")
+    except ModelError as err:
+        raise ModelError(f"{where}: {err}") from err
+    flat_h = h.reshape(n, -1)
+    zero = ~flat_h.any(axis=1)
+    if zero.any():
+        raise ModelError(
+            f"{where}: {int(zero.sum())} of {n} frames are all zero (first: frame "
+            f"{int(np.argmax(zero))}); is the sensor connected and measuring?"
+        )
+    flat = (np.ptp(h, axis=2) == 0).all(axis=1)
+    if flat.any():
+        raise ModelError(
+            f"{where}: {int(flat.sum())} of {n} frames have no return in any zone (every "
+            f"histogram constant; first: frame {int(np.argmax(flat))})"
+        )
+    top = h.max(axis=2)
+    ceiling = top >= COUNT_CEILING
+    if ceiling.any():
+        f, z = np.argwhere(ceiling)[0]
+        raise ModelError(
+            f"{where}: counts at the 24-bit ceiling ({COUNT_CEILING}) in {int(ceiling.sum())} "
+            f"zone histograms (first: frame {f}, zone {z}); the sensor is saturated"
+        )
+    ambient = kde_mode(h, float(sigma))
+    eq = h == top[..., None]
+    run = (
+        eq[..., : n_bins - 2] & eq[..., 1 : n_bins - 1] & eq[..., 2:]
+        if n_bins >= 3
+        else eq[..., :0]
+    )
+    clipped = run.any(axis=2) & (top - ambient >= FLAT_TOP_MIN_COUNTS)
+    if clipped.any():
+        f, z = np.argwhere(clipped)[0]
+        raise ModelError(
+            f"{where}: zone peaks clipped flat over {FLAT_TOP_BINS}+ bins in "
+            f"{int(clipped.sum())} zone histograms (first: frame {f}, zone {z}, "
+            f"{top[f, z]:.0f} counts); the sensor is saturated (pile-up): move it farther "
+            "from the surface or lower its gain"
+        )
+    if n > 1:
+        rows = np.ascontiguousarray(flat_h)
+        _, first, counts = np.unique(rows, axis=0, return_index=True, return_counts=True)
+        if (counts > 1).any():
+            dup = int(np.sort(first[counts > 1])[0])
+            same = np.flatnonzero((rows == rows[dup]).all(axis=1))
+            raise ModelError(
+                f"{where}: {n - first.size} frames repeat another exactly (frames "
+                f"{same[:5].tolist()} are identical); a stuck sensor or a repeated read: "
+                "real frames carry shot noise and never repeat"
+            )
+    dead = ~h.any(axis=(0, 2))
+    if dead.any():
+        raise ModelError(
+            f"{where}: zone(s) {np.flatnonzero(dead).tolist()} are all zero in every frame"
+        )
+    if trim is None:
+        windows = [(0, n_bins)] * n_zones
+    elif len(trim) == 2 and np.ndim(trim[0]) == 0:
+        windows = [tuple(int(v) for v in trim)] * n_zones
+    else:
+        windows = [tuple(int(v) for v in t) for t in trim]
+    excess = np.stack(
+        [(h[:, z, a:b] - ambient[:, z, None]).max(axis=1) for z, (a, b) in enumerate(windows)],
+        axis=1,
+    )
+    need = RETURN_SIGMAS * np.sqrt(np.maximum(ambient, 0.0) + 1.0) + RETURN_MIN_COUNTS
+    blind = ~(excess > need).any(axis=0)
+    if blind.any():
+        zs = np.flatnonzero(blind).tolist()
+        raise ModelError(
+            f"{where}: zone(s) {zs} show no return above ambient inside the trim window "
+            f"{[windows[z] for z in zs]} in any of {n} frames: they never see the floor in "
+            "the detection range (blocked, pointing away, or the range is too short)"
+        )
