@@ -27,14 +27,17 @@ def floor_frames(
     sensor: str = "centre",
     rays_per_zone: int = 64,
     ahead_m: tuple[float, float] = (0.25, 0.6),
-) -> np.ndarray:
+    distances: bool = False,
+) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Histograms ``(n, 9, 128)`` uint32 of the ``sensor`` on ``material``.
 
     With ``kind``, the object lies ``ahead_m`` (uniform) in front of the robot's edge,
-    at a random small lateral offset and a random yaw.
+    at a random small lateral offset and a random yaw. With ``distances``, also the
+    frames' on-sensor distances ``(n, 9)`` in mm.
     """
     rng = np.random.default_rng(seed)
     out = np.empty((n, 9, 128), np.uint32)
+    dist = np.empty((n, 9), np.float64)
     for i in range(n):
         x, y = rng.uniform(-1, 1), rng.uniform(-1, 1)
         obstacles = []
@@ -63,5 +66,6 @@ def floor_frames(
         dy, dp, dr = rng.normal(0.0, VIBRATION_RAD, 3)
         rot = rotation_ypr(yaw + dy, math.radians(m.pitch_deg) + dp, math.radians(m.roll_deg) + dr)
         emu = TMF8820Emulator(w.scene(), rays_per_zone=rays_per_zone, seed=seed * 100_003 + i)
-        out[i] = emu.render([Pose(pos, rot)], names=[sensor])[0].histograms
-    return out
+        frame = emu.render([Pose(pos, rot)], names=[sensor])[0]
+        out[i], dist[i] = frame.histograms, frame.distances_mm
+    return (out, dist) if distances else out

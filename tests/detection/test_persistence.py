@@ -1,11 +1,21 @@
+import io
 import json
+import pickle
 import zipfile
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from drivers.errors import ModelFileError
-from robot_app.detection import DistanceModel, PeakModel, SurfaceModel
+from robot_app.detection import (
+    DistanceModel,
+    PeakModel,
+    SurfaceModel,
+    zone_trims_for_range,
+)
+from robot_app.detection.persistence import _plain
 from tests.conftest import synthetic_frames
 
 
@@ -13,6 +23,11 @@ from tests.conftest import synthetic_frames
 def fitted():
     rng = np.random.default_rng(0)
     return SurfaceModel(trim=(13, 60), norm_range="trim").fit(synthetic_frames(30, rng)), rng
+
+
+def _same_params(a, b):
+    plain = lambda m: {k: _plain(v, k) for k, v in m.get_params().items()}  # noqa: E731
+    return plain(a) == plain(b)
 
 
 def test_round_trip_is_exact(fitted, tmp_path):
@@ -23,8 +38,13 @@ def test_round_trip_is_exact(fitted, tmp_path):
     h = synthetic_frames(10, rng, bump_zone=1, bump_counts=3e4)
     for name in ("log_likelihood", "deviation_probability", "is_deviation", "zone_log_likelihood"):
         np.testing.assert_array_equal(getattr(back, name)(h), getattr(m, name)(h))
-    assert back.get_params() == m.get_params()
-    assert back.n_components_ == m.n_components_
+    for key, value in m.score(h).items():
+        np.testing.assert_array_equal(back.score(h)[key], value)
+    assert _same_params(back, m)
+    assert back.n_components_ == m.n_components_ and back.trim_ == m.trim_
+    assert back.fingerprint() == m.fingerprint()
+    with np.load(path, allow_pickle=False) as z:
+        assert json.loads(z["metadata"].tobytes())["sha256"] == m.fingerprint()
 
 
 def test_baselines_round_trip(tmp_path, sweep):
@@ -73,8 +93,8 @@ def _set_meta(items, meta):
             lambda p: p.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2]),
             "not a readable",
         ),
-        ("garbage", lambda p: p.write_bytes(b"\x00garbage" * 100), "not a readable"),
-        ("empty", lambda p: p.write_bytes(b""), "not a readable"),
+        ("garbage", lambda p: p.write_bytes(b"\x00garbage" * 100), "not a zip archive"),
+        ("empty", lambda p: p.write_bytes(b""), "not a zip archive"),
     ],
 )
 def test_damaged_files_are_refused(fitted, tmp_path, name, damage, message):
@@ -104,7 +124,11 @@ def test_wrong_version_class_and_params(fitted, tmp_path):
     cases = {
         "version": (lambda meta: meta.update(format_version=99), "version 99"),
         "format": (lambda meta: meta.update(format="something.else"), "not a robot_app model"),
-        "params": (lambda meta: meta["params"].update(evil=1), "parameters"),
+        "params": (lambda meta: meta["params"].update(evil=1), "checksum"),
+        # the checksum covers the parameters: an edited target_fpr or sigma is refused
+        "target_fpr": (lambda meta: meta["params"].update(target_fpr=0.9), "checksum"),
+        "sigma": (lambda meta: meta["params"].update(sigma="abc"), "checksum"),
+        "learned": (lambda meta: meta["learned"].update(n_frames_=3), "checksum"),
     }
     for name, (edit, message) in cases.items():
 
@@ -149,3 +173,127 @@ def test_missing_file_and_not_a_zip(tmp_path):
         z.writestr("readme.txt", "hello")
     with pytest.raises(ModelFileError):
         SurfaceModel.load(tmp_path / "other.npz")
+
+
+def test_a_consistent_file_with_bad_parameters_is_still_refused(fitted, tmp_path):
+    # Whoever rewrites the checksum too still meets the parameter checks.
+    from robot_app.detection import persistence
+
+    m, _ = fitted
+    m.save(tmp_path / "m.npz")
+
+    def change(items):
+        meta = _meta(items)
+        meta["params"]["sigma"] = "abc"
+        header = {k: meta[k] for k in ("class", "params", "learned")}
+        meta["sha256"] = persistence._digest(header, items)
+        _set_meta(items, meta)
+
+    _rewrite(tmp_path / "m.npz", tmp_path / "s.npz", change)
+    with pytest.raises(ModelFileError, match="sigma"):
+        SurfaceModel.load(tmp_path / "s.npz")
+
+
+def test_other_files_get_a_plain_message(tmp_path):
+    np.save(tmp_path / "a.npy", np.arange(5))
+    (tmp_path / "a.npy").rename(tmp_path / "a.npz")
+    (tmp_path / "j.npz").write_text(json.dumps({"weights": [1.0]}))
+    with zipfile.ZipFile(tmp_path / "p.npz", "w") as z:
+        z.writestr("weights.npy", pickle.dumps({"a": 1}))
+    buf = io.BytesIO()
+    np.save(buf, np.array([{"a": 1}], dtype=object), allow_pickle=True)
+    with zipfile.ZipFile(tmp_path / "o.npz", "w") as z:
+        z.writestr("weights.npy", buf.getvalue())
+    expect = {
+        "a.npz": "single .npy array",
+        "j.npz": "not a zip archive",
+        "p.npz": "not a readable model file",
+        "o.npz": "holds Python objects",
+    }
+    for name, message in expect.items():
+        with pytest.raises(ModelFileError, match=message) as info:
+            SurfaceModel.load(tmp_path / name)
+        assert "allow_pickle" not in str(info.value), name
+
+
+def test_numpy_integer_seed_and_per_zone_trims_round_trip(tmp_path):
+    h = synthetic_frames(20, np.random.default_rng(3))
+    m = SurfaceModel(
+        trim=zone_trims_for_range(0.45),
+        norm_range="trim",
+        random_state=np.int64(3),
+        components=[1, 2],
+    ).fit(h)
+    m.save(tmp_path / "z.npz")
+    back = SurfaceModel.load(tmp_path / "z.npz")
+    assert back.trim_ == m.trim_ and back.random_state == 3
+    np.testing.assert_array_equal(back.score(h)["p_value"], m.score(h)["p_value"])
+    assert back.fingerprint() == m.fingerprint()
+
+
+@pytest.fixture(scope="module")
+def small_file(tmp_path_factory):
+    """A small model (few bins, few components) so that flips cover much of its file."""
+    rng = np.random.default_rng(5)
+    m = SurfaceModel(trim=(25, 35), components=[1, 2], n_folds=3).fit(synthetic_frames(12, rng))
+    path = tmp_path_factory.mktemp("model") / "small.npz"
+    m.save(path)
+    probe = synthetic_frames(6, rng, bump_zone=2, bump_counts=3e4)
+    return path.read_bytes(), m.score(probe), probe
+
+
+def _loads_identically_or_refuses(data, tmp_path, expect, probe):
+    path = tmp_path / "damaged.npz"
+    path.write_bytes(data)
+    try:
+        back = SurfaceModel.load(path)
+    except ModelFileError:
+        return
+    got = back.score(probe)
+    for key, value in expect.items():
+        np.testing.assert_array_equal(got[key], value)
+
+
+@settings(
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=st.data())
+def test_any_single_bit_flip_is_refused_or_harmless(small_file, tmp_path, data):
+    raw, expect, probe = small_file
+    bit = data.draw(st.integers(0, 8 * len(raw) - 1))
+    damaged = bytearray(raw)
+    damaged[bit // 8] ^= 1 << (bit % 8)
+    _loads_identically_or_refuses(bytes(damaged), tmp_path, expect, probe)
+
+
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=st.data())
+def test_any_byte_damage_is_refused_or_harmless(small_file, tmp_path, data):
+    raw, expect, probe = small_file
+    damaged = bytearray(raw)
+    for _ in range(data.draw(st.integers(1, 4))):
+        kind = data.draw(st.sampled_from(["set", "cut", "insert"]))
+        at = data.draw(st.integers(0, max(0, len(damaged) - 1)))
+        if kind == "set" and damaged:
+            damaged[at] = data.draw(st.integers(0, 255))
+        elif kind == "cut":
+            del damaged[at : at + data.draw(st.integers(1, 64))]
+        else:
+            damaged[at:at] = data.draw(st.binary(min_size=1, max_size=16))
+    _loads_identically_or_refuses(bytes(damaged), tmp_path, expect, probe)
+
+
+def test_every_bit_of_the_zip_directory_flipped(small_file, tmp_path):
+    # The zip's central directory and end record (the last bytes) hold the member names,
+    # sizes, offsets and methods: flip every fifth of their bits (5 and 8 are coprime, so
+    # every bit position of every byte kind is hit), about 1,400 files.
+    raw, expect, probe = small_file
+    start = raw.rfind(b"PK\x01\x02", 0, len(raw))
+    first = raw.find(b"PK\x01\x02")
+    assert 0 < first <= start
+    for bit in range(8 * first, 8 * len(raw), 5):
+        damaged = bytearray(raw)
+        damaged[bit // 8] ^= 1 << (bit % 8)
+        _loads_identically_or_refuses(bytes(damaged), tmp_path, expect, probe)

@@ -1,62 +1,88 @@
 """The pieces together: the paper's method on simulated frames beats distance-only baselines.
 
-The centre sensor looks at clear solid carpet (30 frames at random places) to fit, then
-at clear carpet (held out) and at one of the paper's objects 0.25-0.6 m ahead. This is a
-smoke test of the whole chain (world -> rays -> histograms -> surface model), not the
-paper's evaluation; the seeds are fixed, so it is deterministic.
+The centre sensor looks at clear solid carpet (30 frames at random places) to fit, then at
+60 held-out clear frames and 30 frames of each of the paper's eight objects 0.25-0.6 m
+ahead. Each comparison is the mean AUROC over three seed sets, against floors set from
+the spread over eight other seed sets (``1000 s + ...``, s = 0..7; mean and sd per seed
+set measured with this file's protocol, see the table below): the floor is the mean less
+at least 2.5 standard errors of a three-set mean, so another choice of seeds passes too.
+
+measured over 8 seed sets (mean +- sd of one set): ours / best of peaks and distances
+  bottle_cap 0.961+-0.023 / 0.71   cable 0.664+-0.050 / 0.54   chair 0.976+-0.019 / 0.89
+  fork 0.994+-0.007 / 0.83   glove 1.000 / 0.94   sd_card 0.657+-0.026 / 0.52
+  tennis_ball 1.000 / 0.87   wall 0.970+-0.019 / 0.94 (ours - best baseline: +0.028+-0.028)
 """
+
+import logging
 
 import numpy as np
 import pytest
 
 from robot_app.detection import DistanceModel, PeakModel, SurfaceModel
 from robot_app.evaluation.metrics import auroc
-from sim.env import SimEnv
-from sim.world import load_world_dict
+from tests.detection.sim_frames import floor_frames
 
-FLOOR = [{"material": "solid_carpet", "rect": [-2, -2, 6, 2]}]
-
-
-def _centre_frames(n, seed, kind=None):
-    rng = np.random.default_rng(seed)
-    frames = []
-    for i in range(n):
-        x, y = rng.uniform(-1, 1), rng.uniform(-1, 1)
-        obstacles = []
-        if kind is not None:
-            ahead = rng.uniform(0.25, 0.6)
-            at = [x + 0.16 + ahead, y + rng.uniform(-0.05, 0.05), rng.uniform(0, 180)]
-            obstacles = [{"type": "object", "kind": kind, "at": at}]
-        w = load_world_dict(
-            {"seed": 3, "surface": FLOOR, "obstacles": obstacles, "robot": {"start": [x, y, 0]}}
-        )
-        env = SimEnv(w, rays_per_zone=64, seed=seed * 1000 + i)
-        centre = next(m for m in w.sensors if m.name == "centre")
-        frames.append(env.emulator.render([env.sensor_pose(centre)], names=["centre"])[0])
-    return frames
+SEED_SETS = (100, 101, 102)
+# kind: (floor on our mean AUROC, least margin of ours over the best baseline's mean)
+EXPECT = {
+    "tennis_ball": (0.97, 0.05),
+    "glove": (0.97, 0.0),
+    "bottle_cap": (0.90, 0.10),
+    "wall": (0.92, -0.03),
+    "sd_card": (0.60, 0.02),
+    "fork": (0.96, 0.05),
+    "chair": (0.92, -0.01),
+    "cable": (0.55, 0.03),
+}
 
 
 @pytest.fixture(scope="module")
-def clear():
-    return _centre_frames(30, 1), _centre_frames(60, 2)
+def results():
+    """AUROC per seed set, method and object kind; and the BIC fits' component counts."""
+    out = {m: {k: [] for k in EXPECT} for m in ("ours", "peaks", "distances")}
+    chosen = []
+    for s in SEED_SETS:
+        fit = floor_frames(30, 1000 * s + 1, distances=True)
+        held = floor_frames(60, 1000 * s + 2, distances=True)
+        objs = {
+            k: floor_frames(30, 1000 * s + 10 + j, kind=k, distances=True)
+            for j, k in enumerate(EXPECT)
+        }
+        for name, model, which in (
+            ("ours", SurfaceModel(), 0),
+            ("peaks", PeakModel(), 0),
+            ("distances", DistanceModel(), 1),
+        ):
+            model.fit(fit[which])
+            clear = -model.log_likelihood(held[which])
+            for k in EXPECT:
+                out[name][k].append(auroc(clear, -model.log_likelihood(objs[k][which])))
+            if name == "ours":
+                chosen.append((model.n_components_, int(model.components_tried_.max())))
+    return out, chosen
 
 
-@pytest.mark.parametrize(
-    ("kind", "min_auroc"),
-    [("tennis_ball", 0.95), ("glove", 0.95), ("bottle_cap", 0.9), ("wall", 0.9), ("sd_card", 0.6)],
-)
-def test_histograms_beat_distance_only_baselines(clear, kind, min_auroc):
-    fit, held = clear
-    obj = _centre_frames(30, 7, kind)
-    hist = lambda fs: np.stack([f.histograms for f in fs])  # noqa: E731
-    dist = lambda fs: np.stack([f.distances_mm for f in fs])  # noqa: E731
-    scores = {}
-    for name, model, x in (
-        ("ours", SurfaceModel(), hist),
-        ("peaks", PeakModel(), hist),
-        ("distances", DistanceModel(), dist),
-    ):
-        model.fit(x(fit))
-        scores[name] = auroc(-model.log_likelihood(x(held)), -model.log_likelihood(x(obj)))
-    assert scores["ours"] >= min_auroc, scores
-    assert scores["ours"] > max(scores["peaks"], scores["distances"]), scores
+@pytest.mark.parametrize("kind", list(EXPECT))
+def test_histograms_beat_distance_only_baselines(results, kind):
+    auc, _ = results
+    floor, margin = EXPECT[kind]
+    ours = float(np.mean(auc["ours"][kind]))
+    best = max(np.mean(auc["peaks"][kind]), np.mean(auc["distances"][kind]))
+    assert ours >= floor, (kind, auc["ours"][kind])
+    assert ours - best >= margin, (kind, ours, best)
+
+
+def test_on_average_over_the_objects_the_margin_is_large(results):
+    auc, _ = results
+    ours = np.mean([auc["ours"][k] for k in EXPECT])
+    base = np.mean([np.maximum(auc["peaks"][k], auc["distances"][k]) for k in EXPECT])
+    assert ours - base > 0.08, (ours, base)
+
+
+def test_bic_does_not_run_to_the_edge_on_simulated_carpet(results, caplog):
+    _, chosen = results
+    for c, largest in chosen:
+        assert c < largest - 5, chosen  # AIC takes 15 of 15 here (bench_calibration.py)
+    with caplog.at_level(logging.WARNING, logger="robot_app.detection.detector"):
+        SurfaceModel(selection="aic").fit(floor_frames(30, 1000 * SEED_SETS[0] + 1))
+    assert "the largest tried" in caplog.text
