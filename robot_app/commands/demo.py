@@ -8,6 +8,7 @@ that band as held-out planar frames, and scores every capture of the sweep.
 from __future__ import annotations
 
 import argparse
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,27 @@ from robot_app.evaluation.datasets import band_split, load_plane_sweep
 from robot_app.evaluation.metrics import auroc
 
 BANDS_M = ((0.0125, 0.02), (0.02, 0.05), (0.05, 1.0))
+MIN_FIT = 3  # frames: every calibration fold model needs two to fit
+
+
+def _check_save_path(path: Path) -> None:
+    """Refuse a ``--save-model`` path that cannot be written, before the run, not after."""
+    if path.is_dir():
+        raise ConfigError(f"--save-model {path}: is a directory; give a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=path.parent, prefix=path.name + ".", suffix=".tmp"):
+            pass
+    except OSError as err:
+        raise ConfigError(
+            f"--save-model {path}: cannot write there ({err.strerror or err})"
+        ) from err
+
+
+def _check_data_path(path: Path) -> None:
+    if not path.is_file():
+        what = "no such file" if not path.exists() else "not a regular file"
+        raise ConfigError(f"--data {path}: {what}")
 
 
 def add_parser(sub) -> None:
@@ -35,12 +57,17 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.save_model is not None:
+        _check_save_path(args.save_model)
+    if args.data is not None:
+        _check_data_path(args.data)
     sweep = load_plane_sweep(args.data)
     fit_i, held_i = band_split(sweep.dist_to_plane_m, args.distance, args.band)
-    if len(fit_i) < 2 or len(held_i) < 1:
+    if len(fit_i) < MIN_FIT or len(held_i) < 1:
         raise ConfigError(
             f"--distance {args.distance} m with --band {args.band} m selects {len(fit_i)} "
-            f"fit and {len(held_i)} held-out captures of {sweep.source}; need 2 and 1"
+            f"fit and {len(held_i)} held-out captures of {sweep.source}; need {MIN_FIT} "
+            "and 1 (widen --band)"
         )
     print(f"data: {sweep.source} ({len(sweep.dist_to_plane_m)} captures)")
     print(
@@ -62,17 +89,24 @@ def run(args: argparse.Namespace) -> int:
             auroc(score[held_i], score[(off >= lo - 1e-9) & (off < hi)]) for lo, hi in BANDS_M
         ]
     surface_score = surface.score(sweep.histograms)
-    heads = [f"{lo * 100:.2g}-{hi * 100:.2g} cm off" for lo, hi in BANDS_M]
+    heads = [
+        f"{lo * 100:.2g}-{hi * 100:.2g} cm off" if hi < 1.0 else f">{lo * 100:.2g} cm off"
+        for lo, hi in BANDS_M
+    ]
     print("\nAUROC, held-out planar captures vs planes at another distance")
     print(f"{'method':<22}" + "".join(f"{h:>16}" for h in heads))
     for name, row in table.items():
         print(f"{name:<22}" + "".join(f"{v:>16.3f}" for v in row))
     tried = surface.components_tried_.tolist()
-    print(f"\nSurfaceModel: {surface.n_components_} components (least AIC of {tried})")
     print(
-        f"P(deviation) is 1 - the rank of a frame's log-likelihood among the {surface.n_frames_} "
-        "calibration frames' out-of-fold scores,\nso it takes only "
-        f"{surface.n_frames_ + 1} values here; the robot calibrates on 30+ frames per sensor."
+        f"\nSurfaceModel: {surface.n_components_} components (least {surface.selection.upper()} "
+        f"of {tried}); fingerprint {surface.fingerprint()[:16]}"
+    )
+    n_ref = len(surface.calibration_log_likelihood_)
+    print(
+        "P(deviation) is 1 - the cross-conformal p-value: a frame's log-likelihood under each "
+        f"fold model ranked\namong that fold's own frames, so it takes only {n_ref + 1} values "
+        "here; the robot calibrates on 30+ frames per sensor."
     )
     print(f"{'distance m':>10} {'log-lik':>12} {'P(deviation)':>13}  role")
     roles = {int(i): "fit" for i in fit_i} | {int(i): "held out" for i in held_i}
@@ -83,6 +117,9 @@ def run(args: argparse.Namespace) -> int:
             f"{surface_score['deviation_probability'][i]:>13.3f}  {roles.get(i, '')}"
         )
     if args.save_model:
-        surface.save(args.save_model)
+        try:
+            surface.save(args.save_model)
+        except OSError as err:
+            raise ConfigError(f"--save-model {args.save_model}: {err.strerror or err}") from err
         print(f"\nsaved SurfaceModel to {args.save_model}")
     return 0

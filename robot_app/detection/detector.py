@@ -158,13 +158,18 @@ class MixtureDetector:
         self._check_params()
         feats = self._features(x, fitting=True)
         n = feats.shape[0]
-        if n < 2:
-            raise ModelError(f"fit needs at least 2 frames, got {n}")
         n_folds = min(int(self.n_folds), n)
         folds = _calibration_folds(n, n_folds, self.conformal)
         largest = n - max(len(f) for f in folds)  # the smallest training set
         if self.selection == "cv":
-            largest -= math.ceil(largest / n_folds)  # inner folds of that training set
+            largest -= math.ceil(largest / min(n_folds, max(largest, 1)))  # its inner folds
+        if largest < 2:  # every fold model (and inner fold) is fitted on 2 or more frames
+            raise ModelError(
+                f"fit needs more frames: {n} frames leave {max(largest, 0)} to fit a fold "
+                f"model ({self.conformal} conformal, {n_folds} folds, selection "
+                f"{self.selection!r}); at least 2 are needed (3 frames for the defaults), "
+                "and 30+ for useful p-values"
+            )
         tried = sorted({int(c) for c in self.components if 1 <= int(c) <= largest})
         if not tried:
             raise ModelError(

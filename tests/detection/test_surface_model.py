@@ -45,8 +45,10 @@ def test_components_are_capped_by_the_frames():
     h = synthetic_frames(6, np.random.default_rng(3))
     m = SurfaceModel().fit(h)
     assert m.components_tried_.max() <= 6 - 2  # 5 folds of 6 frames: smallest train is 4
-    with pytest.raises(ModelError, match="at least 2 frames"):
-        SurfaceModel().fit(h[:1])
+    for few in (1, 2):
+        with pytest.raises(ModelError, match="fit needs more frames"):
+            SurfaceModel().fit(h[:few])
+    SurfaceModel().fit(h[:3])
 
 
 def test_deviations_score_low_and_zone_marginals_say_where():
