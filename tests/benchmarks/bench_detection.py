@@ -1,70 +1,136 @@
-"""Benchmark: the detection pipeline against a straightforward scikit-learn version of it.
+"""Benchmark: the detection pipeline against two plain versions of it, measured in the same run.
 
-Run: ``python tests/benchmarks/bench_detection.py [--memory-frames N]``
+Run from the repository root: ``python tests/benchmarks/bench_detection.py [--memory-frames N]``
 
-The baseline is the same pipeline written the obvious way, measured in the same run:
-- ambient level per histogram with ``sklearn.neighbors.KernelDensity``: fit on the
-  histogram's values, score them all, then a 0.05-count grid of +-sigma around the best
-  (``score_samples`` twice per histogram);
-- ``GaussianMixture`` for every component count, AIC, out-of-fold refits as ours;
-- scoring with ``GaussianMixture.score_samples`` per frame.
-Both fit 75 real captures (the shared plane sweep) and score real captures.
+Both baselines do the same work as ``SurfaceModel()`` (BIC sweep stopping after three
+worse counts, a model selected and fitted per calibration fold, every fold model scoring
+the query, cross-conformal p-value), written plainly:
+
+- "sklearn": the straightforward port. Ambient level per histogram with
+  ``sklearn.neighbors.KernelDensity``: fit on the histogram's values, score them all,
+  then a 0.05-count grid of +-sigma around the best (``score_samples`` twice per
+  histogram); scoring with ``GaussianMixture.score_samples`` per model. Most of its time
+  is creating ``KernelDensity`` objects.
+- "numpy grid": the strongest plain alternative. The same grid search for the ambient
+  level, vectorised over all histograms of a batch in numpy (density at every value, then
+  at the 0.05-count grid around the best), and the mixture log-density as one broadcast
+  ``(x - mu)^2`` expression with ``scipy.special.logsumexp``.
+
+All three fit 75 real captures (the shared plane sweep) and score real captures.
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import logging
 import resource
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+from scipy.special import logsumexp
 from sklearn.mixture import GaussianMixture
 from sklearn.neighbors import KernelDensity
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout's code
 
 from robot_app.detection import SurfaceModel
 from robot_app.evaluation.datasets import load_plane_sweep
 
 TRIM = (13, 73)
+SIGMA = 5.0
+_GRID = np.arange(-SIGMA, SIGMA, 0.05)
 
 
-def baseline_ambient(h: np.ndarray, sigma: float = 5.0) -> float:
+def sklearn_ambient(h: np.ndarray, sigma: float = SIGMA) -> float:
     kde = KernelDensity(bandwidth=sigma).fit(h[:, None])
     best = h[np.argmax(kde.score_samples(h[:, None]))]
-    grid = np.arange(best - sigma, best + sigma, 0.05)
+    grid = best + _GRID
     return float(grid[np.argmax(kde.score_samples(grid[:, None]))])
 
 
-def baseline_features(frames: np.ndarray) -> np.ndarray:
-    out = []
-    for frame in frames.astype(np.float64):
-        rows = []
-        for h in frame:
-            r = h - baseline_ambient(h)
-            l1 = np.abs(r).sum()
-            rows.append((r / l1 if l1 > 0 else r)[TRIM[0] : TRIM[1]])
-        out.append(np.concatenate(rows))
-    return np.array(out)
+def grid_ambient(rows: np.ndarray, sigma: float = SIGMA) -> np.ndarray:
+    """The same search, vectorised: rows ``(m, bins)`` -> ``(m,)``."""
+    d = (rows[:, :, None] - rows[:, None, :]) / sigma  # density at each value
+    best = rows[np.arange(len(rows)), np.argmax(np.exp(-0.5 * d * d).sum(axis=2), axis=1)]
+    grid = best[:, None] + _GRID  # (m, g)
+    d = (grid[:, :, None] - rows[:, None, :]) / sigma
+    return grid[np.arange(len(rows)), np.argmax(np.exp(-0.5 * d * d).sum(axis=2), axis=1)]
+
+
+def features(frames: np.ndarray, ambient) -> np.ndarray:
+    h = frames.astype(np.float64)
+    a = ambient(h.reshape(-1, h.shape[-1])).reshape(h.shape[:-1])
+    r = h - a[..., None]
+    l1 = np.abs(r).sum(axis=-1, keepdims=True)
+    r = np.divide(r, l1, out=np.zeros_like(r), where=l1 > 0)
+    return r[..., TRIM[0] : TRIM[1]].reshape(len(h), -1)
+
+
+def sklearn_features(frames):
+    return features(frames, lambda rows: np.array([sklearn_ambient(r) for r in rows]))
+
+
+def grid_features(frames):
+    return features(frames, grid_ambient)
+
+
+def select_bic(x: np.ndarray, counts) -> GaussianMixture:
+    best, best_bic, since = None, np.inf, 0
+    for c in counts:
+        g = GaussianMixture(c, covariance_type="spherical", random_state=0).fit(x)
+        rho = x.shape[1] * c + 2 * c
+        b = rho * np.log(len(x)) - 2 * g.score_samples(x).sum()
+        if b < best_bic:
+            best, best_bic, since = g, b, 0
+        else:
+            since += 1
+            if since >= 3:
+                break
+    return best
 
 
 class BaselineModel:
+    """The method written plainly; ``grid=True`` for the numpy-grid variant."""
+
+    def __init__(self, grid: bool = False) -> None:
+        self.grid = grid
+        self.feats = grid_features if grid else sklearn_features
+
     def fit(self, frames):
-        x = baseline_features(frames)
+        x = self.feats(frames)
         n = len(x)
-        cs = range(1, min(15, n - int(np.ceil(n / 5))) + 1)
-        fits = [GaussianMixture(c, covariance_type="spherical", random_state=0).fit(x) for c in cs]
-        self.gm = fits[int(np.argmin([g.aic(x) for g in fits]))]
-        oof = np.empty(n)
-        for held in np.array_split(np.arange(n), 5):
+        folds = np.array_split(np.arange(n), 5)
+        largest = n - max(len(f) for f in folds)
+        counts = [c for c in range(1, 16) if c <= largest]
+        self.gm = select_bic(x, counts)
+        self.folds, self.refs = [], []
+        for held in folds:
             train = np.setdiff1d(np.arange(n), held)
-            g = GaussianMixture(self.gm.n_components, covariance_type="spherical", random_state=0)
-            oof[held] = g.fit(x[train]).score_samples(x[held])
-        self.ref = np.sort(oof)
+            g = select_bic(x[train], [c for c in counts if c <= len(train)])
+            self.folds.append(g)
+            self.refs.append(np.sort(self.log_density(g, x[held])))
         return self
 
+    def log_density(self, g: GaussianMixture, x: np.ndarray) -> np.ndarray:
+        if not self.grid:
+            return g.score_samples(x)
+        var = g.covariances_
+        sq = ((x[:, None, :] - g.means_[None]) ** 2).sum(axis=2)  # (n, c)
+        k = x.shape[1]
+        comp = np.log(g.weights_) - 0.5 * k * np.log(2 * np.pi * var) - 0.5 * sq / var
+        return logsumexp(comp, axis=1)
+
     def deviation_probability(self, frames):
-        ll = self.gm.score_samples(baseline_features(frames))
-        return 1.0 - (1.0 + np.searchsorted(self.ref, ll, side="right")) / (len(self.ref) + 1.0)
+        x = self.feats(frames)
+        count = sum(
+            np.searchsorted(ref, self.log_density(g, x), side="right")
+            for g, ref in zip(self.folds, self.refs, strict=True)
+        )
+        n_ref = sum(len(r) for r in self.refs)
+        return 1.0 - (1.0 + count) / (n_ref + 1.0)
 
 
 def timed(fn, repeat: int) -> float:
@@ -89,6 +155,7 @@ def main() -> None:
     )
     ap.add_argument("--repeat", type=int, default=50, help="repeats per latency figure")
     args = ap.parse_args()
+    logging.basicConfig(level=logging.ERROR)  # the sweep spans 75 distances: BIC takes 15
 
     sweep = load_plane_sweep()
     h = sweep.histograms[4:]  # the first four captures touch the sensor (all-zero zone)
@@ -98,40 +165,52 @@ def main() -> None:
     print(f"data: {len(train)} real frames to fit, {len(queries)} real frames to score\n")
 
     t_ours = timed(lambda: SurfaceModel().fit(train), 3)
-    t_base = timed(lambda: BaselineModel().fit(train), 1)
-    ours, base = SurfaceModel().fit(train), BaselineModel().fit(train)
-    print(f"{'figure':<42}{'ours':>12}{'baseline':>12}{'speed-up':>10}")
-    print(
-        f"{'fit, 75 frames, AIC sweep + 5 folds (s)':<42}{t_ours:>12.3f}{t_base:>12.3f}{t_base / t_ours:>9.1f}x"
-    )
+    t_sk = timed(lambda: BaselineModel().fit(train), 1)
+    t_np = timed(lambda: BaselineModel(grid=True).fit(train), 3)
+    ours = SurfaceModel().fit(train)
+    sk, npg = BaselineModel().fit(train), BaselineModel(grid=True).fit(train)
+    print(f"SurfaceModel: {ours.n_components_} components, folds {ours.fold_components_.tolist()}")
+    head = f"{'figure':<40}{'ours':>10}{'sklearn':>10}{'ratio':>8}{'np grid':>10}{'ratio':>8}"
+    print(head)
 
+    def row(name, o, a, b, fmt):
+        print(
+            f"{name:<40}{o:>10{fmt}}{a:>10{fmt}}{a / o if 'f/s' not in name else o / a:>7.1f}x"
+            f"{b:>10{fmt}}{b / o if 'f/s' not in name else o / b:>7.1f}x"
+        )
+
+    row("fit, 75 frames, BIC + 5 fold models (s)", t_ours, t_sk, t_np, ".3f")
     one = queries[:1]
     lat_ours = timed(lambda: ours.deviation_probability(one), args.repeat)
-    lat_base = timed(lambda: base.deviation_probability(one), max(5, args.repeat // 10))
-    print(
-        f"{'one frame -> probability (ms)':<42}{lat_ours * 1e3:>12.3f}{lat_base * 1e3:>12.3f}{lat_base / lat_ours:>9.1f}x"
-    )
-
+    lat_sk = timed(lambda: sk.deviation_probability(one), max(5, args.repeat // 10))
+    lat_np = timed(lambda: npg.deviation_probability(one), args.repeat)
+    row("one frame -> probability (ms)", lat_ours * 1e3, lat_sk * 1e3, lat_np * 1e3, ".3f")
     models = [SurfaceModel().fit(train) for _ in range(3)]
     three = [queries[i : i + 1] for i in range(3)]
     lat3 = timed(
         lambda: [m.deviation_probability(f) for m, f in zip(models, three, strict=True)],
         args.repeat,
     )
-    lat3_base = 3 * lat_base
-    print(
-        f"{'three sensors, one frame each (ms)':<42}{lat3 * 1e3:>12.3f}{lat3_base * 1e3:>12.3f}{lat3_base / lat3:>9.1f}x"
-    )
-
+    row("three sensors, one frame each (ms)", lat3 * 1e3, 3e3 * lat_sk, 3e3 * lat_np, ".3f")
     batch = np.concatenate([queries] * 60)  # ~4,700 frames
     t_batch = timed(lambda: ours.deviation_probability(batch), 3)
-    t_bbatch = timed(lambda: base.deviation_probability(queries[:20]), 1) / 20 * len(batch)
-    print(
-        f"{'batch throughput (frames/s)':<42}{len(batch) / t_batch:>12.0f}{len(batch) / t_bbatch:>12.0f}{t_bbatch / t_batch:>9.1f}x"
+    t_sk_b = timed(lambda: sk.deviation_probability(queries[:20]), 1) / 20 * len(batch)
+    t_np_b = timed(lambda: npg.deviation_probability(queries), 3) / len(queries) * len(batch)
+    row(
+        "batch throughput (f/s)",
+        len(batch) / t_batch,
+        len(batch) / t_sk_b,
+        len(batch) / t_np_b,
+        ".0f",
     )
-
-    agree = np.abs(ours.deviation_probability(queries) - base.deviation_probability(queries)).max()
-    print(f"\nmax |P_ours - P_baseline| over {len(queries)} real frames: {agree:.3f}")
+    print("(ratio: how many times faster ours is; the baselines' batch figures are per-frame")
+    print(" sklearn on 20 frames and numpy grid on all 77, scaled to the batch)")
+    p = ours.deviation_probability(queries)
+    print(
+        f"\nmax |P_ours - P_baseline| over {len(queries)} real frames: sklearn "
+        f"{np.abs(p - sk.deviation_probability(queries)).max():.3f}, numpy grid "
+        f"{np.abs(p - npg.deviation_probability(queries)).max():.3f}"
+    )
 
     n, chunk = args.memory_frames, 1000
     block = np.concatenate([queries] * (chunk // len(queries) + 1))[:chunk]
