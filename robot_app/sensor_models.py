@@ -11,8 +11,6 @@ range, or no object at all (0 mm), reads as the range itself.
 
 from __future__ import annotations
 
-import hashlib
-import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,11 +32,6 @@ MODEL_CLASSES = {
 }
 
 
-def _trim(range_m: float):
-    zone_trims = getattr(det, "zone_trims_for_range", None)
-    return zone_trims(range_m) if zone_trims is not None else det.trim_for_range(range_m)
-
-
 def build_model(kind: str, cfg: DetectorConfig, range_m: float):
     """An unfitted model of ``kind`` for a detection range."""
     common = dict(
@@ -47,7 +40,9 @@ def build_model(kind: str, cfg: DetectorConfig, range_m: float):
         random_state=cfg.random_state,
     )
     if kind == "histogram":
-        return det.SurfaceModel(trim=_trim(range_m), sigma=cfg.sigma, norm_range="trim", **common)
+        return det.SurfaceModel(
+            trim=det.zone_trims_for_range(range_m), sigma=cfg.sigma, norm_range="trim", **common
+        )
     if kind == "peaks":
         return det.PeakModel(window=det.trim_for_range(range_m), **common)
     if kind == "distances":
@@ -67,14 +62,8 @@ def model_input(kind: str, frames: list[Frame] | Frame, range_m: float) -> np.nd
 
 
 def model_hash(model) -> str:
-    """A short fingerprint of a fitted model (the model's own when it has one)."""
-    fp = getattr(model, "fingerprint", None)
-    if callable(fp):
-        return str(fp())[:16]
-    h = hashlib.sha256(json.dumps(model.get_params(), sort_keys=True, default=str).encode())
-    for a in (model.calibration_log_likelihood_, model.mixture_.means):
-        h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()[:16]
+    """The first 16 hex digits of the model's fingerprint (its file's SHA-256)."""
+    return model.fingerprint()[:16]
 
 
 @dataclass
@@ -102,10 +91,11 @@ class SensorDetector:
         if not frames:
             raise ModelError(f"sensor {sensor!r}: no calibration frames")
         x = model_input(kind, frames, range_m)
-        check = getattr(det, "check_calibration_frames", None)
-        if check is not None and kind != "distances":
-            check(x, name=sensor)
         model = build_model(kind, cfg, range_m)
+        if kind == "histogram":
+            # over all bins, not the trim: a forward-looking mount's top row sees the
+            # floor only beyond a short range, and "nothing within range" is its clear view
+            det.check_calibration_frames(x, name=sensor, trim=None, sigma=cfg.sigma)
         try:
             model.fit(x)
         except ModelError as err:
@@ -129,17 +119,7 @@ class SensorDetector:
 
     def summary(self) -> dict:
         m = self.model
-        out = {"kind": self.kind, "range_m": self.range_m, "hash": self.hash}
-        summ = getattr(m, "summary", None)
-        if callable(summ):
-            out.update(summ())
-        else:
-            out.update(
-                n_components=int(m.n_components_),
-                n_frames=int(m.n_frames_),
-                target_fpr=float(m.target_fpr),
-            )
-        return out
+        return {**m.summary(), "kind": self.kind, "range_m": self.range_m, "hash": self.hash}
 
     def save(self, directory: Path) -> Path:
         path = Path(directory) / f"{self.sensor}.npz"

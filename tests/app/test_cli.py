@@ -38,7 +38,7 @@ def test_demo_with_a_distance_outside_the_data_is_a_clear_error():
 
 def test_demo_with_too_few_fit_frames_is_a_clear_error():
     r = run("demo", "--band", "0.003")  # two captures in the band: folds cannot fit
-    assert r.returncode == 1, r.stderr
+    assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr
     assert "robot-app: error:" in r.stderr and "selects 2 fit" in r.stderr
 
@@ -48,11 +48,11 @@ def test_demo_refuses_a_bad_save_path_before_the_run(tmp_path):
     blocker.write_text("x")
     for bad in (blocker / "m.npz", tmp_path):
         r = run("demo", "--save-model", str(bad))
-        assert r.returncode == 1, r.stderr
+        assert r.returncode == 2, r.stderr
         assert "Traceback" not in r.stderr and "--save-model" in r.stderr
         assert "AUROC" not in r.stdout  # refused before fitting anything
     r = run("demo", "--data", "/dev/zero")
-    assert r.returncode == 1 and "not a regular file" in r.stderr
+    assert r.returncode == 2 and "not a regular file" in r.stderr
 
 
 def test_calibrate_emulator_dry_run_reproduces_the_committed_constants():

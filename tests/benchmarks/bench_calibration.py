@@ -29,11 +29,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout's code
 
-from robot_app.detection import SurfaceModel  # noqa: E402
-from robot_app.evaluation.datasets import band_split, load_plane_sweep  # noqa: E402
-from robot_app.evaluation.metrics import auroc  # noqa: E402
-from sim.world import OBJECT_KINDS  # noqa: E402
-from tests.detection.sim_frames import floor_frames  # noqa: E402
+from robot_app.detection import SurfaceModel
+from robot_app.evaluation.datasets import band_split, load_plane_sweep
+from robot_app.evaluation.metrics import auroc
+from sim.world import OBJECT_KINDS
+from tests.detection.sim_frames import floor_frames
 
 TARGETS = (0.01, 0.05, 0.1)
 SIZES = (30, 60, 120)
@@ -96,7 +96,7 @@ def criterion_table(seeds: tuple[int, ...]) -> None:
             m = SurfaceModel(selection=crit).fit(sweep.histograms[fit_i])
             score = -m.log_likelihood(sweep.histograms)
             print(
-                f"{centre:>7.2f} {crit:>9} {m.n_components_:>3} {str(m.fold_components_.tolist()):>16}"
+                f"{centre:>7.2f} {crit:>9} {m.n_components_:>3} {m.fold_components_.tolist()!s:>16}"
                 f" {auroc(score[held_i], score[near]):>8.3f} {auroc(score[held_i], score[far]):>8.3f}"
             )
     kinds = [k for k in OBJECT_KINDS]
