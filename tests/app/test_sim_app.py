@@ -102,20 +102,37 @@ def test_a_baseline_detector_runs_the_same_loop(tmp_path):
     assert s["detector"] == "peaks" and s["distance_m"] > 0
 
 
+EDGE_AHEAD = """
+name: edge_ahead
+surface:
+  - {material: wood, rect: [-1.0, -1.0, 0.35, 1.0]}
+below: {depth_m: 0.75, material: solid_carpet}
+"""
+
+
 def test_a_fall_is_recorded_with_its_place(tmp_path):
-    s = _run(
-        tmp_path, world=ROOT / "configs/worlds/cliff.yaml", duration=60.0, detector="distances"
-    )
-    # the on-sensor distances may or may not see the table edge in time; either way the
-    # run ends inside the table or with the fall on record
-    if s["falls"]:
-        fall = s["falls"][0]
-        assert fall["position"] and "fall" in fall["message"]
-    else:
-        assert s["reason"] in ("duration", "collision")
+    """Calibration assumes the floor ahead is clear; here it is not (the table ends
+    0.35 m ahead): the robot goes over the edge and the summary says where and what."""
+    world = tmp_path / "edge.yaml"
+    world.write_text(EDGE_AHEAD)
+    s = _run(tmp_path, world=world, duration=30.0)
+    assert s["falls"] and not s["collisions"]
+    fall = s["falls"][0]
+    assert fall["type"] == "edge" and fall["height_m"] < -0.5
+    assert 0.2 < fall["position"][0] < 0.6
+    assert s["reason"] == "fall" and any("wheel_drop" in f or "cliff" in f for f in s["faults"])
+
+
+OPEN_FLOOR = """
+name: open_floor
+surface:
+  - {material: solid_carpet, rect: [-1.0, -50.0, 200.0, 50.0]}
+"""
 
 
 def test_kill_9_leaves_a_log_that_replays(tmp_path):
+    world = tmp_path / "open.yaml"
+    world.write_text(OPEN_FLOOR)
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     p = subprocess.Popen(
         [
@@ -129,12 +146,13 @@ def test_kill_9_leaves_a_log_that_replays(tmp_path):
             "16",
             "--log-dir",
             str(tmp_path),
-            "--realtime",
+            "--world",
+            str(world),
         ],
         cwd=ROOT,
         env=env,
         stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
     )
     deadline = time.monotonic() + 60
     try:
@@ -143,7 +161,7 @@ def test_kill_9_leaves_a_log_that_replays(tmp_path):
             if dirs and (dirs[0] / "models" / "models.json").exists():
                 break
             time.sleep(0.2)
-        time.sleep(2.0)  # a few driving decisions
+        time.sleep(1.0)  # some driving decisions (the run is faster than real time)
         p.send_signal(signal.SIGKILL)
         p.wait(10)
     finally:
@@ -152,9 +170,10 @@ def test_kill_9_leaves_a_log_that_replays(tmp_path):
     d = next(tmp_path.glob("*-sim"))
     assert not (d / "summary.json").exists()
     s = run_replay(d, log_dir=str(tmp_path / "replays"))
-    assert s["recorded_decisions"] > 0
-    # every complete decision replays identically; the replay may have one more frame
-    # than decisions (a frame logged whose decision the kill cut off)
-    replayed = s["recorded_decisions"]
-    assert s["check"] or "recorded" in s["check_message"], s["check_message"]
-    assert replayed > 30
+    n = s["recorded_decisions"]
+    assert n > 30
+    # every complete decision replays identically; the frame log may hold one frame more
+    # than the decisions (its decision line was still to be written when the kill came)
+    assert s["check"] or s["check_message"] == f"recorded {n} decisions, replayed {n + 1}", s[
+        "check_message"
+    ]
