@@ -28,7 +28,16 @@ from robot_app.core import Core
 from robot_app.logbook import CONFIG, DECISIONS, EVENTS, FRAMES, read_decisions, read_events
 from robot_app.records import Decision
 from robot_app.runner import ReplaySource, Runner, SensorNotice
-from robot_app.session import Counter, build_policy, make_log, mounts_for, summarise
+from robot_app.session import (
+    Counter,
+    build_policy,
+    close_sinks,
+    distance_of,
+    make_log,
+    mounts_for,
+    start_sinks,
+    summarise,
+)
 
 log = logging.getLogger(__name__)
 
@@ -84,36 +93,40 @@ def compare(recorded: list[Decision], replayed: list[Decision]) -> tuple[bool, s
     return True, f"all {len(recorded)} decisions identical"
 
 
-def reconstruct_path(
-    decisions: list[Decision], world=None, robot_spec=None
-) -> tuple[list[tuple[float, float, float]], list[dict]]:
-    """Integrate the decisions' commands with the robot's kinematics in a pymunk space
-    (the world's obstacles, or none); returns the path and any contacts along it."""
+def integrate_commands(
+    decisions: list[Decision], start: tuple[float, float, float] = (0.0, 0.0, 0.0), robot_spec=None
+) -> list[tuple[float, float, float]]:
+    """The path the decisions' commands drive, with the robot's kinematics (speed, turn and
+    acceleration limits), from ``start`` ``(x_m, y_m, yaw_deg)``."""
+    import pymunk
+
     from sim.robot import Robot
     from sim.world import RobotSpec
 
-    spec = robot_spec or (world.robot if world is not None else RobotSpec())
-    if world is not None:
-        space, names = world.space()
-    else:
-        import pymunk
-
-        space, names = pymunk.Space(), {}
-    robot = Robot(spec, space)
+    spec = robot_spec or RobotSpec()
+    robot = Robot(dataclasses.replace(spec, start=tuple(start)), pymunk.Space())
     path = [robot.state]
-    contacts: list[dict] = []
     for a, b in itertools.pairwise(decisions):
         dt = max(0.0, b.t_s - a.t_s)
         steps = max(1, math.ceil(dt / 0.05))
         for _ in range(steps):
             robot.step(a.command.v_mps, a.command.omega_radps, dt / steps)
         path.append(robot.state)
+    return [(s.x_m, s.y_m, s.yaw_rad) for s in path]
+
+
+def path_contacts(path: list[tuple[float, float, float]], world) -> list[dict]:
+    """Where the robot's footprint, placed along ``path``, meets the world's obstacles."""
+    from sim.robot import Robot
+
+    space, owners = world.space()
+    robot = Robot(world.robot, space)
+    out: list[dict] = []
+    for x, y, yaw in path:
+        robot.place(x, y, math.degrees(yaw))
         for shape in robot.contacts():
-            s = robot.state
-            contacts.append(
-                {"t_s": b.t_s, "name": names.get(shape, "obstacle"), "position": [s.x_m, s.y_m]}
-            )
-    return [(s.x_m, s.y_m, s.yaw_rad) for s in path], contacts
+            out.append({"name": owners.get(shape, "obstacle"), "position": [x, y]})
+    return out
 
 
 def run_replay(
@@ -171,17 +184,17 @@ def run_replay(
         from sim.world import load_world
 
         w = load_world(world)
-    for s in all_sinks:
-        s.start(
-            {
-                "mode": "replay",
-                "sensors": [dataclasses.asdict(s) for s in sensors],
-                "world": w,
-                "config": cfg.to_dict(),
-                "log_dir": str(session.dir),
-                "replay_of": str(logdir),
-            }
-        )
+    start_sinks(
+        all_sinks,
+        {
+            "mode": "replay",
+            "sensors": [dataclasses.asdict(s) for s in sensors],
+            "world": w,
+            "config": cfg.to_dict(),
+            "log_dir": str(session.dir),
+            "replay_of": str(logdir),
+        },
+    )
     rec_pose = {d.seq: d.pose for d in recorded if d.pose is not None}
     base = NullBase()
     runner = Runner(
@@ -198,19 +211,16 @@ def run_replay(
     result = runner.run()
     ok, message = compare(recorded, result.decisions)
     if rec_pose:
-        path = [p for p in (d.pose for d in recorded) if p is not None]
-        contacts = []
-        if w is not None:
-            _, contacts = reconstruct_path(recorded, w)
+        path = [d.pose for d in recorded if d.pose is not None]
         path_kind = "true pose (simulation)"
     elif any(d.odometry for d in recorded):
         path = [d.odometry for d in recorded if d.odometry is not None]
-        contacts = []
         path_kind = "odometry"
     else:
-        path, contacts = reconstruct_path(recorded, w)
+        start = w.robot.start if w is not None else (0.0, 0.0, 0.0)
+        path = integrate_commands(recorded, start, w.robot if w is not None else None)
         path_kind = "integrated commands"
-    from robot_app.session import distance_of
+    contacts = path_contacts(path, w) if w is not None else []
 
     summary = summarise(
         result,
@@ -226,15 +236,11 @@ def run_replay(
             "path_from": path_kind,
             "distance_m": distance_of(path),
             "path_contacts": contacts,
-            "avoidance_entries": counter.avoid_entries,
-            "stops": counter.stops,
-            "cruise_mps": cruise,
-            "log_dir": str(session.dir),
+            **counter.summary(cfg, cruise, session),
         },
     )
     session.write_summary(summary)
-    for s in all_sinks:
-        s.close()
+    close_sinks(all_sinks)
     summary["_path"] = path
     return summary
 

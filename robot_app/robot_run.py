@@ -22,7 +22,16 @@ from robot_app.calibration import load_calibration_frames, load_models, save_mod
 from robot_app.config import AppConfig
 from robot_app.core import Core
 from robot_app.runner import Runner, ThreadedSource
-from robot_app.session import Counter, build_policy, check_ranges, make_log, mounts_for, summarise
+from robot_app.session import (
+    Counter,
+    build_policy,
+    check_ranges,
+    close_sinks,
+    make_log,
+    mounts_for,
+    start_sinks,
+    summarise,
+)
 
 log = logging.getLogger(__name__)
 
@@ -109,7 +118,7 @@ def run_robot(
             save_models(append, dets, frames)
 
     with contextlib.ExitStack() as stack:
-        stack.callback(_close_all, all_sinks)  # runs last: logs close after the motors stop
+        stack.callback(close_sinks, all_sinks)  # runs last: logs close after the motors stop
         base = stack.enter_context(open_base(cfg))
         sensors = open_sensors(cfg, stack)
         source = ThreadedSource(
@@ -127,8 +136,7 @@ def run_robot(
             "cruise_mps": cruise,
             "log_dir": str(session.dir),
         }
-        for s in all_sinks:
-            s.start(info)
+        start_sinks(all_sinks, info)
         if detectors:
             for name, d in detectors.items():
                 for s in all_sinks:
@@ -173,11 +181,3 @@ def _driver_drops(sensors, name: str) -> int:
         if s.name == name:
             return int(getattr(s.stats, "frames_dropped", 0))
     return 0
-
-
-def _close_all(sinks) -> None:
-    for s in sinks:
-        try:
-            s.close()
-        except Exception:
-            log.exception("closing %s", type(s).__name__)

@@ -10,7 +10,6 @@ monotonic clock: exactly what ``calibrate-then-drive`` runs on the robot.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import logging
 import threading
 import time
@@ -22,17 +21,9 @@ from drivers.clock import MonotonicClock
 from drivers.errors import EndOfStream
 from robot_app.calibration import save_models
 from robot_app.config import AppConfig
-from robot_app.core import Core
 from robot_app.runner import Runner, ThreadedSource
-from robot_app.session import (
-    Counter,
-    build_policy,
-    check_ranges,
-    make_log,
-    mounts_for,
-    sensors_from_world,
-    summarise,
-)
+from robot_app.session import Counter, close_sinks, make_log, start_sinks, summarise
+from robot_app.sim_run import prepare_sim
 
 log = logging.getLogger(__name__)
 
@@ -128,51 +119,29 @@ def run_sim_serial(
     sinks: list[Any] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
+    """One simulated session through the real drivers on pty fakes, in real time."""
     from drivers.create2.device import Create2
     from drivers.create2.fake import FakeCreate2
     from drivers.tmf8820.device import TMF8820
     from drivers.tmf8820.fake import FakeTMF8820
-    from sim.backends import SimHub
-    from sim.env import SimEnv
-    from sim.world import load_world
 
-    if detector is not None:
-        cfg = cfg.replace(detector=dataclasses.replace(cfg.detector, kind=detector))
-    world = load_world(world_path)
-    sensors = sensors_from_world(world, cfg)
-    check_ranges(sensors)
-    cfg = cfg.replace(sensors=tuple(sensors))
-    rate = cfg.sim.sensor_rate_hz if cfg.sim else 4.0
-    rays = rays_per_zone or (cfg.sim.rays_per_zone if cfg.sim else 256)
-    env = SimEnv(
-        world, rays_per_zone=rays, sensor_rate_hz=rate, max_time_s=duration_s + 3600.0, seed=seed
-    )
-    hub = SimHub(env)
-    names = [s.name for s in sensors]
-    mounts = mounts_for(sensors)
-    policy, cruise = build_policy(
-        cfg, mounts, frame_period_s=1.0 / rate, decel_mps2=world.robot.max_accel_mps2
-    )
-    core = Core(cfg, policy, names, {s.name: s.range_m for s in sensors})
-    clock = MonotonicClock()
-    session = make_log(
+    su = prepare_sim(
         cfg,
-        "sim-serial",
-        log_dir,
-        extra_config={
-            "robot_run": {
-                "world": str(world_path),
-                "seed": seed,
-                "serial": True,
-                "sensor_rate_hz": rate,
-                "decel_mps2": world.robot.max_accel_mps2,
-            }
-        },
+        world_path=world_path,
+        seed=seed,
+        duration_s=duration_s,
+        detector=detector,
+        rays_per_zone=rays_per_zone,
     )
+    hub, core, world = su.hub, su.core, su.world
+    names = [s.name for s in su.sensors]
+    clock = MonotonicClock()
+    run_block = {**su.run_block(world_path, seed, duration_s), "serial": True}
+    session = make_log(su.cfg, "sim-serial", log_dir, extra_config={"robot_run": run_block})
     counter = Counter()
     all_sinks = [session, counter, *(sinks or [])]
     with contextlib.ExitStack() as stack:
-        stack.callback(lambda: [s.close() for s in all_sinks])
+        stack.callback(close_sinks, all_sinks)  # last: the logs close after the motors stop
         fake_base = stack.enter_context(FakeCreate2())
         rt = RealtimeWorld(hub, fake_base, world.robot.wheel_base_m)
         fakes = [stack.enter_context(FakeTMF8820(rt.source(n), fps=None)) for n in names]
@@ -185,21 +154,11 @@ def run_sim_serial(
         source = ThreadedSource(
             devices,
             clock,
-            reconnect_min_s=cfg.timeouts.reconnect_min_s,
-            reconnect_max_s=cfg.timeouts.reconnect_max_s,
+            reconnect_min_s=su.cfg.timeouts.reconnect_min_s,
+            reconnect_max_s=su.cfg.timeouts.reconnect_max_s,
         )
         stack.callback(source.close)
-        for s in all_sinks:
-            s.start(
-                {
-                    "mode": "sim-serial",
-                    "sensors": [dataclasses.asdict(s) for s in sensors],
-                    "world": world,
-                    "config": cfg.to_dict(),
-                    "cruise_mps": cruise,
-                    "log_dir": str(session.dir),
-                }
-            )
+        start_sinks(all_sinks, su.info("sim-serial", session))
         runner = Runner(
             core,
             source,
@@ -213,7 +172,10 @@ def run_sim_serial(
         )
         result = runner.run()
         stopped = fake_base.wait_for(lambda st: st.left_mmps == 0 and st.right_mmps == 0, 1.0)
-        inc = hub.incident
+        drops = {
+            n: source.dropped.get(n, 0) + d.stats.frames_dropped
+            for n, d in zip(names, devices, strict=True)
+        }
         summary = summarise(
             result,
             runner,
@@ -221,19 +183,11 @@ def run_sim_serial(
                 "mode": "sim-serial",
                 "world": world.name,
                 "seed": seed,
-                "detector": cfg.detector.kind,
-                "cruise_mps": cruise,
                 "distance_m": hub.distance_m,
-                "collisions": [inc] if inc and inc.get("kind") == "collision" else [],
-                "falls": [inc] if inc and inc.get("kind") == "fall" else [],
-                "avoidance_entries": counter.avoid_entries,
-                "stops": counter.stops,
+                **su.incidents(),
+                **counter.summary(su.cfg, su.cruise_mps, session),
                 "wheels_stopped_at_end": stopped,
-                "frames_dropped": {
-                    n: source.dropped.get(n, 0) + d.stats.frames_dropped
-                    for n, d in zip(names, devices, strict=True)
-                },
-                "log_dir": str(session.dir),
+                "frames_dropped": drops,
             },
         )
         if rt.error is not None:

@@ -11,14 +11,12 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from drivers.errors import ConfigError
 from robot_app.config import AppConfig, SensorConfig
-from robot_app.core import Core
 from robot_app.logbook import SessionLog, new_session_dir
 from robot_app.policy import Mount, Policy, max_cruise_mps
 from robot_app.runner import Runner, RunResult
@@ -120,10 +118,34 @@ class Counter:
             self.stops += 1
         self._prev, self._prev_v = st, moving
 
+    def summary(self, cfg: AppConfig, cruise_mps: float, session) -> dict[str, Any]:
+        """The summary keys every mode shares."""
+        return {
+            "detector": cfg.detector.kind,
+            "cruise_mps": cruise_mps,
+            "avoidance_entries": self.avoid_entries,
+            "stops": self.stops,
+            "log_dir": str(session.dir),
+        }
+
     def __getattr__(self, name: str) -> Callable[..., None]:  # the other sink methods
         if name.startswith("_"):
             raise AttributeError(name)
         return lambda *a, **k: None
+
+
+def start_sinks(sinks: list[Any], info: dict[str, Any]) -> None:
+    for s in sinks:
+        s.start(info)
+
+
+def close_sinks(sinks: list[Any]) -> None:
+    """Close every sink; one that fails is logged and the others still close."""
+    for s in sinks:
+        try:
+            s.close()
+        except Exception:
+            log.exception("closing %s", type(s).__name__)
 
 
 def make_log(
@@ -152,29 +174,15 @@ def check_ranges(sensors: list[SensorConfig]) -> None:
             )
 
 
-def rel_world(path: str | Path, config_source: str) -> Path:
-    """A world path as given, or relative to the config file's folder if that exists."""
-    p = Path(path)
-    if p.is_absolute() or p.exists():
-        return p
-    base = Path(config_source).parent
-    q = base / p
-    return q if q.exists() else p
-
-
-def session_paths(result_dir: Path) -> dict[str, str]:
-    return {"log": str(result_dir)}
-
-
 __all__ = [
-    "Core",
     "Counter",
     "build_policy",
     "check_ranges",
+    "close_sinks",
     "distance_of",
     "make_log",
     "mounts_for",
-    "rel_world",
     "sensors_from_world",
+    "start_sinks",
     "summarise",
 ]

@@ -22,13 +22,94 @@ from robot_app.session import (
     Counter,
     build_policy,
     check_ranges,
+    close_sinks,
     make_log,
     mounts_for,
     sensors_from_world,
+    start_sinks,
     summarise,
 )
 
 log = logging.getLogger(__name__)
+
+
+@dataclasses.dataclass
+class SimSetup:
+    """What a simulated session is made of (shared by ``run_sim`` and ``--serial``)."""
+
+    cfg: AppConfig
+    world: Any
+    sensors: list
+    hub: Any
+    core: Core
+    cruise_mps: float
+    rate_hz: float
+    rays: int
+
+    def run_block(self, world_path, seed: int, duration_s: float) -> dict[str, Any]:
+        """The run's facts for the session's ``config.yaml`` (replay reads them)."""
+        return {
+            "world": str(world_path),
+            "seed": seed,
+            "duration_s": duration_s,
+            "rays_per_zone": self.rays,
+            "sensor_rate_hz": self.rate_hz,
+            "detector": self.cfg.detector.kind,
+            "decel_mps2": self.world.robot.max_accel_mps2,
+        }
+
+    def info(self, mode: str, session) -> dict[str, Any]:
+        return {
+            "mode": mode,
+            "sensors": [dataclasses.asdict(s) for s in self.sensors],
+            "world": self.world,
+            "config": self.cfg.to_dict(),
+            "cruise_mps": self.cruise_mps,
+            "log_dir": str(session.dir),
+        }
+
+    def incidents(self) -> dict[str, list[dict]]:
+        inc = self.hub.incident
+        kind = inc.get("kind") if inc else None
+        return {
+            "collisions": [_incident(inc)] if kind == "collision" else [],
+            "falls": [_incident(inc)] if kind == "fall" else [],
+        }
+
+
+def prepare_sim(
+    cfg: AppConfig,
+    *,
+    world_path: str | Path,
+    seed: int,
+    duration_s: float,
+    detector: str | None = None,
+    rays_per_zone: int | None = None,
+) -> SimSetup:
+    """Load the world, take its mounts with the config's ranges, build the simulator, the
+    bounded policy and the core."""
+    from sim.backends import SimHub
+    from sim.env import SimEnv
+    from sim.world import load_world
+
+    if detector is not None:
+        cfg = cfg.replace(detector=dataclasses.replace(cfg.detector, kind=detector))
+    world = load_world(world_path)
+    sensors = sensors_from_world(world, cfg)
+    if not sensors:
+        raise ConfigError(f"{world_path}: the world's robot has no sensors")
+    check_ranges(sensors)
+    cfg = cfg.replace(sensors=tuple(sensors))  # the log records the mounts as used
+    rate = cfg.sim.sensor_rate_hz if cfg.sim else 4.0
+    rays = rays_per_zone or (cfg.sim.rays_per_zone if cfg.sim else 256)
+    env = SimEnv(
+        world, rays_per_zone=rays, sensor_rate_hz=rate, max_time_s=duration_s + 3600.0, seed=seed
+    )
+    policy, cruise = build_policy(
+        cfg, mounts_for(sensors), frame_period_s=1.0 / rate, decel_mps2=world.robot.max_accel_mps2
+    )
+    core = Core(cfg, policy, [s.name for s in sensors], {s.name: s.range_m for s in sensors})
+    return SimSetup(cfg, world, sensors, SimHub(env), core, cruise, rate, rays)
 
 
 def run_sim(
@@ -46,60 +127,24 @@ def run_sim(
     keep_decisions: bool = False,
 ) -> dict[str, Any]:
     """Run one simulated session; returns its summary (also written to the log)."""
-    from sim.backends import SimBase, SimHub
-    from sim.env import SimEnv
-    from sim.world import load_world
+    from sim.backends import SimBase
 
-    if detector is not None:
-        cfg = cfg.replace(detector=dataclasses.replace(cfg.detector, kind=detector))
-    sim_cfg = cfg.sim
-    world = load_world(world_path)
-    sensors = sensors_from_world(world, cfg)
-    check_ranges(sensors)
-    if not sensors:
-        raise ConfigError(f"{world_path}: the world's robot has no sensors")
-    cfg = cfg.replace(sensors=tuple(sensors))  # the log records the mounts as used
-    rate = sim_cfg.sensor_rate_hz if sim_cfg else 4.0
-    rays = rays_per_zone or (sim_cfg.rays_per_zone if sim_cfg else 256)
-    env = SimEnv(
-        world, rays_per_zone=rays, sensor_rate_hz=rate, max_time_s=duration_s + 3600.0, seed=seed
-    )
-    hub = SimHub(env)
-    base = SimBase(hub)
-    mounts = mounts_for(sensors)
-    policy, cruise = build_policy(
-        cfg, mounts, frame_period_s=1.0 / rate, decel_mps2=world.robot.max_accel_mps2
-    )
-    ranges = {s.name: s.range_m for s in sensors}
-    core = Core(cfg, policy, [s.name for s in sensors], ranges)
-    session = make_log(
+    su = prepare_sim(
         cfg,
-        "sim",
-        log_dir,
-        extra_config={
-            "sim_run": {
-                "world": str(world_path),
-                "seed": seed,
-                "duration_s": duration_s,
-                "rays_per_zone": rays,
-                "sensor_rate_hz": rate,
-                "detector": cfg.detector.kind,
-                "decel_mps2": world.robot.max_accel_mps2,
-            }
-        },
+        world_path=world_path,
+        seed=seed,
+        duration_s=duration_s,
+        detector=detector,
+        rays_per_zone=rays_per_zone,
+    )
+    hub, core = su.hub, su.core
+    base = SimBase(hub)
+    session = make_log(
+        su.cfg, "sim", log_dir, extra_config={"sim_run": su.run_block(world_path, seed, duration_s)}
     )
     counter = Counter()
     all_sinks = [session, counter, *(sinks or [])]
-    info = {
-        "mode": "sim",
-        "sensors": [dataclasses.asdict(s) for s in sensors],
-        "world": world,
-        "config": cfg.to_dict(),
-        "cruise_mps": cruise,
-        "log_dir": str(session.dir),
-    }
-    for s in all_sinks:
-        s.start(info)
+    start_sinks(all_sinks, su.info("sim", session))
     runner = Runner(
         core,
         SimSource(hub),
@@ -117,33 +162,24 @@ def run_sim(
         result = runner.run()
     finally:
         base.close()
-    inc = hub.incident
-    collisions = [_incident(inc)] if inc and inc.get("kind") == "collision" else []
-    falls = [_incident(inc)] if inc and inc.get("kind") == "fall" else []
     summary = summarise(
         result,
         runner,
         {
             "mode": "sim",
-            "world": world.name,
+            "world": su.world.name,
             "world_file": str(world_path),
             "seed": seed,
-            "detector": cfg.detector.kind,
-            "cruise_mps": cruise,
             "distance_m": hub.distance_m,
-            "sim_time_s": env.t_s,
-            "collisions": collisions,
-            "falls": falls,
-            "avoidance_entries": counter.avoid_entries,
-            "stops": counter.stops,
-            "log_dir": str(session.dir),
+            "sim_time_s": hub.env.t_s,
+            **su.incidents(),
+            **counter.summary(su.cfg, su.cruise_mps, session),
         },
     )
-    if inc is not None and result.exit_code == 0:
-        summary["reason"] = inc["kind"]
+    if hub.incident is not None and result.exit_code == 0:
+        summary["reason"] = hub.incident["kind"]
     session.write_summary(summary)
-    for s in all_sinks:
-        s.close()
+    close_sinks(all_sinks)
     if keep_decisions:
         summary["_decisions"] = result.decisions
     return summary
@@ -155,6 +191,7 @@ def _incident(inc: dict) -> dict:
         "height_m": inc.get("height_m"),
         "position": list(inc.get("position", [])),
         "name": inc.get("name", ""),
+        "contact": inc.get("contact", ""),
         "t_s": inc.get("t_s"),
         "message": inc.get("message", ""),
     }

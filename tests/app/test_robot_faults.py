@@ -105,6 +105,7 @@ def test_calibrate_then_drive_on_the_fakes(rig, tmp_path):
 
     rep = run_replay(Path(s["log_dir"]), log_dir=str(tmp_path / "replays"))
     assert rep["check"], rep["check_message"]
+    assert rep["path_from"] == "odometry" and rep["distance_m"] > 0.05  # the Create 2's encoders
     # the saved models drive again without calibrating
     s2 = run_robot(cfg, models=models, duration_s=1.0)
     ev = read_events(Path(s2["log_dir"]))

@@ -80,6 +80,14 @@ def test_replay_check_reproduces_every_decision(session, tmp_path):
     assert s["recorded_decisions"] == len(session["_decisions"])
 
 
+def test_replay_reconstructs_the_path_in_a_world(session, tmp_path):
+    s = run_replay(Path(session["log_dir"]), world=WORLD, log_dir=str(tmp_path))
+    assert s["path_from"] == "true pose (simulation)"
+    assert abs(s["distance_m"] - session["distance_m"]) < 0.05
+    # the footprint along the recorded path meets an obstacle only if the run ended so
+    assert bool(s["path_contacts"]) == bool(session["collisions"])
+
+
 def test_replay_with_another_range_differs(session, tmp_path):
     cfg = tmp_path / "short.yaml"
     cfg.write_text("range_m: 0.3\n")
