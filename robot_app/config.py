@@ -101,6 +101,8 @@ class PolicyConfig:
     clear_m: int = 3
     latency_s: float = 0.05
     frame_period_s: float = 0.35  # the robot's sensors: 2-4 frames/s (sim: its rate)
+    clear_turn_s: float = 0.5
+    turn_memory_s: float = 3.0
 
 
 @dataclass(frozen=True)
@@ -287,6 +289,8 @@ def _policy(r: Reader | None) -> PolicyConfig:
         clear_m=r.integer("clear_m", d.clear_m, min=1),
         latency_s=r.number("latency_s", d.latency_s, min=0.0, max=2.0),
         frame_period_s=r.number("frame_period_s", d.frame_period_s, min=0.02, max=5.0),
+        clear_turn_s=r.number("clear_turn_s", d.clear_turn_s, min=0.0, max=10.0),
+        turn_memory_s=r.number("turn_memory_s", d.turn_memory_s, min=0.0, max=60.0),
     )
     if p.enter_k > p.enter_n:
         raise r.fail("enter_k", f"must be <= enter_n ({p.enter_n}), got {p.enter_k}")

@@ -20,6 +20,10 @@ How it decides:
   clear, so it does not dither). Boxed in (all three sectors, or the centre blocked for
   ``boxed_s``): back off straight for ``backoff_s``, then keep turning. It never drives
   forward while the centre sector deviates.
+- **Memory of the turn.** Once clear it turns ``clear_turn_s`` further, so the obstacle
+  is not left at the edge of the view. Within ``turn_memory_s`` of an avoidance, a block
+  on the other side does not swing the robot back toward what it just avoided (which has
+  left the field of view, not the room): it keeps turning the same way, in place.
 - **How fast.** ``max_cruise_mps`` bounds the cruise speed so that the stopping distance
   - the frames the hysteresis waits, the loop's latency, and braking - is shorter than
   how far ahead the detection range reaches. The runner applies it.
@@ -142,6 +146,8 @@ class Policy:
         self._centre_since: float | None = None
         self._backoff_until: float | None = None
         self._backed_off = False
+        self._last_avoid_t: float | None = None
+        self._clear_until: float | None = None
 
     def blocked_sectors(self) -> dict[str, float]:
         """Sector -> strongest zone evidence among blocked sensors (only blocked sectors)."""
@@ -174,9 +180,19 @@ class Policy:
             raise KeyError(f"policy has no sensor {det.sensor!r}")
         self.latest[det.sensor] = det
         self._hyst[det.sensor].update(det.is_deviation)
-        now = det.t_s
+        cmd = self._decide(det.t_s)
+        if cmd.state == "avoiding":
+            self._last_avoid_t = det.t_s
+        return cmd
+
+    def _recent(self, now: float) -> bool:
+        """Whether the last avoidance ended less than ``turn_memory_s`` ago."""
+        return self._last_avoid_t is not None and now - self._last_avoid_t < self.cfg.turn_memory_s
+
+    def _decide(self, now: float) -> Command:
         cfg = self.cfg
         blocked = self.blocked_sectors()
+        turn = cfg.turn_radps
 
         if self._backoff_until is not None:
             if now < self._backoff_until:
@@ -186,19 +202,30 @@ class Policy:
         if not blocked:
             self._centre_since = None
             self._backed_off = False
+            if self._clear_until is None and self._last_avoid_t is not None:
+                if now - self._last_avoid_t < cfg.clear_turn_s:
+                    self._clear_until = self._last_avoid_t + cfg.clear_turn_s
+            if self._clear_until is not None and now < self._clear_until:
+                # turn a little further, so the obstacle is not left at the edge of the view
+                return Command(
+                    0.0, self._turn * turn, "avoiding", "clear: turning a little further"
+                )
+            self._clear_until = None
             return Command(self.cruise_mps, 0.0, "driving", "clear")
+        self._clear_until = None
 
         names = "+".join(sorted(blocked))
         if CENTRE in blocked or (LEFT in blocked and RIGHT in blocked):
             if self._centre_since is None:
                 self._centre_since = now
-                ev_left, ev_right = self._side_evidence()
-                if LEFT in blocked and RIGHT not in blocked:
-                    self._turn = -1.0
-                elif RIGHT in blocked and LEFT not in blocked:
-                    self._turn = 1.0
-                elif ev_left != ev_right:
-                    self._turn = -1.0 if ev_left > ev_right else 1.0
+                if not self._recent(now):
+                    ev_left, ev_right = self._side_evidence()
+                    if LEFT in blocked and RIGHT not in blocked:
+                        self._turn = -1.0
+                    elif RIGHT in blocked and LEFT not in blocked:
+                        self._turn = 1.0
+                    elif ev_left != ev_right:
+                        self._turn = -1.0 if ev_left > ev_right else 1.0
             boxed = len(blocked) == 3 or now - self._centre_since >= cfg.boxed_s
             if boxed and not self._backed_off and cfg.backoff_s > 0 and cfg.backoff_mps > 0:
                 self._backed_off = True
@@ -206,18 +233,26 @@ class Policy:
                 return Command(-cfg.backoff_mps, 0.0, "avoiding", "boxed in: backing off")
             side = "left" if self._turn > 0 else "right"
             return Command(
-                0.0,
-                self._turn * cfg.turn_radps,
-                "avoiding",
-                f"{names} blocked: turning {side} in place",
+                0.0, self._turn * turn, "avoiding", f"{names} blocked: turning {side} in place"
             )
 
         self._centre_since = None
-        self._turn = -1.0 if LEFT in blocked else 1.0
-        side = "left" if self._turn > 0 else "right"
+        away = -1.0 if LEFT in blocked else 1.0
+        if self._recent(now) and away != self._turn:
+            # an obstacle was just avoided the other way: keep turning that way, in place,
+            # rather than swing back toward what was just left behind
+            side = "left" if self._turn > 0 else "right"
+            return Command(
+                0.0,
+                self._turn * turn,
+                "avoiding",
+                f"{names} blocked: still turning {side} in place",
+            )
+        self._turn = away
+        side = "left" if away > 0 else "right"
         return Command(
             min(cfg.slow_mps, self.cruise_mps),
-            self._turn * cfg.turn_radps,
+            away * turn,
             "avoiding",
             f"{names} blocked: turning {side}",
         )

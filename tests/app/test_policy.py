@@ -94,8 +94,17 @@ def test_release_needs_m_clear_frames():
     hot = np.full(9, 0.99)
     for t in (0.0, 0.25):
         p.step(det("centre", t, True, hot))
-    states = [p.step(det("centre", 0.5 + 0.25 * k, False, None)).state for k in range(CFG.clear_m)]
-    assert states[:-1] == ["avoiding"] * (CFG.clear_m - 1) and states[-1] == "driving"
+    blocked = []
+    for k in range(CFG.clear_m):
+        p.step(det("centre", 0.5 + 0.25 * k, False, None))
+        blocked.append(bool(p.blocked_sectors()))
+    assert blocked == [True] * (CFG.clear_m - 1) + [False]
+    t_clear = 0.5 + 0.25 * (CFG.clear_m - 1)
+    # once clear it turns a little further, then drives on
+    c = p.step(det("centre", t_clear + 0.01, False, None))
+    assert c.state == "avoiding" and c.v_mps == 0.0 and "further" in c.reason
+    c = p.step(det("centre", t_clear + CFG.clear_turn_s + 0.01, False, None))
+    assert c.state == "driving" and c.v_mps > 0
 
 
 def test_boxed_in_backs_off_then_turns():
@@ -181,3 +190,21 @@ def test_the_policy_is_deterministic():
     a = [c for c in feed(Policy(MOUNTS, CFG, cruise_mps=0.15), seq)]
     b = [c for c in feed(Policy(MOUNTS, CFG, cruise_mps=0.15), seq)]
     assert a == b
+
+
+def test_a_block_on_the_other_side_soon_after_does_not_swing_back():
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    hot = np.full(9, 0.99)
+    first = [p.step(det("left", t, True, hot)) for t in (0.0, 0.25)][-1]
+    assert first.omega_radps < 0  # away from the left
+    for k in range(CFG.clear_m):
+        p.step(det("left", 0.5 + 0.25 * k, False, None))
+    t = 0.5 + 0.25 * CFG.clear_m + CFG.clear_turn_s
+    c = [p.step(det("right", t + dt, True, hot)) for dt in (0.0, 0.25)][-1]
+    # within turn_memory_s: keep turning right, in place, not back toward the left obstacle
+    assert c.omega_radps < 0 and c.v_mps == 0.0
+    # long after, a block on the right turns the robot left as usual
+    late = t + CFG.turn_memory_s + 5.0
+    p2 = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    c2 = [p2.step(det("right", late + dt, True, hot)) for dt in (0.0, 0.25)][-1]
+    assert c2.omega_radps > 0 and c2.v_mps > 0

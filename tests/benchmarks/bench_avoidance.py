@@ -108,6 +108,7 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=0, help="tune on other seeds than you report")
     ap.add_argument("--minutes", type=float, default=3.0)
     ap.add_argument("--rays", type=int, default=256)
     ap.add_argument("--workers", type=int, default=2)
@@ -119,7 +120,10 @@ def main() -> None:
     open_floor.write_text(OPEN_FLOOR)
     duration = 60.0 * args.minutes
     jobs = [
-        (w, s, d, duration, args.rays) for d in DETECTORS for w in worlds for s in range(args.seeds)
+        (w, s, d, duration, args.rays)
+        for d in DETECTORS
+        for w in worlds
+        for s in range(args.first_seed, args.first_seed + args.seeds)
     ]
     jobs += [(str(open_floor), 0, d, duration, args.rays) for d in DETECTORS]
     t0 = time.monotonic()
