@@ -33,11 +33,11 @@ robot: {start: [0.0, 0.0, 0]}
 
 
 def one(job):
-    world, seed, detector, duration, rays = job
+    world, seed, detector, duration, rays, config = job
     from robot_app.commands.common import load_sim_config
     from robot_app.sim_run import run_sim
 
-    cfg = load_sim_config(ROOT / "configs/sim.yaml")
+    cfg = load_sim_config(Path(config))
     s = run_sim(
         cfg,
         world_path=world,
@@ -62,13 +62,13 @@ def one(job):
     return {k: s[k] for k in keys}
 
 
-def report(runs: list[dict], worlds: list[str]) -> None:
+def report(runs: list[dict], worlds: list[str], detectors=DETECTORS) -> None:
     free = {r["detector"]: r["distance_m"] for r in runs if r["world"] == "open_floor"}
     print(
         f"{'detector':>10} {'distance m':>11} {'per run':>8} {'vs free':>8} {'falls':>6} "
         f"{'coll.':>6} {'coll>=2cm':>9} {'incid./100m':>11}  incidents by object (height m)"
     )
-    for d in DETECTORS:
+    for d in detectors:
         rs = [r for r in runs if r["detector"] == d and r["world"] != "open_floor"]
         dist = sum(r["distance_m"] for r in rs)
         falls = [f for r in rs for f in r["falls"]]
@@ -84,7 +84,7 @@ def report(runs: list[dict], worlds: list[str]) -> None:
             f"{len(falls):6d} {len(coll):6d} {len(tall):9d} {inc:11.2f}  {dict(by)}"
         )
     print()
-    for d in DETECTORS:
+    for d in detectors:
         per_world: dict[str, list[float]] = defaultdict(list)
         for r in runs:
             if r["detector"] == d and r["world"] != "open_floor":
@@ -114,18 +114,20 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--worlds", nargs="*", default=None, help="world files (default: all shipped)")
     ap.add_argument("--json", type=Path, default=None, help="also write the runs here")
+    ap.add_argument("--config", type=Path, default=ROOT / "configs/sim.yaml", help="the app config")
+    ap.add_argument("--detectors", nargs="*", default=list(DETECTORS), choices=DETECTORS)
     args = ap.parse_args()
     worlds = args.worlds or sorted(str(p) for p in (ROOT / "configs/worlds").glob("*.yaml"))
     open_floor = Path(tempfile.mkdtemp()) / "open_floor.yaml"
     open_floor.write_text(OPEN_FLOOR)
     duration = 60.0 * args.minutes
     jobs = [
-        (w, s, d, duration, args.rays)
-        for d in DETECTORS
+        (w, s, d, duration, args.rays, str(args.config))
+        for d in args.detectors
         for w in worlds
         for s in range(args.first_seed, args.first_seed + args.seeds)
     ]
-    jobs += [(str(open_floor), 0, d, duration, args.rays) for d in DETECTORS]
+    jobs += [(str(open_floor), 0, d, duration, args.rays, str(args.config)) for d in args.detectors]
     t0 = time.monotonic()
     runs = []
     with ProcessPoolExecutor(args.workers) as pool:
@@ -141,7 +143,7 @@ def main() -> None:
         f"\n{len(worlds)} worlds x {args.seeds} seeds x {args.minutes:g} simulated min, "
         f"{args.rays} rays/zone; {time.monotonic() - t0:.0f} s wall\n"
     )
-    report(runs, worlds)
+    report(runs, worlds, args.detectors)
     if args.json:
         args.json.write_text(json.dumps(runs, indent=1, default=str))
 
