@@ -2,8 +2,9 @@
 detector and for the same policy fed by each distance-only baseline.
 
 Reports, per detector: distance covered, falls and collisions (per 100 m, by object type
-and height), and the distance against an obstacle-free run of the same length (an open
-floor, same detector). A run ends at its first incident. Runs on a process pool.
+and height), and the distance against obstacle-free runs of the same length: the same
+worlds without their objects (walls, floors and edges kept), and an open floor. A run
+ends at its first incident. Runs on a process pool.
 
     .venv/bin/python tests/benchmarks/bench_avoidance.py [--seeds 10] [--minutes 3] [--rays 256]
 """
@@ -30,6 +31,22 @@ surface:
   - {material: solid_carpet, rect: [-1.0, -30.0, 60.0, 30.0]}
 robot: {start: [0.0, 0.0, 0]}
 """
+
+
+def stripped(world: str, out_dir: Path) -> str:
+    """The same world without its objects (walls, floors, drops and edges kept): what an
+    obstacle-free run in that world covers."""
+    import yaml
+
+    from drivers.schema import load_yaml
+
+    doc = load_yaml(world)
+    doc["obstacles"] = [o for o in doc.get("obstacles") or [] if o.get("type") == "wall"]
+    doc.pop("scatter", None)
+    doc["name"] = f"{doc.get('name', Path(world).stem)}_empty"
+    path = out_dir / f"{Path(world).stem}_empty.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return str(path)
 
 
 def one(job):
@@ -62,14 +79,25 @@ def one(job):
     return {k: s[k] for k in keys}
 
 
+def _counted(r: dict) -> bool:
+    return r["world"] != "open_floor" and not r["world"].endswith("_empty")
+
+
 def report(runs: list[dict], worlds: list[str], detectors=DETECTORS) -> None:
     free = {r["detector"]: r["distance_m"] for r in runs if r["world"] == "open_floor"}
+    # the same worlds without their objects: the distance an obstacle-free run there covers
+    empty: dict[str, float] = defaultdict(float)
+    for r in runs:
+        if r["world"].endswith("_empty"):
+            empty[r["detector"]] += r["distance_m"]
     print(
         f"{'detector':>10} {'distance m':>11} {'per run':>8} {'vs free':>8} {'falls':>6} "
-        f"{'coll.':>6} {'coll>=2cm':>9} {'incid./100m':>11}  incidents by object (height m)"
+        f"{'coll.':>6} {'coll>=2cm':>9} {'incid./100m':>11} {'vs empty':>8}  "
+        "incidents by object (height m)"
     )
+    n_worlds = max(len(worlds), 1)
     for d in detectors:
-        rs = [r for r in runs if r["detector"] == d and r["world"] != "open_floor"]
+        rs = [r for r in runs if r["detector"] == d and _counted(r)]
         dist = sum(r["distance_m"] for r in rs)
         falls = [f for r in rs for f in r["falls"]]
         coll = [c for r in rs for c in r["collisions"]]
@@ -79,20 +107,25 @@ def report(runs: list[dict], worlds: list[str], detectors=DETECTORS) -> None:
             by[f"{c.get('type')}({c.get('height_m')})"] += 1
         per = dist / max(len(rs), 1)
         inc = 100.0 * (len(falls) + len(coll)) / max(dist, 1e-9)
+        vs_empty = per / max(empty.get(d, 0.0) / n_worlds, 1e-9)
         print(
             f"{d:>10} {dist:11.1f} {per:8.2f} {per / max(free.get(d, 0.0), 1e-9):8.0%} "
-            f"{len(falls):6d} {len(coll):6d} {len(tall):9d} {inc:11.2f}  {dict(by)}"
+            f"{len(falls):6d} {len(coll):6d} {len(tall):9d} {inc:11.2f} {vs_empty:8.0%}  {dict(by)}"
         )
     print()
     for d in detectors:
         per_world: dict[str, list[float]] = defaultdict(list)
         for r in runs:
-            if r["detector"] == d and r["world"] != "open_floor":
+            if r["detector"] == d and _counted(r):
                 per_world[r["world"]].append(r["distance_m"])
         cells = ", ".join(f"{w} {sum(v):.1f} m" for w, v in sorted(per_world.items()))
         print(f"per world ({d}): {cells}")
     print(
-        "obstacle-free run of the same length: "
+        "the same worlds without their objects (one run each): "
+        + ", ".join(f"{k} {v / n_worlds:.2f} m a run" for k, v in empty.items())
+    )
+    print(
+        "obstacle-free open floor, same length: "
         + ", ".join(f"{k} {v:.2f} m" for k, v in free.items())
     )
     clear = [r for r in runs if r["world"] == "open_floor"]
@@ -128,6 +161,10 @@ def main() -> None:
         for s in range(args.first_seed, args.first_seed + args.seeds)
     ]
     jobs += [(str(open_floor), 0, d, duration, args.rays, str(args.config)) for d in args.detectors]
+    empty = [stripped(w, open_floor.parent) for w in worlds]
+    jobs += [
+        (e, 0, d, duration, args.rays, str(args.config)) for d in args.detectors for e in empty
+    ]
     t0 = time.monotonic()
     runs = []
     with ProcessPoolExecutor(args.workers) as pool:
