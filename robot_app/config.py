@@ -101,8 +101,8 @@ class PolicyConfig:
     clear_m: int = 3
     latency_s: float = 0.05
     frame_period_s: float = 0.35  # the robot's sensors: 2-4 frames/s (sim: its rate)
-    clear_turn_s: float = 0.5
-    turn_memory_s: float = 3.0
+    clear_turn_s: float = 0.0
+    turn_memory_s: float = 1.5
 
 
 @dataclass(frozen=True)

@@ -20,10 +20,11 @@ How it decides:
   clear, so it does not dither). Boxed in (all three sectors, or the centre blocked for
   ``boxed_s``): back off straight for ``backoff_s``, then keep turning. It never drives
   forward while the centre sector deviates.
-- **Memory of the turn.** Once clear it turns ``clear_turn_s`` further, so the obstacle
-  is not left at the edge of the view. Within ``turn_memory_s`` of an avoidance, a block
-  on the other side does not swing the robot back toward what it just avoided (which has
-  left the field of view, not the room): it keeps turning the same way, in place.
+- **Memory of the turn.** Within ``turn_memory_s`` (1.5 s) of an avoidance, a block on
+  the other side does not swing the robot back toward what it just avoided (which has
+  left the field of view, not the room): it keeps turning the same way, in place. Once
+  clear it may turn ``clear_turn_s`` further (off by default: on the tuning seeds it
+  halved the distance covered for one incident fewer in eight runs).
 - **How fast.** ``max_cruise_mps`` bounds the cruise speed so that the stopping distance
   - the frames the hysteresis waits, the loop's latency, and braking - is shorter than
   how far ahead the detection range reaches. The runner applies it.

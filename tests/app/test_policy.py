@@ -90,7 +90,8 @@ def test_turn_direction_is_kept_until_clear():
 
 
 def test_release_needs_m_clear_frames():
-    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    cfg = PolicyConfig(clear_turn_s=0.5)
+    p = Policy(MOUNTS, cfg, cruise_mps=0.15)
     hot = np.full(9, 0.99)
     for t in (0.0, 0.25):
         p.step(det("centre", t, True, hot))
@@ -103,7 +104,7 @@ def test_release_needs_m_clear_frames():
     # once clear it turns a little further, then drives on
     c = p.step(det("centre", t_clear + 0.01, False, None))
     assert c.state == "avoiding" and c.v_mps == 0.0 and "further" in c.reason
-    c = p.step(det("centre", t_clear + CFG.clear_turn_s + 0.01, False, None))
+    c = p.step(det("centre", t_clear + cfg.clear_turn_s + 0.01, False, None))
     assert c.state == "driving" and c.v_mps > 0
 
 
@@ -199,7 +200,7 @@ def test_a_block_on_the_other_side_soon_after_does_not_swing_back():
     assert first.omega_radps < 0  # away from the left
     for k in range(CFG.clear_m):
         p.step(det("left", 0.5 + 0.25 * k, False, None))
-    t = 0.5 + 0.25 * CFG.clear_m + CFG.clear_turn_s
+    t = 0.5 + 0.25 * (CFG.clear_m - 1) + 0.1
     c = [p.step(det("right", t + dt, True, hot)) for dt in (0.0, 0.25)][-1]
     # within turn_memory_s: keep turning right, in place, not back toward the left obstacle
     assert c.omega_radps < 0 and c.v_mps == 0.0
