@@ -18,7 +18,12 @@ from typing import Any
 from drivers.base import DriveBase, NullBase
 from drivers.clock import MonotonicClock
 from drivers.errors import ConfigError
-from robot_app.calibration import load_calibration_frames, load_models, save_models
+from robot_app.calibration import (
+    CALIBRATION_FRAMES,
+    load_calibration_frames,
+    load_models,
+    save_models,
+)
 from robot_app.config import AppConfig
 from robot_app.core import Core
 from robot_app.runner import Runner, ThreadedSource
@@ -80,7 +85,16 @@ def run_robot(
     ranges = {s.name: s.range_m for s in cfg.sensors}
     kind = cfg.detector.kind
     detectors = load_models(models, names, kind=kind, ranges_m=ranges) if models else None
-    extra = load_calibration_frames(append) if append else None
+    # --append DIR: earlier floors' frames (none yet: DIR starts the multi-floor model)
+    extra = None
+    if append is not None and (Path(append) / CALIBRATION_FRAMES).exists():
+        extra = load_calibration_frames(append)
+        unknown = sorted(set(extra) - set(names))
+        if unknown:
+            raise ConfigError(
+                f"{append}: holds calibration frames of sensors {unknown} that the config "
+                f"{cfg.source} does not have ({names})"
+            )
     mounts = mounts_for(list(cfg.sensors))
     policy, cruise = build_policy(
         cfg, mounts, frame_period_s=cfg.policy.frame_period_s, decel_mps2=cfg.base.max_decel_mps2

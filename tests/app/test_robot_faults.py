@@ -214,3 +214,23 @@ def test_ctrl_c_exits_130_with_the_motors_stopped(tmp_path, sig):
     last = out.stdout.strip().splitlines()[-1]
     res = json.loads(last)
     assert res == {"code": 130, "stopped": True, "moved": True}, out.stderr[-2000:]
+
+
+def test_calibrate_append_builds_one_model_over_two_floors(tmp_path):
+    """The paper's "All" model: calibrate on one floor into DIR, then on another floor
+    with --append DIR; the models in DIR are fitted on both floors' frames."""
+    import json as _json
+
+    models = tmp_path / "all-floors"
+    counts = []
+    for seed in (0, 1):  # two "floors": two differently textured stretches
+        r = Rig(sim_frames(20, seed=seed))
+        try:
+            cfg = write_config(tmp_path, r.sensors, r.base.port)
+            s = run_robot(cfg, calibrate_only=True, append=models)
+            assert s["reason"] == "calibrated" and s["exit_code"] == 0, s
+            assert r.stopped()
+        finally:
+            r.close()
+        counts.append(_json.loads((models / "models.json").read_text())["centre"]["frames"])
+    assert counts == [12, 24]
