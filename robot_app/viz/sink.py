@@ -238,22 +238,12 @@ class RerunSink:
 
     # -- the worker -----------------------------------------------------------------
     def _run(self) -> None:
-        handlers = {
-            "start": self._on_start,
-            "frame": self._on_frame,
-            "detection": self._on_detection,
-            "decision": self._on_decision,
-            "event": self._on_event,
-            "pose": self._on_pose,
-            "model": self._on_model,
-            "close": self._on_close,
-        }
         while True:
             kind, args = self._queue.get()
             if kind is _STOP:
                 return
             try:
-                handlers[kind](*args)
+                getattr(self, f"_on_{kind}")(*args)
             except Exception:  # a view must never take the robot down
                 self.errors += 1
                 if kind not in self._error_kinds:
