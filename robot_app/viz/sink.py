@@ -17,6 +17,7 @@ import logging
 import math
 import queue
 import threading
+import time
 from collections.abc import Mapping
 from typing import Any
 
@@ -124,6 +125,9 @@ class RerunSink:
         one, else the first.
     max_pending : int
         Droppable items allowed to wait for the worker before new ones are dropped.
+    histogram_interval_s : float
+        The chosen sensor's 18 histograms are drawn for at most one frame in this much
+        sensor time (0: every frame); they are the view's largest cost.
     pose_interval_s : float
         The robot and its zones are redrawn at most this often (session time); the
         last pose of a run is always drawn.
@@ -138,7 +142,9 @@ class RerunSink:
         histogram_sensor: str | None = None,
         max_pending: int = 64,
         pose_interval_s: float = 0.1,
+        histogram_interval_s: float = 0.5,
     ) -> None:
+        self.histogram_interval_s = float(histogram_interval_s)
         self.spec = spec
         self.pose_interval_s = float(pose_interval_s)
         self.histogram_sensor = histogram_sensor
@@ -165,6 +171,9 @@ class RerunSink:
         self._pose_t_s = -math.inf
         self._pose_later: tuple[float, Any] | None = None
         self._trail = geo.Trail()
+        self._bar_styles: dict[str, tuple] = {}
+        self._hist_t_s = -math.inf
+        self._hist_frame: Any = None
         self._state: str | None = None
         self._seq = 0
         self._t_s = 0.0
@@ -254,6 +263,29 @@ class RerunSink:
                     with self._lock:
                         self._pending -= 1
 
+    def _log(self, path: str, *archetypes: Any, static: bool = False) -> None:
+        self.rec.log(path, *archetypes, static=static)
+        # Let the control loop have the interpreter now: without this it may wait for
+        # the switch interval (5 ms) while this thread converts the next batch.
+        time.sleep(0)
+
+    def _bars(self, path: str, values, *, abscissa=None, widths=None, color=None) -> None:
+        """A bar chart whose style (abscissa, widths, colour) is logged with the first
+        values and again only when it changes; otherwise the values alone are logged (the
+        viewer keeps the latest style; converting a tensor costs ~0.1 ms in rerun's
+        Python layer, so this saves most of the cost)."""
+        key = (
+            None if abscissa is None else (float(abscissa[0]), len(abscissa)),
+            None if widths is None else (float(widths[0]), len(widths)),
+            color,
+        )
+        vals = np.asarray(values, np.float32)
+        if self._bar_styles.get(path) != key:
+            self._bar_styles[path] = key
+            self._log(path, rr.BarChart(vals, abscissa=abscissa, widths=widths, color=color))
+        else:
+            self._log(path, rr.BarChart.from_fields(values=vals))
+
     def _time(self, t_s: float, seq: int | None = None) -> None:
         if seq is not None:
             self._seq = max(self._seq, int(seq))
@@ -285,20 +317,20 @@ class RerunSink:
             self._log_world(world)
         self._robot_radius_m = float(info.get("robot_radius_m") or self._robot_radius_m)
         for i, name in enumerate(names):
-            rec.log(
+            self._log(
                 f"{L.PROBABILITY}/{L.part(name)}",
                 rr.SeriesLines(names=name, colors=_series_colour(i), widths=2.0),
                 static=True,
             )
-        rec.log(
+        self._log(
             f"{L.PROBABILITY}/threshold",
             rr.SeriesLines(names="threshold", colors=(220, 30, 30), widths=1.0),
             static=True,
         )
-        rec.log(
+        self._log(
             f"{L.VELOCITY}/v_mps", rr.SeriesLines(names="v m/s", colors=(70, 130, 200)), static=True
         )
-        rec.log(
+        self._log(
             f"{L.VELOCITY}/omega_radps",
             rr.SeriesLines(names="omega rad/s", colors=(230, 120, 30)),
             static=True,
@@ -306,7 +338,7 @@ class RerunSink:
         self._time(0.0)
         mode = info.get("mode", "?")
         where = f", world {world.name}" if world is not None else ""
-        rec.log(
+        self._log(
             L.LOG,
             rr.TextLog(f"session start: {mode}, sensors {', '.join(names)}{where}", level="INFO"),
         )
@@ -315,10 +347,9 @@ class RerunSink:
             self._log_zones(name)
 
     def _log_world(self, world) -> None:
-        rec = self.rec
         img, (x0, y1), res = geo.floor_image(world)
         # the map is drawn with y up: view coordinates are (x, -y)
-        rec.log(
+        self._log(
             f"{L.MAP}/floor",
             rr.Image(img, draw_order=-10.0),
             rr.Transform3D(translation=(x0, -y1, 0.0), scale=(res, res, 1.0)),
@@ -326,7 +357,7 @@ class RerunSink:
         )
         for i, r in enumerate(world.regions):
             label = r.material + (f" {r.z_m * 100:+.1f} cm" if r.z_m else "")
-            rec.log(
+            self._log(
                 f"{L.MAP}/regions/{i}",
                 rr.LineStrips2D(
                     [_v(np.vstack([r.polygon, r.polygon[:1]]))],
@@ -340,7 +371,7 @@ class RerunSink:
             )
         edges = geo.surface_edges(world)
         if edges:
-            rec.log(
+            self._log(
                 f"{L.MAP}/edges",
                 rr.LineStrips2D(
                     [_v(e["points"]) for e in edges],
@@ -358,7 +389,7 @@ class RerunSink:
             h = ob.height_m()
             colour = (40, 40, 40) if h > clearance else (60, 150, 60)
             base = f"{L.MAP}/obstacles/{L.part(ob.name)}"
-            rec.log(
+            self._log(
                 f"{base}/outline",
                 rr.LineStrips2D(
                     [_v(s) for s in strips],
@@ -369,7 +400,7 @@ class RerunSink:
                 static=True,
             )
             cx, cy = geo.obstacle_centre(ob)
-            rec.log(
+            self._log(
                 f"{base}/label",
                 rr.Points2D(
                     [_v(np.array([[cx, cy]]))[0]],
@@ -390,7 +421,7 @@ class RerunSink:
             return
         if name not in self._zone_colours:  # no detection yet: the on-sensor distances
             d = np.asarray(frame.distances_mm)
-            self.rec.log(
+            self._log(
                 f"{L.SENSORS}/{L.part(name)}/labels",
                 rr.Points2D(
                     _grid_positions(),
@@ -402,29 +433,31 @@ class RerunSink:
                     show_labels=True,
                 ),
             )
-        if name == self.histogram_sensor:
+        if name == self.histogram_sensor and self._histograms_due(float(frame.t_s)):
+            self._hist_frame = frame
             h = np.asarray(frame.histograms)
             amb = ambient_level(h)
             n_bins = h.shape[1]
             for z in range(h.shape[0]):
                 base = f"{L.HIST_RAW}/z{z}"
-                self.rec.log(f"{base}/counts", rr.BarChart(h[z], color=RAW_RGBA))
-                self.rec.log(
-                    f"{base}/ambient",
-                    rr.BarChart(
-                        [float(amb[z])],
-                        abscissa=[0.0],  # a bar's left edge
-                        widths=[float(n_bins)],
-                        color=AMBIENT_RGBA,
-                    ),
+                self._bars(f"{base}/counts", h[z], color=RAW_RGBA)
+                # one bar as wide as the histogram: abscissa is a bar's left edge
+                self._bars(
+                    f"{base}/ambient", [amb[z]], abscissa=[0.0], widths=[n_bins], color=AMBIENT_RGBA
                 )
+
+    def _histograms_due(self, t_s: float) -> bool:
+        if t_s - self._hist_t_s < self.histogram_interval_s and t_s >= self._hist_t_s:
+            return False
+        self._hist_t_s = t_s
+        return True
 
     def _on_detection(self, det: Detection, frame: Any, model: Any) -> None:
         self._time(float(det.t_s), det.seq)
         name = det.sensor
         thr = self._threshold(name, model)
-        self.rec.log(f"{L.PROBABILITY}/{L.part(name)}", rr.Scalars(float(det.probability)))
-        self.rec.log(f"{L.PROBABILITY}/threshold", rr.Scalars(thr))
+        self._log(f"{L.PROBABILITY}/{L.part(name)}", rr.Scalars(float(det.probability)))
+        self._log(f"{L.PROBABILITY}/threshold", rr.Scalars(thr))
         s = self._sensors.get(name)
         zp = np.asarray(det.zone_probability, float)
         self._zone_colours[name] = geo.probability_rgba(zp, thr)
@@ -436,8 +469,8 @@ class RerunSink:
         rgba = geo.probability_rgba(zp, thr, alpha=255)  # (9, 4)
         img = np.moveaxis(as_image(rgba.T, geo.image_roll(s["roll_deg"])), 0, -1)  # (3, 3, 4)
         base = f"{L.SENSORS}/{L.part(name)}"
-        self.rec.log(f"{base}/deviation", rr.Image(img))
-        self.rec.log(
+        self._log(f"{base}/deviation", rr.Image(img))
+        self._log(
             f"{base}/labels",
             rr.Points2D(
                 _grid_positions(),
@@ -448,8 +481,8 @@ class RerunSink:
             ),
         )
         self._log_zones(name)
-        if name == self.histogram_sensor and frame is not None:
-            self._log_model_histograms(frame, model)
+        if name == self.histogram_sensor and frame is not None and frame is self._hist_frame:
+            self._log_model_histograms(frame, model)  # the frame whose raw counts are shown
 
     def _log_model_histograms(self, frame: Any, model: Any) -> None:
         mixture = getattr(model, "mixture_", None)
@@ -475,15 +508,13 @@ class RerunSink:
         bins = np.arange(trim[0], trim[0] + k, dtype=float)
         for z in range(nz):
             base = f"{L.HIST_MODEL}/z{z}"
-            self.rec.log(
-                f"{base}/frame",
-                rr.BarChart(feats[z], abscissa=bins, widths=[0.45] * k, color=FRAME_RGBA),
+            self._bars(
+                f"{base}/frame", feats[z], abscissa=bins, widths=[0.45] * k, color=FRAME_RGBA
             )
-            self.rec.log(
-                f"{base}/mean",
-                rr.BarChart(mean[z], abscissa=bins + 0.5, widths=[0.45] * k, color=MEAN_RGBA),
+            self._bars(
+                f"{base}/mean", mean[z], abscissa=bins + 0.5, widths=[0.45] * k, color=MEAN_RGBA
             )
-        self.rec.log(f"{L.HIST_MODEL}/component", rr.Scalars(float(nearest)))
+        self._log(f"{L.HIST_MODEL}/component", rr.Scalars(float(nearest)))
 
     def _threshold(self, name: str, model: Any) -> float:
         fpr = getattr(model, "target_fpr", None)
@@ -494,23 +525,23 @@ class RerunSink:
     def _on_decision(self, dec: Decision) -> None:
         self._time(float(dec.t_s), dec.seq)
         cmd = dec.command
-        self.rec.log(f"{L.VELOCITY}/v_mps", rr.Scalars(float(cmd.v_mps)))
-        self.rec.log(f"{L.VELOCITY}/omega_radps", rr.Scalars(float(cmd.omega_radps)))
+        self._log(f"{L.VELOCITY}/v_mps", rr.Scalars(float(cmd.v_mps)))
+        self._log(f"{L.VELOCITY}/omega_radps", rr.Scalars(float(cmd.omega_radps)))
         if cmd.state != self._state:
             self._state = cmd.state
-            self.rec.log(L.STATE, rr.StateChange(state=cmd.state))
+            self._log(L.STATE, rr.StateChange(state=cmd.state))
         if dec.pose is not None and not self._had_pose_call:
             self._set_pose(dec.pose)
 
     def _on_event(self, ev: Event) -> None:
         self._time(float(ev.t_s))
         text = f"[{ev.kind}] {ev.message}"
-        self.rec.log(L.LOG, rr.TextLog(text, level=_LEVELS.get(ev.kind, "INFO")))
+        self._log(L.LOG, rr.TextLog(text, level=_LEVELS.get(ev.kind, "INFO")))
         if ev.kind == "state":
             state = ev.data.get("state") or ev.data.get("to")
             if isinstance(state, str) and state in STATES and state != self._state:
                 self._state = state
-                self.rec.log(L.STATE, rr.StateChange(state=state))
+                self._log(L.STATE, rr.StateChange(state=state))
 
     def _on_pose(self, t_s: float, pose: tuple[float, float, float]) -> None:
         self._had_pose_call = True
@@ -529,7 +560,7 @@ class RerunSink:
         self._pose = tuple(float(v) for v in pose)
         k = self._trail.add(self._pose[0], self._pose[1])
         if k is not None and len(self._trail.strips[k]) >= 2:
-            self.rec.log(
+            self._log(
                 f"{L.MAP}/trail/{k}",
                 rr.LineStrips2D(
                     [_v(np.array(self._trail.strips[k]))], colors=[(20, 20, 200)], radii=0.006
@@ -543,13 +574,13 @@ class RerunSink:
         pose = self._pose or (0.0, 0.0, 0.0)
         x, y, yaw = pose
         r = self._robot_radius_m
-        self.rec.log(
+        self._log(
             f"{L.MAP}/robot/footprint",
             rr.LineStrips2D(
                 [_v(geo.circle(x, y, r))], colors=[(20, 20, 20)], radii=0.006, draw_order=6.0
             ),
         )
-        self.rec.log(
+        self._log(
             f"{L.MAP}/robot/heading",
             rr.Arrows2D(
                 origins=[_v(np.array([[x, y]]))[0]],
@@ -566,7 +597,7 @@ class RerunSink:
         if not strips:
             return
         colours = self._zone_colours.get(name)
-        self.rec.log(
+        self._log(
             f"{L.MAP}/zones/{L.part(name)}",
             rr.LineStrips2D(
                 strips,
@@ -585,7 +616,7 @@ class RerunSink:
         if info["range_m"] and sensor in self._sensors:
             self._sensors[sensor]["range_m"] = float(info["range_m"])
             self._footprints[sensor] = geo.zone_footprints(self._sensors[sensor])
-        self.rec.log(
+        self._log(
             L.LOG,
             rr.TextLog(
                 f"[model] {sensor}: {info['n_components']} components, estimated "
@@ -605,7 +636,7 @@ class RerunSink:
                 f"| {_fmt(m['target_fpr'], '.3f')} | {_fmt(m['range_m'], '.2f')} "
                 f"| {_fmt(m['n_frames'], '')} |"
             )
-        self.rec.log(L.MODELS, rr.TextDocument("\n".join(rows), media_type="text/markdown"))
+        self._log(L.MODELS, rr.TextDocument("\n".join(rows), media_type="text/markdown"))
 
     def _on_close(self) -> None:
         if self._pose_later is not None:
@@ -613,7 +644,7 @@ class RerunSink:
         n = sum(self.dropped.values())
         if n:
             self._time(self._t_s)
-            self.rec.log(
+            self._log(
                 L.LOG,
                 rr.TextLog(f"view dropped {n} items to keep up: {self.dropped}", level="WARN"),
             )

@@ -220,7 +220,9 @@ def session(tmp_path_factory):
         models[s["name"]] = SurfaceModel(components=range(1, 4)).fit(synthetic_frames(40, rng))
     path = tmp_path_factory.mktemp("viz") / "session.rrd"
     rec = rr.RecordingStream("robot-app-test", recording_id=str(uuid.uuid4()))
-    sink = RerunSink(parse_rerun_spec(f"save={path}"), recording=rec, max_pending=10_000)
+    sink = RerunSink(
+        parse_rerun_spec(f"save={path}"), recording=rec, max_pending=10_000, histogram_interval_s=0
+    )
     sink.start({"mode": "sim", "sensors": sensors, "world": world, "config": {}})
     for name, m in models.items():
         sink.model(name, m, {"n_components": m.n_components_, "estimated_fpr": 0.04,
@@ -403,6 +405,35 @@ def test_robot_footprint_trail_and_zones_follow_the_pose(session):
         rgba = geo.probability_rgba(det.zone_probability, 0.95)
         packed = [int.from_bytes(bytes(c), "big") for c in rgba]
         assert colours == packed
+
+
+def test_histograms_are_drawn_at_most_once_per_interval(tmp_path):
+    import rerun as rr
+
+    from robot_app.viz import RerunSink
+
+    path = tmp_path / "h.rrd"
+    rec = rr.RecordingStream("robot-app-test", recording_id=str(uuid.uuid4()))
+    sink = RerunSink(
+        parse_rerun_spec(f"save={path}"), recording=rec, histogram_interval_s=0.5, max_pending=1000
+    )
+    sink.start({"mode": "robot", "sensors": [{"name": "a"}, {"name": "centre"}], "world": None})
+    rng = np.random.default_rng(1)
+    m = SurfaceModel(components=range(1, 3)).fit(synthetic_frames(30, rng))
+    for i in range(20):  # 0.25 s apart: every other frame is drawn
+        for name in ("a", "centre"):
+            fr = _frame(name, 0.25 * i, synthetic_frames(1, rng)[0], rng)
+            sc = m.score(fr.histograms[None])
+            det = Detection(name, fr.t_s, 2 * i, 0.5, False, sc["zone_deviation_probability"][0],
+                            0.0, sc["zone_log_likelihood"][0], "h", 0.8)  # fmt: skip
+            sink.frame(2 * i + (name == "a"), fr)
+            sink.detection(det, fr, m)
+    sink.close()
+    assert sum(sink.dropped.values()) == 0
+    rows = _read(path)
+    assert len(_values(rows, "/hist/raw/z0/counts", "BarChart:values")) == 10
+    assert len(_values(rows, "/hist/model/z0/frame", "BarChart:values")) == 10
+    assert len(_values(rows, "/series/probability/a", "Scalars:scalars")) == 20
 
 
 def test_the_blueprint_is_in_the_file(tmp_path):
