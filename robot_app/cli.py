@@ -24,6 +24,7 @@ examples:
 COMMANDS = (
     "demo",
     "calibrate_emulator",
+    "sensors",
 )
 
 

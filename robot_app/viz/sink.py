@@ -71,7 +71,9 @@ def sensor_dicts(info: Mapping[str, Any]) -> list[dict[str, Any]]:
         out.append(
             {
                 "name": str(s["name"]),
-                "position": tuple(float(v) for v in s.get("position", (0.0, 0.0, 0.1))),
+                "position": tuple(
+                    float(v) for v in s.get("position", s.get("position_m", (0.0, 0.0, 0.1)))
+                ),
                 "yaw_deg": float(s.get("yaw_deg", 0.0)),
                 "pitch_deg": float(s.get("pitch_deg", 0.0)),
                 "roll_deg": float(s.get("roll_deg", 0.0)),
@@ -84,7 +86,8 @@ def sensor_dicts(info: Mapping[str, Any]) -> list[dict[str, Any]]:
 def model_summary(model: Any, summary: Mapping[str, Any] | None) -> dict[str, Any]:
     """Component count, estimated false-positive rate, target FPR and range of a model,
     from ``summary`` first (keys ``n_components``/``components``, ``estimated_fpr``/
-    ``fpr``/``false_positive_rate``, ``target_fpr``, ``range_m``), else the model."""
+    ``expected_fpr``/``fpr``/``false_positive_rate``, ``target_fpr``, ``range_m`` (a
+    number, or per zone: the largest is shown)), else the model."""
     s = dict(summary or {})
 
     def pick(*keys, default=None):
@@ -97,11 +100,53 @@ def model_summary(model: Any, summary: Mapping[str, Any] | None) -> dict[str, An
         "n_components": pick(
             "n_components", "components", default=getattr(model, "n_components_", None)
         ),
-        "estimated_fpr": pick("estimated_fpr", "fpr", "false_positive_rate"),
+        "estimated_fpr": pick("estimated_fpr", "expected_fpr", "fpr", "false_positive_rate"),
         "target_fpr": pick("target_fpr", default=getattr(model, "target_fpr", None)),
-        "range_m": pick("range_m"),
+        "range_m": _scalar_range(pick("range_m")),
         "n_frames": pick("n_frames", default=getattr(model, "n_frames_", None)),
     }
+
+
+def _zone_windows(model: Any) -> list[tuple[int, int]] | None:
+    """Each zone's kept bins ``[(start, stop)] * zones`` of a histogram model (one window
+    for all zones, or one per zone), None for a model without a trim."""
+    trim = getattr(model, "trim_", None)
+    if trim is None:
+        trim = getattr(model, "trim", None)
+    if trim is None:
+        return None
+    n_zones = int(getattr(model, "n_zones_", 9))
+    if np.ndim(trim[0]) > 0:
+        return [(int(a), int(b)) for a, b in trim]
+    return [(int(trim[0]), int(trim[1]))] * n_zones
+
+
+def _model_features(model: Any, h: np.ndarray, windows) -> np.ndarray | None:
+    """The frame as the model sees it (flat, zones in order): the model's own feature
+    map when it has one (so the view shows exactly what was scored), else the paper's
+    pre-processing with the model's settings."""
+    feats = getattr(model, "_features", None)
+    if callable(feats):
+        return np.asarray(feats(h[None], fitting=False), float)[0]
+    if len(set(windows)) != 1:
+        return None
+    return preprocess(
+        h[None],
+        sigma=float(getattr(model, "sigma", 5.0)),
+        trim=windows[0],
+        ambient=bool(getattr(model, "ambient", True)),
+        normalize=bool(getattr(model, "normalize", True)),
+        norm=getattr(model, "norm", "ambient_removed"),
+        norm_range=getattr(model, "norm_range", "histogram"),
+    )[0].ravel()
+
+
+def _scalar_range(v: Any) -> float | None:
+    """A range, or the largest of per-zone ranges."""
+    if v is None:
+        return None
+    arr = np.asarray(v, float).ravel()
+    return float(arr.max()) if arr.size else None
 
 
 def _fmt(v: Any, spec: str) -> str:
@@ -486,33 +531,24 @@ class RerunSink:
 
     def _log_model_histograms(self, frame: Any, model: Any) -> None:
         mixture = getattr(model, "mixture_", None)
-        trim = getattr(model, "trim", None)
-        if mixture is None or trim is None:
+        windows = _zone_windows(model)
+        if mixture is None or windows is None:
             return  # a baseline detector: no histogram features to show
         means = np.asarray(getattr(mixture, "means", getattr(mixture, "means_", None)), float)
-        h = np.asarray(frame.histograms)[None]
-        feats = preprocess(
-            h,
-            sigma=float(getattr(model, "sigma", 5.0)),
-            trim=tuple(trim),
-            ambient=bool(getattr(model, "ambient", True)),
-            normalize=bool(getattr(model, "normalize", True)),
-            norm=getattr(model, "norm", "ambient_removed"),
-            norm_range=getattr(model, "norm_range", "histogram"),
-        )[0]  # (zones, k)
-        nz, k = feats.shape
-        if means.ndim != 2 or means.shape[1] != nz * k:
+        feats = _model_features(model, np.asarray(frame.histograms), windows)
+        widths = [b - a for a, b in windows]
+        if feats is None or means.ndim != 2 or means.shape[1] != feats.size:
             return
-        nearest = int(np.argmin(((means - feats.reshape(1, -1)) ** 2).sum(axis=1)))
-        mean = means[nearest].reshape(nz, k)
-        bins = np.arange(trim[0], trim[0] + k, dtype=float)
-        for z in range(nz):
+        nearest = int(np.argmin(((means - feats[None, :]) ** 2).sum(axis=1)))
+        edges = np.cumsum([0, *widths])
+        for z, (a, b) in enumerate(windows):
+            bins = np.arange(a, b, dtype=float)
+            part = slice(edges[z], edges[z + 1])
             base = f"{L.HIST_MODEL}/z{z}"
+            w = [0.45] * len(bins)
+            self._bars(f"{base}/frame", feats[part], abscissa=bins, widths=w, color=FRAME_RGBA)
             self._bars(
-                f"{base}/frame", feats[z], abscissa=bins, widths=[0.45] * k, color=FRAME_RGBA
-            )
-            self._bars(
-                f"{base}/mean", mean[z], abscissa=bins + 0.5, widths=[0.45] * k, color=MEAN_RGBA
+                f"{base}/mean", means[nearest, part], abscissa=bins + 0.5, widths=w, color=MEAN_RGBA
             )
         self._log(f"{L.HIST_MODEL}/component", rr.Scalars(float(nearest)))
 
