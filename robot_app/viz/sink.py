@@ -208,6 +208,7 @@ class RerunSink:
         # worker state
         self._sensors: dict[str, dict[str, Any]] = {}
         self._footprints: dict[str, list[np.ndarray]] = {}
+        self._zone_shape_dirty: set[str] = set()
         self._zone_colours: dict[str, np.ndarray] = {}
         self._thresholds: dict[str, float] = {}
         self._models: dict[str, dict[str, Any]] = {}
@@ -345,6 +346,7 @@ class RerunSink:
         sensors = sensor_dicts(info)
         self._sensors = {s["name"]: s for s in sensors}
         self._footprints = {s["name"]: geo.zone_footprints(s) for s in sensors}
+        self._zone_shape_dirty = set(self._footprints)
         names = list(self._sensors)
         hist = self.histogram_sensor
         if hist is None and names:
@@ -387,7 +389,8 @@ class RerunSink:
             L.LOG,
             rr.TextLog(f"session start: {mode}, sensors {', '.join(names)}{where}", level="INFO"),
         )
-        self._log_robot()
+        self._log_robot_body()
+        self._log_pose()
         for name in names:
             self._log_zones(name)
 
@@ -511,6 +514,7 @@ class RerunSink:
         if det.range_m and abs(det.range_m - s["range_m"]) > 1e-9 and det.range_m > 0:
             s["range_m"] = float(det.range_m)
             self._footprints[name] = geo.zone_footprints(s)
+            self._zone_shape_dirty.add(name)
         rgba = geo.probability_rgba(zp, thr, alpha=255)  # (9, 4)
         img = np.moveaxis(as_image(rgba.T, geo.image_roll(s["roll_deg"])), 0, -1)  # (3, 3, 4)
         base = f"{L.SENSORS}/{L.part(name)}"
@@ -602,46 +606,53 @@ class RerunSink:
                     [_v(np.array(self._trail.strips[k]))], colors=[(20, 20, 200)], radii=0.006
                 ),
             )
-        self._log_robot()
-        for name in self._sensors:
-            self._log_zones(name)
+        self._log_pose()
 
-    def _log_robot(self) -> None:
-        pose = self._pose or (0.0, 0.0, 0.0)
-        x, y, yaw = pose
+    def _log_pose(self) -> None:
+        """One transform moves the robot and its zones (drawn in the robot frame)."""
+        x, y, yaw = self._pose or (0.0, 0.0, 0.0)
+        self._log(
+            f"{L.MAP}/robot",
+            rr.Transform3D(
+                translation=(x, -y, 0.0),  # view coordinates are (x, -y): the turn flips too
+                rotation=rr.RotationAxisAngle(axis=(0.0, 0.0, 1.0), radians=-yaw),
+            ),
+        )
+
+    def _log_robot_body(self) -> None:
         r = self._robot_radius_m
         self._log(
-            f"{L.MAP}/robot/footprint",
+            f"{L.MAP}/robot/body",
             rr.LineStrips2D(
-                [_v(geo.circle(x, y, r))], colors=[(20, 20, 20)], radii=0.006, draw_order=6.0
+                [_v(geo.circle(0.0, 0.0, r))], colors=[(20, 20, 20)], radii=0.006, draw_order=6.0
             ),
+            static=True,
         )
         self._log(
             f"{L.MAP}/robot/heading",
             rr.Arrows2D(
-                origins=[_v(np.array([[x, y]]))[0]],
-                vectors=[(r * math.cos(yaw), -r * math.sin(yaw))],
-                colors=[(20, 20, 20)],
-                radii=0.008,
+                origins=[(0.0, 0.0)], vectors=[(r, 0.0)], colors=[(20, 20, 20)], radii=0.008,
                 draw_order=6.0,
             ),
-        )
+            static=True,
+        )  # fmt: skip
 
     def _log_zones(self, name: str) -> None:
-        pose = self._pose or (0.0, 0.0, 0.0)
-        strips = [_v(geo.to_world(p, pose)) for p in self._footprints.get(name, [])]
-        if not strips:
+        """The zones' outlines in the robot frame (again only when their shape changed,
+        e.g. a new range), then their colours."""
+        footprints = self._footprints.get(name)
+        if not footprints:
             return
+        path = f"{L.MAP}/robot/zones/{L.part(name)}"
         colours = self._zone_colours.get(name)
-        self._log(
-            f"{L.MAP}/zones/{L.part(name)}",
-            rr.LineStrips2D(
-                strips,
-                colors=colours if colours is not None else [geo.GREY],
-                radii=0.005,
-                draw_order=5.0,
-            ),
-        )
+        if colours is None:
+            colours = np.tile(np.array(geo.GREY, np.uint8), (len(footprints), 1))
+        if name in self._zone_shape_dirty:
+            self._zone_shape_dirty.discard(name)
+            strips = [_v(p) for p in footprints]
+            self._log(path, rr.LineStrips2D(strips, colors=colours, radii=0.005, draw_order=5.0))
+        else:
+            self._log(path, rr.LineStrips2D.from_fields(colors=colours))
 
     def _on_model(self, sensor: str, model: Any, summary: dict[str, Any]) -> None:
         self._time(self._t_s)
@@ -652,6 +663,7 @@ class RerunSink:
         if info["range_m"] and sensor in self._sensors:
             self._sensors[sensor]["range_m"] = float(info["range_m"])
             self._footprints[sensor] = geo.zone_footprints(self._sensors[sensor])
+            self._zone_shape_dirty.add(sensor)
         self._log(
             L.LOG,
             rr.TextLog(

@@ -196,7 +196,7 @@ def test_all_right_is_exit_0_and_the_view_gets_the_frames(room, tmp_path, capsys
             b.column(n).to_pylist() for n in b.schema.names if n.endswith(":text")
         )
     assert "/sensors/left/labels" in entities and "/sensors/front/labels" in entities
-    assert "/map/zones/front" in entities
+    assert "/map/robot/zones/front" in entities
     texts = [t for cols in entities.get("/log", []) for row in cols for t in row]
     assert any(t.startswith("[info] roll check left: PASS") for t in texts)
     assert any(t.startswith("[info] roll check front: PASS") for t in texts)

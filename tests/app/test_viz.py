@@ -385,26 +385,43 @@ def test_commands_state_events_and_models(session):
         assert f"| {name} | {m.n_components_} | 0.040 | 0.050 | 0.60 |" in doc
 
 
+def _view_to_world(points, transform_rows):
+    """Undo the map's robot transform (translation, rotation about z) and the y flip."""
+    (t,) = transform_rows["Transform3D:translation"]
+    (aa,) = transform_rows["Transform3D:rotation_axis_angle"]
+    ang = aa["angle"]
+    c, s = math.cos(ang), math.sin(ang)
+    p = np.asarray(points, float)
+    view = np.stack([t[0] + c * p[:, 0] - s * p[:, 1], t[1] + s * p[:, 0] + c * p[:, 1]], axis=1)
+    return np.stack([view[:, 0], -view[:, 1]], axis=1)
+
+
 def test_robot_footprint_trail_and_zones_follow_the_pose(session):
     rows = session["rows"]
     last = session["poses"][-1]
-    foot = np.array(_values(rows, "/map/robot/footprint", "LineStrips2D:strips")[-1][0])
-    assert np.allclose(foot.mean(axis=0), [last[0], -last[1]], atol=0.01)
+    tf = [r for q, r in rows["/map/robot"] if q is not None][-1]
+    body = np.array(_values(rows, "/map/robot/body", "LineStrips2D:strips")[0][0])
+    assert np.allclose(_view_to_world(body, tf).mean(axis=0), last[:2], atol=0.01)
+    head = _values(rows, "/map/robot/heading", "Arrows2D:vectors")[0][0]
+    tip = _view_to_world(np.array([head]), tf)[0] - _view_to_world(np.zeros((1, 2)), tf)[0]
+    assert math.atan2(tip[1], tip[0]) == pytest.approx(last[2], abs=1e-6)
     trail = np.vstack(
         [np.array(_values(rows, e, "LineStrips2D:strips")[-1][0]) for e in rows if "/trail/" in e]
     )
     assert np.allclose(trail[-1], [last[0], -last[1]], atol=1e-6)
     for s in session["sensors"]:
-        strips = _values(rows, f"/map/zones/{s['name']}", "LineStrips2D:strips")[-1]
+        path = f"/map/robot/zones/{s['name']}"
+        strips = _values(rows, path, "LineStrips2D:strips")[-1]
         want = [geo.to_world(p, last) for p in geo.zone_footprints(s)]
         assert len(strips) == 9
         for got, w in zip(strips, want):
-            assert np.allclose(np.array(got), np.stack([w[:, 0], -w[:, 1]], axis=1), atol=1e-5)
-        colours = _values(rows, f"/map/zones/{s['name']}", "LineStrips2D:colors")[-1]
+            assert np.allclose(_view_to_world(np.array(got), tf), w, atol=1e-5)
+        colours = _values(rows, path, "LineStrips2D:colors")
+        assert len(colours) == 1 + sum(d.sensor == s["name"] for d in session["detections"])
         det = [d for d in session["detections"] if d.sensor == s["name"]][-1]
         rgba = geo.probability_rgba(det.zone_probability, 0.95)
         packed = [int.from_bytes(bytes(c), "big") for c in rgba]
-        assert colours == packed
+        assert colours[-1] == packed
 
 
 def test_histograms_are_drawn_at_most_once_per_interval(tmp_path):
@@ -450,7 +467,7 @@ def test_the_blueprint_is_in_the_file(tmp_path):
     reader = RrdReader(str(path))
     assert len(reader.blueprints()) == 1 and len(reader.recordings()) == 1
     entities = {ch.entity_path for ch in reader.stream()}
-    assert "/map/zones/front" in entities and "/map/robot/footprint" in entities
+    assert "/map/robot/zones/front" in entities and "/map/robot/body" in entities
     assert not any(e.startswith("/map/obstacles") for e in entities)  # no world, no map
 
 
