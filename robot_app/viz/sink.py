@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from drivers.errors import ConfigError
 from drivers.tmf8820.zones import as_image
 from robot_app.detection import ambient_level, preprocess
 from robot_app.records import STATES, Decision, Detection, Event
@@ -228,12 +229,15 @@ class RerunSink:
         self._thread.start()
 
     def _open(self, spec: RerunSpec) -> None:
-        if spec.mode == "save":
-            self.rec.save(str(spec.path))
-        elif spec.mode == "connect":
-            self.rec.connect_grpc(spec.url) if spec.url else self.rec.connect_grpc()
-        else:
-            self.rec.spawn(connect=True)
+        try:
+            if spec.mode == "save":
+                self.rec.save(str(spec.path))
+            elif spec.mode == "connect":
+                self.rec.connect_grpc(spec.url) if spec.url else self.rec.connect_grpc()
+            else:
+                self.rec.spawn(connect=True)
+        except Exception as err:  # rerun raises its own types (and RuntimeError)
+            raise ConfigError(f"--rerun {spec}: {err}") from err
 
     # -- the SessionSink interface: enqueue only ------------------------------------
     def _put(self, kind: str, *args: Any) -> None:
@@ -281,7 +285,10 @@ class RerunSink:
         n = sum(self.dropped.values())
         if n:
             log.warning("rerun view: dropped %d items to keep up (%s)", n, self.dropped)
-        self.rec.flush()
+        try:
+            self.rec.flush(timeout_sec=timeout_s)
+        except Exception as err:  # an unreachable viewer: what was not sent is lost
+            log.warning("rerun view: could not deliver everything: %s", err)
         if self._owns_sink:
             self.rec.disconnect()
 

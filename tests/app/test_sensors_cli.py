@@ -225,13 +225,13 @@ def test_a_sensor_that_cannot_be_opened_is_exit_3(capsys, tmp_path):
     assert rc == 3 and "sensor ghost" in capsys.readouterr().err
 
 
-def test_without_the_config_loader_the_error_names_the_file(tmp_path, capsys):
-    import importlib.util
+def test_without_the_config_loader_the_error_names_the_file(tmp_path, capsys, monkeypatch):
+    import sys
 
-    if importlib.util.find_spec("robot_app.config") is not None:
-        pytest.skip("robot_app.config exists: its own tests cover its errors")
+    monkeypatch.setitem(sys.modules, "robot_app.config", None)  # importing it now fails
     rc = cmd.run(args(config=tmp_path / "robot.yaml"), ask=lambda p: "")
-    assert rc == 2 and "robot.yaml" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert rc == 2 and "robot.yaml" in err and "config loader is not available" in err
 
 
 def test_the_command_is_registered():
