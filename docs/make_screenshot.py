@@ -3,6 +3,7 @@ the real rerun viewer (headless, software Vulkan).
 
     python docs/make_screenshot.py                 # writes docs/screenshot.png (recording in /tmp)
     python docs/make_screenshot.py --no-shot       # only the recording
+    python docs/make_screenshot.py --from-rrd run.rrd   # shoot an existing recording
 
 A stand-in for ``robot-app sim --rerun save=...`` until that command lands: it calibrates
 a ``SurfaceModel`` per sensor on frames of the clear floor at the start, then drives
@@ -185,9 +186,15 @@ def main() -> int:
     )
     ap.add_argument("--png", type=Path, default=ROOT / "docs" / "screenshot.png")
     ap.add_argument("--no-shot", action="store_true", help="only write the recording")
+    ap.add_argument("--from-rrd", type=Path, default=None,
+                    help="shoot this recording (from robot-app sim --rerun save=...)")  # fmt: skip
     args = ap.parse_args()
     from robot_app.viz import RerunSink, parse_rerun_spec
 
+    if args.from_rrd is not None:
+        screenshot(args.from_rrd, args.png)
+        print(f"screenshot: {args.png}")
+        return 0
     t0 = time.perf_counter()
     sink = RerunSink(parse_rerun_spec(f"save={args.rrd}"), max_pending=100_000)
     run_session(sink, args.world, duration_s=args.duration, seed=args.seed)

@@ -3,9 +3,10 @@
 Every ``SessionSink`` call only puts its arguments on a queue (about a microsecond); one
 worker thread turns them into rerun calls. Frames, detections, decisions and poses are
 droppable: when ``max_pending`` of them wait, new ones are dropped and counted
-(``dropped``), so a slow viewer or disk never holds up the robot. ``start``, ``event``,
-``model`` and ``close`` are never dropped. ``close`` drains the queue, then closes the
-recording (a saved ``.rrd`` gets its footer).
+(``dropped``), so a slow viewer or disk never holds up the robot; with
+``when_full="wait"`` (a headless simulation or replay) the caller waits instead.
+``start``, ``event``, ``model`` and ``close`` are never dropped. ``close`` drains the
+queue, then closes the recording (a saved ``.rrd`` gets its footer).
 
 Timelines: ``t_s`` (duration: the frame's sensor time, the session clock) and ``seq``
 (the frame sequence number; events and poses carry the latest one).
@@ -171,6 +172,11 @@ class RerunSink:
         one, else the first.
     max_pending : int
         Droppable items allowed to wait for the worker before new ones are dropped.
+    when_full : "drop" or "wait"
+        What a call does when ``max_pending`` items wait: ``"drop"`` (the robot, or any
+        run paced by the wall clock: never wait for the view) or ``"wait"`` (a headless
+        simulation or replay that runs as fast as it can: the recording is complete, and
+        the run goes at the view's pace).
     histogram_interval_s : float
         The chosen sensor's 18 histograms are drawn for at most one frame in this much
         sensor time (0: every frame); they are the view's largest cost.
@@ -189,7 +195,10 @@ class RerunSink:
         max_pending: int = 64,
         pose_interval_s: float = 0.1,
         histogram_interval_s: float = 0.5,
+        when_full: str = "drop",
     ) -> None:
+        if when_full not in ("drop", "wait"):
+            raise ConfigError(f"RerunSink: when_full must be 'drop' or 'wait', got {when_full!r}")
         self.histogram_interval_s = float(histogram_interval_s)
         self.spec = spec
         self.pose_interval_s = float(pose_interval_s)
@@ -200,8 +209,8 @@ class RerunSink:
         if spec is not None:
             self._open(spec)
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._lock = threading.Lock()
-        self._pending = 0
+        self.when_full = when_full
+        self._slots = threading.Semaphore(self.max_pending)
         self.dropped = dict.fromkeys(_DROPPABLE, 0)
         self.errors = 0
         self._error_kinds: set[str] = set()
@@ -244,11 +253,9 @@ class RerunSink:
         if self._closed:
             return
         if kind in _DROPPABLE:
-            with self._lock:
-                if self._pending >= self.max_pending:
-                    self.dropped[kind] += 1
-                    return
-                self._pending += 1
+            if not self._slots.acquire(blocking=self.when_full == "wait"):
+                self.dropped[kind] += 1
+                return
         self._queue.put((kind, args))
 
     def start(self, info: dict[str, Any]) -> None:
@@ -313,8 +320,7 @@ class RerunSink:
                     log.exception("rerun view: drawing a %s failed (further ones not shown)", kind)
             finally:
                 if kind in _DROPPABLE:
-                    with self._lock:
-                        self._pending -= 1
+                    self._slots.release()
 
     def _log(self, path: str, *archetypes: Any, static: bool = False) -> None:
         self.rec.log(path, *archetypes, static=static)

@@ -506,6 +506,45 @@ def test_a_stalled_view_drops_and_counts_but_keeps_events(tmp_path):
     assert events_seen == ["e0", "e10", "e20", "e30", "e40"]
 
 
+def test_a_headless_run_can_wait_for_the_view_instead(tmp_path):
+    import rerun as rr
+
+    from robot_app.viz import RerunSink
+
+    path = tmp_path / "wait.rrd"
+    rec = rr.RecordingStream("robot-app-test", recording_id=str(uuid.uuid4()))
+    sink = RerunSink(
+        parse_rerun_spec(f"save={path}"), recording=rec, max_pending=2, when_full="wait"
+    )
+    gate = threading.Event()
+    original = sink._on_frame
+
+    def slow(*args):
+        gate.wait(10)
+        original(*args)
+
+    sink._on_frame = slow
+    sink.start({"mode": "sim", "sensors": [{"name": "x"}], "world": None})
+    rng = np.random.default_rng(0)
+    done = threading.Event()
+
+    def feed():
+        for i in range(6):
+            sink.frame(i, _frame("x", 0.1 * i, synthetic_frames(1, rng)[0], rng))
+        done.set()
+
+    threading.Thread(target=feed, daemon=True).start()
+    assert not done.wait(0.5)  # the caller waits while the view is stalled ...
+    gate.set()
+    assert done.wait(10)  # ... and goes on when it catches up
+    sink.close()
+    assert sum(sink.dropped.values()) == 0
+    labels = _values(_read(path), "/sensors/x/labels", "Points2D:labels")
+    assert len(labels) == 6
+    with pytest.raises(ConfigError, match="when_full"):
+        RerunSink(None, recording=rec, when_full="block")
+
+
 def test_a_failing_draw_does_not_stop_the_view(tmp_path, caplog):
     import rerun as rr
 
