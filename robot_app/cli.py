@@ -27,6 +27,7 @@ COMMANDS = (
     "robot",
     "demo",
     "calibrate_emulator",
+    "sensors",
 )
 
 
