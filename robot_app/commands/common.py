@@ -48,13 +48,16 @@ def add_rerun_flag(p) -> None:
     )
 
 
-def rerun_sinks(args) -> list[Any]:
+def rerun_sinks(args, *, headless: bool = False) -> list[Any]:
+    """The rerun view if ``--rerun`` was given. ``headless`` (a simulation or replay not
+    paced to the wall clock): the loop waits for the view rather than dropping what it
+    cannot draw in time, since nothing real is waiting on the loop."""
     spec = getattr(args, "rerun", None)
     if not spec:
         return []
     from robot_app import viz  # imported only when asked for: rerun is large
 
-    return [viz.RerunSink(viz.parse_rerun_spec(spec))]
+    return [viz.RerunSink(viz.parse_rerun_spec(spec), when_full="wait" if headless else "drop")]
 
 
 class Progress:

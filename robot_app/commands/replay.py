@@ -43,7 +43,7 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     from robot_app.replay_run import run_replay
 
-    sinks = common.rerun_sinks(args)
+    sinks = common.rerun_sinks(args, headless=not args.realtime)
     progress = common.Progress(f"replay {args.logdir.name}", None)
     sinks.append(progress)
     summary = run_replay(

@@ -168,14 +168,9 @@ def add_parser(sub) -> None:
 
 
 def _load_config(path: Path):
-    try:
-        from robot_app import config
-    except ImportError as err:
-        raise ConfigError(f"{path}: the robot config loader is not available: {err}") from err
-    load = getattr(config, "load_robot_config", None) or getattr(config, "load_config", None)
-    if load is None:
-        raise ConfigError(f"{path}: robot_app.config has no load_robot_config/load_config")
-    return load(path)
+    from robot_app.config import load_config
+
+    return load_config(path)
 
 
 def _open_sensor(s):

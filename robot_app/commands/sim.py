@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
     duration = args.duration if args.duration is not None else (sim.duration_s if sim else 60.0)
     if not duration > 0:
         raise common.UsageError("--duration must be > 0 simulated seconds")
-    sinks = common.rerun_sinks(args)
+    sinks = common.rerun_sinks(args, headless=not (args.realtime or args.serial))
     progress = common.Progress(f"sim {Path(world).name} seed {seed}", duration)
     sinks.append(progress)
     if args.serial:

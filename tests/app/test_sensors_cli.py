@@ -225,15 +225,6 @@ def test_a_sensor_that_cannot_be_opened_is_exit_3(capsys, tmp_path):
     assert rc == 3 and "sensor ghost" in capsys.readouterr().err
 
 
-def test_without_the_config_loader_the_error_names_the_file(tmp_path, capsys, monkeypatch):
-    import sys
-
-    monkeypatch.setitem(sys.modules, "robot_app.config", None)  # importing it now fails
-    rc = cmd.run(args(config=tmp_path / "robot.yaml"), ask=lambda p: "")
-    err = capsys.readouterr().err
-    assert rc == 2 and "robot.yaml" in err and "config loader is not available" in err
-
-
 def test_the_command_is_registered():
     from robot_app.cli import build_parser
 
