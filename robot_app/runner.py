@@ -14,6 +14,7 @@ import queue
 import signal
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
@@ -27,6 +28,8 @@ from robot_app.core import Core
 from robot_app.records import Command, Decision, Event
 
 log = logging.getLogger(__name__)
+
+LATENCY_WINDOW = 20_000  # frames kept for the latency figures (~30 min at 12 frames/s)
 
 
 class Shutdown(BaseException):
@@ -233,8 +236,9 @@ class Runner:
         self.poll_s = poll_s
         self.frames: dict[str, int] = {}
         self.last_command = Command(0.0, 0.0, core.state, "start")
-        self.latency_s: list[float] = []  # processing: frame in -> command sent
-        self.age_s: list[float] = []  # the frame's age on the run's clock when its command went out
+        # the latest frames' timings, bounded so that a long run does not grow
+        self.latency_s: deque[float] = deque(maxlen=LATENCY_WINDOW)  # frame in -> command sent
+        self.age_s: deque[float] = deque(maxlen=LATENCY_WINDOW)  # frame's age at its command
 
     def _emit(self, what: str, *args) -> None:
         for s in self.sinks:

@@ -149,35 +149,69 @@ def bench_sim(seconds: float) -> None:
     )
 
 
+ARENA = """
+name: arena
+surface:
+  - {material: solid_carpet, rect: [-3.0, -3.0, 3.0, 3.0]}
+  - {material: patterned_carpet, rect: [0.5, -2.0, 2.5, 2.0]}
+obstacles:
+  - {type: wall, from: [-3.0, 3.0], to: [3.0, 3.0], height_m: 1.0}
+  - {type: wall, from: [-3.0, -3.0], to: [3.0, -3.0], height_m: 1.0}
+  - {type: wall, from: [3.0, -3.0], to: [3.0, 3.0], height_m: 1.0}
+  - {type: wall, from: [-3.0, -3.0], to: [-3.0, 3.0], height_m: 1.0}
+robot: {start: [-2.0, 0.0, 0]}
+"""
+
+
+class RssSampler:
+    """A sink that samples the process's RSS every ``every_s`` of simulated time."""
+
+    def __init__(self, samples: list, offset_s: float, every_s: float = 300.0) -> None:
+        self.samples, self.offset_s, self.every_s = samples, offset_s, every_s
+        self._next = every_s
+
+    def decision(self, dec) -> None:
+        if dec.t_s >= self._next:
+            self._next += self.every_s
+            self.samples.append((self.offset_s + dec.t_s, rss_mb()))
+            print(
+                f"  soak {self.samples[-1][0]:7.0f} s simulated, RSS {self.samples[-1][1]:.1f} MB",
+                flush=True,
+            )
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return lambda *a, **k: None
+
+
 def bench_soak(total_s: float) -> None:
+    """One long session in a walled arena (a new one only if an incident ends it)."""
     from robot_app.commands.common import load_sim_config
     from robot_app.sim_run import run_sim
 
     cfg = load_sim_config(ROOT / "configs/sim.yaml")
-    worlds = [
-        ROOT / "configs/worlds" / w
-        for w in ("room.yaml", "default.yaml")
-        if (ROOT / "configs/worlds" / w).exists()
-    ]
-    done, seed, samples = 0.0, 0, [(0.0, rss_mb())]
+    arena = Path(tempfile.mkdtemp()) / "arena.yaml"
+    arena.write_text(ARENA)
+    done, seed, samples, sessions = 0.0, 0, [(0.0, rss_mb())], []
     t0 = time.monotonic()
     while done < total_s:
-        chunk = min(300.0, total_s - done)
         s = run_sim(
-            cfg, world_path=worlds[0], seed=seed, duration_s=chunk, log_dir=tempfile.mkdtemp()
+            cfg,
+            world_path=arena,
+            seed=seed,
+            duration_s=total_s - done,
+            log_dir=tempfile.mkdtemp(),
+            sinks=[RssSampler(samples, done)],
         )
         done += max(s["sim_time_s"], 1.0)
         seed += 1
-        samples.append((done, rss_mb()))
-        print(
-            f"  soak {done:7.0f} s simulated, RSS {samples[-1][1]:.1f} MB ({s['reason']})",
-            flush=True,
-        )
-    first = samples[1][1] if len(samples) > 1 else samples[0][1]
+        sessions.append(f"{s['sim_time_s']:.0f} s ({s['reason']}, {s['distance_m']:.0f} m)")
+    rss = [r for _, r in samples]
     print(
-        f"soak: {done:.0f} simulated s in {time.monotonic() - t0:.0f} s wall; RSS after the first "
-        f"session {first:.1f} MB, at the end {samples[-1][1]:.1f} MB, max {max(s for _, s in samples):.1f} MB "
-        f"(peak {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.1f} MB)"
+        f"soak: {done:.0f} simulated s in {time.monotonic() - t0:.0f} s wall, sessions: "
+        f"{', '.join(sessions)}; RSS at 5 min {rss[1] if len(rss) > 1 else rss[0]:.1f} MB, "
+        f"at the end {rss[-1]:.1f} MB, max {max(rss):.1f} MB"
     )
 
 
