@@ -80,6 +80,8 @@ class Scene:
             hits.merge(*self._floor(o, d))
         for p, nrm, m in self.planes:
             hits.merge(*_plane(o, d, p, nrm, m))
+        if self.meshes:
+            self._cast_meshes(o, d, groups, hits)
         arrays = self._arrays()
         kinds = [(fn, *arrays[name]) for name, fn in _SOLIDS if len(arrays[name][0])]
         if not kinds:
@@ -119,6 +121,45 @@ class Scene:
                     mat[closer],
                 )
         return hits
+
+    def _cast_meshes(self, o, d, groups, hits: Hits) -> None:
+        """Rays against the triangle meshes (Moller-Trumbore, vectorised over rays x
+        triangles in chunks). Per sensor group, a mesh whose bounding sphere a ray misses
+        (or meets only beyond its hit so far) is not tested for that ray."""
+        groups = groups if groups is not None else [slice(0, o.shape[0])]
+        index = np.arange(o.shape[0])
+        for tri, m, centre, radius in self._mesh_arrays():
+            for g in groups:
+                rows = index[g]
+                oc = centre - o[rows]  # (n, 3)
+                along = (oc * d[rows]).sum(axis=1)
+                miss2 = (oc * oc).sum(axis=1) - along * along
+                near = (miss2 <= radius * radius) & (along >= -radius)
+                near &= along - radius < hits.t[rows]
+                rows = rows[near]
+                for lo in range(0, rows.size, _MESH_CHUNK):
+                    r = rows[lo : lo + _MESH_CHUNK]
+                    t, normal = _triangles(o[r], d[r], tri)
+                    closer = t < hits.t[r]
+                    sel = r[closer]
+                    hits.t[sel], hits.normal[sel] = t[closer], normal[closer]
+                    hits.material[sel] = m
+
+    def _mesh_arrays(self) -> list:
+        """Per mesh: ``(triangles (m, 3, 3), material, centre (3,), radius)``, cached."""
+        key = tuple(id(t) for t, _ in self.meshes)
+        if getattr(self, "_mesh_key", None) != key:
+            out = []
+            for tri, m in self.meshes:
+                tri = np.asarray(tri, dtype=np.float64)
+                if tri.ndim != 3 or tri.shape[1:] != (3, 3) or not np.isfinite(tri).all():
+                    raise ValueError(f"a mesh must be finite triangles (m, 3, 3), got {tri.shape}")
+                pts = tri.reshape(-1, 3)
+                centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+                radius = float(np.sqrt(((pts - centre) ** 2).sum(axis=1).max()))
+                out.append((tri, int(m), centre, radius))
+            self._meshes_cache, self._mesh_key = out, key
+        return self._meshes_cache
 
     def _arrays(self) -> dict:
         """Primitive arrays with bounding spheres and boxes, cached until the scene changes."""
@@ -290,6 +331,32 @@ def _plane(o, d, p, nrm, m):
     t = np.where((np.abs(denom) > _EPS) & (t > _EPS), t, np.inf)
     normal = np.broadcast_to(nrm, (n, 3)) * -np.sign(denom)[:, None]
     return t, normal, np.full(n, m, dtype=np.int64)
+
+
+_MESH_CHUNK = 4096  # rays per Moller-Trumbore block (bounds the (rays, triangles) arrays)
+
+
+def _triangles(o: np.ndarray, d: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Moller-Trumbore: per ray, the range ``t`` to the nearest of triangles ``(m, 3, 3)``
+    (inf if none) and that triangle's unit normal facing the ray. Two-sided."""
+    v0 = tri[:, 0]
+    e1, e2 = tri[:, 1] - v0, tri[:, 2] - v0  # (m, 3)
+    pv = np.cross(d[:, None, :], e2[None])  # (n, m, 3)
+    det = np.einsum("nmk,mk->nm", pv, e1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det
+        tv = o[:, None, :] - v0[None]
+        u = np.einsum("nmk,nmk->nm", tv, pv) * inv
+        qv = np.cross(tv, e1[None])
+        v = np.einsum("nk,nmk->nm", d, qv) * inv
+        t = np.einsum("nmk,mk->nm", qv, e2) * inv
+    ok = (np.abs(det) > 1e-15) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > _EPS)
+    t = np.where(ok, t, np.inf)
+    _, j, tb = _nearest(t)
+    n = np.cross(e1, e2)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    normal = n[j] * -np.sign((n[j] * d).sum(axis=1))[:, None]
+    return tb, normal
 
 
 def _nearest(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
