@@ -1,18 +1,20 @@
 """What a TMF8820 would measure: rays -> transient histograms, noise, on-sensor distances.
 
-Per zone, stratified rays over the zone's real angular extent (``sim.zones``) are cast
-into the scene (``sim.geometry``). Each hit returns
+Per zone, stratified rays over the zone's angular extent with soft edges (``sim.zones``)
+are cast into the scene (``sim.geometry``). Each hit returns
 
-    gain_z * omega * emitter(angle) * (albedo * cos(incidence) + specular) / r^2 * near_z(r)
+    gain_z * omega_z(dir) * emitter(angle) * (albedo * cos(incidence) + specular) / r^2 * near_z(r)
 
-where ``near_z(r) = r^2 / (r^2 + NEAR_M_z^2)`` is the emitter/receiver overlap fitted to
+where ``omega_z`` is the ray's solid angle times the zone's sensitivity in its direction,
+``near_z(r) = r^2 / (r^2 + near_m_z^2)`` is the emitter/receiver overlap fitted to
 the real captures and ``specular = ks * cos(incidence)^n`` (a Phong lobe; the sensor is
-monostatic). Its time of flight puts it at bin ``ZERO_BIN_z + BINS_PER_M_z * k_z * r``
+monostatic). Its time of flight puts it at bin ``zero_bin_z + bins_per_m_z * k_z * r``
 (shared between the two nearest quarter-bin steps); the impulses become the zones' real
-binned pulse. Then: cover-glass crosstalk, the ambient level (light x albedo in view,
-shaded near the sensor), first-photon pile-up (which includes saturation; ``pile_up``),
+binned pulse; a share ``spread`` of each zone's light goes to the other zones (optical
+halo). Then: cover-glass crosstalk, the ambient level (light x albedo in view, shaded
+near the sensor), first-photon pile-up (which includes saturation; ``pile_up``),
 Poisson noise, the reference channel, and the on-sensor distance and confidence per zone
-from an emulated peak finder.
+from an emulated peak finder. The constants are one frozen ``sim.optics.Optics``.
 Everything is numpy, deterministic for a seed.
 """
 
@@ -26,9 +28,7 @@ from drivers.tmf8820.frame import Frame
 from sim import zones
 from sim.geometry import Scene
 from sim.materials import Texture, get_material
-
-PILEUP = True  # off only while calibrating
-CROSSTALK_COUNTS = 150.0  # cover-glass return at zero distance, per zone (real: ~100-200)
+from sim.optics import Optics, default_optics
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,11 @@ class Pose:
 
 
 def rotation_ypr(yaw: float, pitch_down: float, roll: float = 0.0) -> np.ndarray:
-    """Rotation of a sensor yawed (left +), pitched down (+) and rolled, in radians."""
+    """Rotation of a sensor yawed (left +), pitched down (+) and rolled, in radians.
+
+    ``roll`` is right-handed about the sensor's optical axis (x): +90 deg turns the
+    package's left toward up, the ``roll_deg`` of ``drivers.tmf8820.zones`` (the lab's
+    boards: -90 deg)."""
     cy, sy = np.cos(yaw), np.sin(yaw)
     cp, sp = np.cos(pitch_down), np.sin(pitch_down)
     cr, sr = np.cos(roll), np.sin(roll)
@@ -63,11 +67,24 @@ class TMF8820Emulator:
         Room light relative to the real captures' (1.0 ~ 183 counts/bin on white).
     seed : int
         Seeds textures and noise: the same seed gives the same frames.
+    optics : Optics, optional
+        The fitted constants (``sim.optics``); the shipped fit by default.
+    pileup : bool
+        First-photon pile-up on (the real sensor); off only to fit the optics.
     """
 
     def __init__(
-        self, scene: Scene, *, rays_per_zone: int = 256, ambient: float = 1.0, seed: int = 0
+        self,
+        scene: Scene,
+        *,
+        rays_per_zone: int = 256,
+        ambient: float = 1.0,
+        seed: int = 0,
+        optics: Optics | None = None,
+        pileup: bool = True,
     ) -> None:
+        self.optics = optics if optics is not None else default_optics()
+        self.pileup = pileup
         self.scene = scene
         self.rays_per_zone = rays_per_zone
         self.ambient = ambient
@@ -75,11 +92,16 @@ class TMF8820Emulator:
         self._seed = seed
         self._textures: list[Texture] = []
         self.retexture()
-        self._pulse = zones.pulse_matrix()
-        centre, self._omega = zones.stratified_directions(rays_per_zone)
-        # k_z: makes a plane square to the sensor land where the real zone put it
-        self._k = 1.0 / np.mean(1.0 / centre[:, :, 0], axis=1)
+        op = self.optics
+        self._pulse = zones.pulse_matrix(op.pulse, op.pulse_peak, op.pulse_steps)
+        centre, self._omega = zones.stratified_directions(rays_per_zone, edge_deg=op.edge_deg)
+        # k_z: makes a plane square to the sensor land where the real zone put it (its
+        # returns' weighted mean of 1 / cos)
+        wsum = self._omega.sum(axis=1)
+        self._k = 1.0 / ((self._omega / centre[:, :, 0]).sum(axis=1) / wsum)
         self._emitter = np.log(2) / np.radians(zones.EMITTER_FWHM_DEG / 2) ** 2
+        s = op.spread
+        self._mix = (1.0 - s) * np.eye(9) + s * (np.ones((9, 9)) - np.eye(9)) / 8.0
         self._frames = 0
         self._constants: dict[int, dict[str, np.ndarray]] = {}
 
@@ -94,7 +116,8 @@ class TMF8820Emulator:
         """Noise-free histograms ``(s, 9, 128)`` and the ambient level ``(s, 9)``."""
         self.retexture()
         n_s, n_r = len(poses), self.rays_per_zone
-        dirs_s, _ = zones.stratified_directions(n_r, self.rng)  # (9, r, 3), jittered
+        op = self.optics
+        dirs_s, omega = zones.stratified_directions(n_r, self.rng, op.edge_deg)  # jittered
         rot = np.stack([p.rotation for p in poses])  # (s, 3, 3)
         d = (dirs_s.reshape(-1, 3) @ rot.transpose(0, 2, 1)).reshape(-1, 3)  # (s*9*r, 3)
         o = np.repeat(np.stack([p.position for p in poses]), 9 * n_r, axis=0)
@@ -116,15 +139,16 @@ class TMF8820Emulator:
                 if tex.m.specular > 0:
                     spec[sel] = tex.m.specular * cos_i[sel] ** tex.m.specular_exp
         c = self._ray_constants(n_s)
+        gain = c["gain"] * np.tile(omega.ravel(), n_s)
         tz = np.where(hit, t, 1.0)
         tz2 = tz * tz
         alpha2 = np.arccos(np.clip(dirs_s[..., 0], -1, 1)).ravel() ** 2
         emit = np.tile(np.exp(-self._emitter * alpha2), n_s)
         # gain * solid angle * emitter * (albedo cos + specular) / r^2 * near-field overlap
-        w = c["gain"] * emit * (albedo * cos_i + spec) / (tz2 + c["near2"])
+        w = gain * emit * (albedo * cos_i + spec) / (tz2 + c["near2"])
         # each return's peak position, in 1/PULSE_STEPS bins, shared linearly between the
         # two nearest steps of the binned-pulse table
-        steps = zones.PULSE_STEPS
+        steps = op.pulse_steps
         n_fine = zones.N_BINS * steps
         b = (c["zero_bin"] + c["bins_per_m"] * tz) * steps
         ok = hit & (b >= 0) & (b < n_fine - 1)
@@ -137,16 +161,18 @@ class TMF8820Emulator:
         imp = np.bincount(idx, w - w * frac, minlength=size)
         imp += np.bincount(idx + 1, w * frac, minlength=size)
         hist = imp.reshape(n_s, 9, n_fine) @ self._pulse
+        if op.spread > 0:
+            hist = np.einsum("yz,szb->syb", self._mix, hist)
         # ambient: room light reflected by what the zone sees, shaded near the sensor
-        s3 = zones.AMBIENT_SHADE_M**3
+        s3 = op.ambient_shade_m**3
         tz3 = tz2 * tz
         lit = np.where(hit, albedo * tz3 / (tz3 + s3), 0.0)
-        amb = np.bincount(c["zone_index"], lit, minlength=n_s * 9).reshape(n_s, 9) / n_r
-        amb = amb * zones.AMBIENT * zones.AMBIENT_WHITE_COUNTS * self.ambient + 1.0
+        amb = np.bincount(c["zone_index"], lit * c["amb_w"], minlength=n_s * 9).reshape(n_s, 9)
+        amb = amb * op.ambient * op.ambient_white_counts * self.ambient + 1.0
         hist += amb[..., None]
-        hist += CROSSTALK_COUNTS * self._pulse[13 * zones.PULSE_STEPS][None, None, :]
-        if PILEUP:
-            hist = pile_up(hist, zones.PILEUP_N)
+        hist += op.unit.crosstalk_counts * self._pulse[13 * steps][None, None, :]
+        if self.pileup:
+            hist = pile_up(hist, op.pileup_n)
         return hist, amb
 
     def _ray_constants(self, n_s: int) -> dict[str, np.ndarray]:
@@ -156,15 +182,18 @@ class TMF8820Emulator:
             n_r = self.rays_per_zone
             zone = np.tile(np.repeat(np.arange(9), n_r), n_s)
             sensor = np.repeat(np.arange(n_s), 9 * n_r)
-            near2 = zones.NEAR_M[zone] ** 2
+            op = self.optics
+            # ambient: each ray's share of its zone's view (sensitivity-weighted mean)
+            amb_w = self._omega / self._omega.sum(axis=1, keepdims=True)
             cached = {
                 # gain / (r^2) * r^2 / (r^2 + near^2) = gain / (r^2 + near^2)
-                "gain": zones.GAIN[zone] * np.tile(self._omega.ravel(), n_s),
-                "near2": near2,
-                "zero_bin": zones.ZERO_BIN[zone],
-                "bins_per_m": zones.BINS_PER_M[zone] * self._k[zone],
+                "gain": op.unit.gain[zone],
+                "near2": op.near_m[zone] ** 2,
+                "zero_bin": op.unit.zero_bin[zone],
+                "bins_per_m": op.bins_per_m[zone] * self._k[zone],
                 "zone_index": sensor * 9 + zone,
                 "row": (sensor * 9 + zone) * zones.N_BINS,
+                "amb_w": np.tile(amb_w.ravel(), n_s),
             }
             self._constants[n_s] = cached
         return cached
@@ -175,10 +204,10 @@ class TMF8820Emulator:
         lam, _ = self.expected(poses)
         counts = self.rng.poisson(lam).astype(np.uint32)
         # the on-sensor peak finder for all sensors' zones at once
-        found = onsensor_distances(counts)
+        found = onsensor_distances(counts, self.optics)
         frames = []
         for i, name in enumerate(names):
-            ref = self.rng.poisson(zones.REFERENCE).astype(np.uint32)
+            ref = self.rng.poisson(self.optics.reference).astype(np.uint32)
             d1, c1, d2, c2 = (a[i] for a in found)
             frames.append(
                 Frame(
@@ -228,7 +257,7 @@ def unpile(measured: np.ndarray, n: float) -> np.ndarray:
     return out
 
 
-def onsensor_distances(counts: np.ndarray):
+def onsensor_distances(counts: np.ndarray, optics: Optics | None = None):
     """An emulated on-sensor peak finder: the two strongest returns per zone.
 
     ``counts (..., zones, bins)`` -> ``(distances_mm, confidences, distances2_mm,
@@ -237,18 +266,20 @@ def onsensor_distances(counts: np.ndarray):
     Ambient is taken from the tail of the histogram; a peak must rise 8 Poisson sigmas
     above it beyond the crosstalk bins; its position is refined by a parabola; the
     distance carries the real sensor's bias; confidence grows with the peak's SNR. The
-    second object is the strongest other peak at least 6 bins away.
+    second object is the strongest other peak at least 6 bins away. ``optics``: the
+    time-to-bin map and bias (the shipped fit by default).
     """
+    op = optics if optics is not None else default_optics()
     lead = counts.shape[:-1]  # (..., zones)
     h = counts.astype(np.float64).reshape(-1, counts.shape[-1])
-    zero_bin = np.broadcast_to(zones.ZERO_BIN, lead).ravel()
-    bins_per_m = np.broadcast_to(zones.BINS_PER_M, lead).ravel()
-    bias_mm = np.broadcast_to(zones.ONSENSOR_BIAS_MM, lead).ravel()
+    zero_bin = np.broadcast_to(op.unit.zero_bin, lead).ravel()
+    bins_per_m = np.broadcast_to(op.bins_per_m, lead).ravel()
+    bias_mm = np.broadcast_to(op.unit.onsensor_bias_mm, lead).ravel()
     tail = np.sort(h[:, 100:], axis=1)
     base = tail[:, tail.shape[1] // 2 : tail.shape[1] // 2 + 1]  # median (cheaper than np's)
     sig = h - base
     noise = np.sqrt(np.maximum(base, 1.0))
-    lo = int(np.ceil(zones.ZERO_BIN.max())) + 3
+    lo = int(np.ceil(op.unit.zero_bin.max())) + 3
     inner = sig[:, lo:-1]
     peak = (inner > sig[:, lo - 1 : -2]) & (inner >= sig[:, lo + 1 :]) & (inner > 8 * noise)
     score = np.where(peak, inner, -np.inf)
@@ -290,6 +321,7 @@ def emulate_plane(
     seed: int = 0,
     ambient: float = 1.0,
     rays_per_zone: int = 256,
+    optics: Optics | None = None,
 ) -> np.ndarray:
     """Histograms ``(n, 9, 128)`` uint32 of a sensor square to (or tilted against) a plane.
 
@@ -302,6 +334,7 @@ def emulate_plane(
         rays_per_zone=rays_per_zone,
         ambient=ambient,
         seed=seed,
+        optics=optics,
     )
     pose = Pose(np.zeros(3), np.eye(3))
     out = np.empty((n, 9, zones.N_BINS), np.uint32)

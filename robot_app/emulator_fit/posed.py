@@ -24,10 +24,12 @@ from scipy.signal import find_peaks
 
 from drivers.errors import ConfigError
 from drivers.labjson import read_lab_json
+from drivers.tmf8820.zones import LAB_BOARD_ROLL_DEG
 from robot_app.detection import ambient_level
 from robot_app.detection.peaks import spline_peak_bins
 from sim.emulator import Pose, TMF8820Emulator, rotation_ypr
 from sim.geometry import Scene
+from sim.optics import Optics
 
 PYRAMID_FILES = ("pyramid.json", "pyramid_random.json")
 MESH_FILE = "pyramid2.stl"
@@ -115,7 +117,9 @@ def sensor_pose(pose: np.ndarray, roll_deg: float) -> Pose:
     return Pose(pose[:3, 3].copy(), axes @ rotation_ypr(0.0, 0.0, np.radians(roll_deg)))
 
 
-def pyramid_scene(triangles: np.ndarray, material: str = "pyramid_table") -> Scene:
+def pyramid_scene(triangles: np.ndarray, material: str = "white") -> Scene:
+    """The mesh as one scene of one material (the table's albedo is not known: it folds
+    into the unit's gain, which is fitted per unit)."""
     scene = Scene()
     scene.meshes.append((triangles, scene.material_index(material)))
     return scene
@@ -129,6 +133,21 @@ def emulate(caps: PosedCaptures, emulator: TMF8820Emulator, roll_deg: float) -> 
         frames = emulator.render(poses[lo : lo + 32], names=["s"] * len(poses[lo : lo + 32]))
         out += [f.histograms for f in frames]
     return np.stack(out).astype(np.float64)
+
+
+def compare_all(
+    caps: PosedCaptures,
+    optics: Optics | None = None,
+    *,
+    roll_deg: float = LAB_BOARD_ROLL_DEG,
+    seed: int = 0,
+    rays_per_zone: int = 256,
+) -> dict[str, np.ndarray]:
+    """``compare`` of every capture against one emulated frame at its pose."""
+    emu = TMF8820Emulator(
+        pyramid_scene(caps.triangles), seed=seed, optics=optics, rays_per_zone=rays_per_zone
+    )
+    return compare(caps.histograms, emulate(caps, emu, roll_deg))
 
 
 def returns(h: np.ndarray) -> np.ndarray:

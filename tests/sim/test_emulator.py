@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from robot_app.detection import ambient_level
+from robot_app.emulator_fit.plane import compare, table
 from sim import emulate_plane
 from sim.emulator import Pose, TMF8820Emulator, plane_scene, rotation_ypr
 from sim.geometry import Scene
-from sim.validation import compare, table
 
 
 @pytest.fixture(scope="module")

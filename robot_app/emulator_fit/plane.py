@@ -1,7 +1,7 @@
 """Emulated vs real histograms of the plane sweep: the rows of the validation table.
 
-Used by the tests (thresholds from the simulator issue) and by the calibration, which
-picks the pile-up constant that makes the shapes agree best.
+Used by the tests (thresholds from the simulator issue) and by the fit, which picks the
+pile-up constant that makes the shapes agree best.
 """
 
 from __future__ import annotations
@@ -11,19 +11,24 @@ import numpy as np
 from robot_app.detection import ambient_level
 from robot_app.detection.peaks import spline_peak_bins
 from sim import emulate_plane
+from sim.optics import Optics
 
 DISTANCES_M = (0.05, 0.075, 0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40)
 
 
-def compare(sweep, seed: int = 1) -> list[dict]:
-    """One row per distance in ``DISTANCES_M``: the nearest real capture against one
+def compare(
+    sweep, seed: int = 1, optics: Optics | None = None, distances_m=DISTANCES_M
+) -> list[dict]:
+    """One row per distance in ``distances_m``: the nearest real capture against one
     emulated frame at its distance (peak errors, count ratios, L1 of shapes, per zone)."""
     rows = []
     h_all = sweep.histograms.astype(np.float64)
-    for d in DISTANCES_M:
+    for d in distances_m:
         i = int(np.argmin(np.abs(sweep.dist_to_plane_m - d)))
         real = h_all[i]
-        emu = emulate_plane(float(sweep.dist_to_plane_m[i]), n=1, seed=seed)[0].astype(np.float64)
+        emu = emulate_plane(float(sweep.dist_to_plane_m[i]), n=1, seed=seed, optics=optics)[
+            0
+        ].astype(np.float64)
         rr = real - ambient_level(real)[:, None]
         ee = emu - ambient_level(emu)[:, None]
         l1 = np.abs(

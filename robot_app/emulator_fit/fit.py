@@ -1,0 +1,204 @@
+"""Fit the emulator's optics to real captures of a plane (``robot-app calibrate-emulator``).
+
+FILE is a lab JSON capture of a plane square to the sensor at known distances (the
+vendored ``robot_app/data/tmf8820-plane-sweep.json.gz``). The fit returns a frozen
+``sim.optics.Optics``; the command writes it to ``sim/optics_tmf8820.json``, which the
+emulator loads. Calibrated to the real data, not to the paper's result tables.
+
+Steps: the reference channel (its mean); the zones' binned pulse at quarter-bin
+resolution (returns at 15-35 cm aligned on their spline peaks); per zone the time-to-bin
+map (spline peak of the return against distance, 8-40 cm); per zone ``gain / (d^2 +
+near^2)`` fitted to the ambient-removed totals, then the gain scaled so the emulator
+reproduces them; per-zone ambient factors against the emulator's ambient model. All of
+it with first-photon pile-up undone, for each candidate pile-up constant; the candidate
+whose emulated shapes match the real ones best is kept. The zones' angular response
+(``edge_deg``, ``spread``) is not observable on a plane square to the sensor; it is taken
+from ``base`` (fitted to posed captures, ``robot_app.emulator_fit.posed``).
+"""
+
+from __future__ import annotations
+
+import logging
+from types import SimpleNamespace
+
+import numpy as np
+from scipy.optimize import curve_fit
+
+from drivers.labjson import read_lab_json
+from robot_app.detection.peaks import spline_peak_bins
+from robot_app.emulator_fit.plane import compare
+from sim.emulator import Pose, TMF8820Emulator, plane_scene, unpile
+from sim.optics import Optics, Unit, default_optics
+
+log = logging.getLogger(__name__)
+AMBIENT_WHITE = 183.0  # counts per bin on the white plane at 40 cm, indoor light
+FIT_RANGE_M = (0.08, 0.40)
+PILEUP_GRID = (1e30, 2e7, 1e7, 7e6, 5e6, 4.5e6, 4e6, 3.5e6, 3e6)  # 1e30: no pile-up
+PULSE_PEAK = 4  # bins of the pulse table before the peak
+PULSE_LEN = 40  # bins the table spans
+PULSE_STEPS = 4  # table entries per bin
+PEAK_WINDOW = (13, 100)
+
+
+def _binned_pulse(r: np.ndarray, peaks: np.ndarray, use: np.ndarray) -> np.ndarray:
+    """The zones' binned impulse response at 1/PULSE_STEPS-bin resolution.
+
+    Entry ``j`` is the share of a return's counts that falls in a bin whose index is
+    ``x = j / PULSE_STEPS - PULSE_PEAK`` bins after the return's (spline) peak position.
+    Every real return from the plane at 15-35 cm gives one sample per bin; their sub-bin
+    phases differ, so together they cover the fine grid. Averaging returns aligned on
+    their integer peak bin instead would blur the pulse by a bin (and the emulator's own
+    sub-bin placement would blur it again). The reference channel is not used: its long
+    tail is internal to the package, not optical.
+    """
+    n = PULSE_LEN * PULSE_STEPS
+    total, count = np.zeros(n), np.zeros(n)
+    for i in np.flatnonzero(use):
+        for z in range(r.shape[1]):
+            top = int(np.rint(peaks[i, z]))
+            bins = np.arange(top - PULSE_PEAK, top - PULSE_PEAK + PULSE_LEN)
+            seg = r[i, z, bins]
+            j = np.round((bins - peaks[i, z] + PULSE_PEAK) * PULSE_STEPS).astype(int)
+            ok = (j >= 0) & (j < n)
+            np.add.at(total, j[ok], seg[ok] / seg.sum())
+            np.add.at(count, j[ok], 1.0)
+    pulse = np.clip(total / np.maximum(count, 1.0), 0, None)
+    # each sub-bin phase is one binned pulse: make each sum to one
+    for phase in range(PULSE_STEPS):
+        pulse[phase::PULSE_STEPS] /= pulse[phase::PULSE_STEPS].sum()
+    return pulse
+
+
+def fit(caps: list, pileup_n: float) -> dict[str, np.ndarray | float]:
+    """Fit the optics to captures ``caps`` (``read_lab_json``) with pile-up ``pileup_n``
+    undone first."""
+    d = np.array([c.dist_to_plane_m for c in caps])
+    h = unpile(np.stack([c.frame.histograms for c in caps]).astype(np.float64), pileup_n)
+    ref = np.stack([c.frame.reference for c in caps]).astype(np.float64)
+    sel = (d >= FIT_RANGE_M[0]) & (d <= FIT_RANGE_M[1])
+    reference = ref.mean(axis=0)
+    amb = h[:, :, :10].mean(axis=2)  # bins before time zero see only ambient light
+    peaks = spline_peak_bins(h, PEAK_WINDOW)
+    pulse = _binned_pulse(h - amb[..., None], peaks, (d >= 0.15) & (d <= 0.35))
+    totals = (h - amb[..., None]).sum(axis=2)
+    slope, zero = np.empty(9), np.empty(9)
+    near, scale = np.empty(9), np.empty(9)
+    for z in range(9):
+        slope[z], zero[z] = np.polyfit(d[sel], peaks[sel, z], 1)
+        (a, c), _ = curve_fit(
+            lambda x, a, c: a / (x**2 + c),
+            d[sel],
+            totals[sel, z],
+            p0=(50.0, 0.01),
+            sigma=totals[sel, z],
+            bounds=([0, 0], [1e9, 1.0]),
+        )
+        scale[z], near[z] = a, np.sqrt(c)
+    # the on-sensor distance's bias per zone (what it reports minus the true distance)
+    onsensor = np.stack([c.frame.distances_mm for c in caps]).astype(np.float64)
+    bias = np.median(onsensor[sel] - 1000.0 * d[sel, None], axis=0)
+    return {
+        "pileup_n": pileup_n,
+        "onsensor_bias": bias,
+        "pulse": pulse,
+        "pulse_peak": PULSE_PEAK,
+        "pulse_steps": PULSE_STEPS,
+        "reference": reference,
+        "zero": zero,
+        "slope": slope,
+        "scale": scale,
+        "near": near,
+        "d": d,
+        "amb": amb,
+    }
+
+
+def calibrate(path: str, *, base: Optics | None = None, report=None) -> Optics:
+    """Fit the optics to the captures in ``path``; returns them (nothing is written).
+
+    The pile-up constant is chosen from ``PILEUP_GRID`` by the validation table: for each
+    candidate the rest is fitted, and the one whose emulated shapes are closest to the
+    real ones (mean over distances of the worst zone's L1) wins. ``report(line)`` is
+    called once per candidate (progress). ``base`` gives what a plane cannot show (the
+    zones' angular response); the shipped fit by default.
+    """
+    base = base if base is not None else default_optics()
+    caps = read_lab_json(path)
+    sweep = SimpleNamespace(
+        histograms=np.stack([c.frame.histograms for c in caps]),
+        dist_to_plane_m=np.array([c.dist_to_plane_m for c in caps]),
+    )
+    best = None
+    for n in PILEUP_GRID:
+        try:
+            optics = _fit_all(caps, n, base)
+        except ValueError as err:  # the real counts rule this n out
+            line = f"pile-up n = {n:.3g}: impossible ({err})"
+            log.info(line)
+            if report is not None:
+                report(line)
+            continue
+        score = float(np.mean([r["l1"].max() for r in compare(sweep, optics=optics)]))
+        line = f"pile-up n = {n:.3g}: mean worst-zone L1 {score:.3f}"
+        log.info(line)
+        if report is not None:
+            report(line)
+        if best is None or score < best[0]:
+            best = (score, optics)
+    return best[1]
+
+
+def _ambient_shade(v: dict) -> float:
+    """The sensor shades the surface near it: ambient ``a * d^3 / (d^3 + s^3)``, fitted
+    to the real ambient before time zero (bins the pile-up of the return cannot reach)."""
+    d, amb = v["d"], v["amb"].mean(axis=1)
+    ok = d >= 0.04
+    (_, s), _ = curve_fit(
+        lambda x, a, s: a * x**3 / (x**3 + s**3), d[ok], amb[ok], p0=(180.0, 0.07)
+    )
+    return float(abs(s))
+
+
+def _optics(v: dict, base: Optics, gain, ambient, crosstalk: float) -> Optics:
+    unit = Unit(
+        zero_bin=v["zero"],
+        gain=gain,
+        onsensor_bias_mm=v["onsensor_bias"],
+        crosstalk_counts=crosstalk,
+        name=base.unit.name,
+    )
+    return base.replace(
+        unit=unit,
+        bins_per_m=v["slope"],
+        near_m=v["near"],
+        ambient=ambient,
+        ambient_shade_m=_ambient_shade(v),
+        ambient_white_counts=AMBIENT_WHITE,
+        pulse=v["pulse"],
+        pulse_peak=v["pulse_peak"],
+        pulse_steps=v["pulse_steps"],
+        pileup_n=float(v["pileup_n"]),
+        reference=v["reference"],
+    )
+
+
+def _fit_all(caps: list, pileup_n: float, base: Optics) -> Optics:
+    """``fit``, then the gains and ambient factors against the emulator itself."""
+    v = fit(caps, pileup_n)
+    # First pass: the measured map and a unit gain, then scale gains and ambient factors.
+    # Signal only, as fitted: no crosstalk, no pile-up (it was undone in the real data).
+    unit_optics = _optics(v, base, np.ones(9), np.ones(9), 0.0)
+    ref_d = np.array([0.1, 0.2, 0.3, 0.4])
+    emu_tot, emu_amb = [], []
+    for dist in ref_d:
+        lam, amb = TMF8820Emulator(
+            plane_scene(dist, 0.0, "white"), seed=0, optics=unit_optics, pileup=False
+        ).expected([Pose(np.zeros(3), np.eye(3))])
+        emu_tot.append((lam[0] - amb[0][:, None]).sum(axis=1))
+        emu_amb.append(amb[0])
+    emu_tot, emu_amb = np.array(emu_tot), np.array(emu_amb)
+    real_tot = np.array([v["scale"] / (x**2 + v["near"] ** 2) for x in ref_d])
+    gain = np.exp(np.mean(np.log(real_tot / emu_tot), axis=0))
+    real_amb = np.array([v["amb"][np.argmin(np.abs(v["d"] - x))] for x in ref_d[1:]])
+    ambient = np.mean(real_amb / emu_amb[1:], axis=0)
+    return _optics(v, base, gain, ambient, base.unit.crosstalk_counts)
