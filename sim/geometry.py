@@ -6,7 +6,9 @@ in 3D: objects have heights and the floor has levels. The scene is a set of prim
 - floor regions: horizontal polygons at a height ``z`` (a table top at 0, a divot below
   it); a later region covers an earlier one where they overlap. Where no region is, the
   ray falls to the ``below`` plane (the floor under a table, ``depth`` below) or to nothing.
-  The vertical faces of drops are not modelled (seen from above they face away);
+  Where the surface height changes across a region's edge, the edge is a vertical face
+  between the two heights (a divot's far wall, a raised region's near face; down to
+  the ``below`` plane, or without end where there is none), in the higher side's material;
 - infinite planes (``emulate_plane``);
 - boxes (footprint rectangle with yaw, a z range), vertical cylinders, spheres, and
   capsules (a cable: segments with a radius).
@@ -78,6 +80,8 @@ class Scene:
         hits = Hits.empty(o.shape[0])
         if self.regions or self.below is not None:
             hits.merge(*self._floor(o, d))
+            if self.regions:
+                self._cast_walls(o, d, hits)
         for p, nrm, m in self.planes:
             hits.merge(*_plane(o, d, p, nrm, m))
         if self.meshes:
@@ -121,6 +125,81 @@ class Scene:
                     mat[closer],
                 )
         return hits
+
+    def _heights(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Surface height under each point (the ``below`` plane outside every region, -inf
+        where there is nothing) and the material there (-1 for nothing)."""
+        top = self.top_region(xy)
+        zs = np.array([z for z, _, _ in self.regions] + [-np.inf])
+        ms = np.array([m for _, _, m in self.regions] + [-1], dtype=np.int64)
+        z, m = zs[top], ms[top]
+        if self.below is not None:
+            z = np.where(top < 0, self.below[0], z)
+            m = np.where(top < 0, self.below[1], m)
+        return z, m
+
+    def _wall_edges(self) -> tuple[np.ndarray, np.ndarray]:
+        """Region edges ``(a (e, 2), b (e, 2))`` across which the surface height changes
+        somewhere (sampled along each edge; cached until the regions change)."""
+        key = (len(self.regions), self.below)
+        if getattr(self, "_wall_key", None) != key:
+            a_list, b_list = [], []
+            for _, poly, _ in self.regions:
+                a_list.append(poly)
+                b_list.append(np.roll(poly, -1, axis=0))
+            a, b = (
+                np.concatenate(a_list).astype(np.float64),
+                np.concatenate(b_list).astype(np.float64),
+            )
+            u = np.linspace(0.02, 0.98, 25)
+            along = b - a
+            length = np.maximum(np.linalg.norm(along, axis=1, keepdims=True), 1e-12)
+            nrm = np.stack([-along[:, 1], along[:, 0]], 1) / length
+            pts = a[:, None] + u[None, :, None] * along[:, None]  # (e, k, 2)
+            h1, _ = self._heights((pts + _WALL_EPS * nrm[:, None]).reshape(-1, 2))
+            h2, _ = self._heights((pts - _WALL_EPS * nrm[:, None]).reshape(-1, 2))
+            keep = (h1 != h2).reshape(len(a), -1).any(axis=1) & (length[:, 0] > 1e-9)
+            self._walls, self._wall_key = (a[keep], b[keep]), key
+        return self._walls
+
+    def _cast_walls(self, o, d, hits: Hits) -> None:
+        """Rays against the floor's vertical faces, before each ray's hit so far."""
+        a, b = self._wall_edges()
+        if a.shape[0] == 0:
+            return
+        # the ray's xy path against each edge: o + t d = a + s (b - a)
+        e = b - a  # (w, 2)
+        den = d[:, 0:1] * e[:, 1] - d[:, 1:2] * e[:, 0]  # (n, w)
+        ax, ay = a[:, 0] - o[:, 0:1], a[:, 1] - o[:, 1:2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (ax * e[:, 1] - ay * e[:, 0]) / den
+            sp = (ax * d[:, 1:2] - ay * d[:, 0:1]) / den
+        ok = (np.abs(den) > 1e-12) & (sp >= 0) & (sp <= 1) & (t > _EPS) & (t < hits.t[:, None])
+        rows, cols = np.nonzero(ok)
+        if rows.size == 0:
+            return
+        tt = t[rows, cols]
+        p = o[rows] + tt[:, None] * d[rows]
+        dxy = d[rows, :2] / np.maximum(np.linalg.norm(d[rows, :2], axis=1, keepdims=True), 1e-12)
+        z_near, _ = self._heights(p[:, :2] - _WALL_EPS * dxy)  # the side the ray comes from
+        z_far, m_far = self._heights(p[:, :2] + _WALL_EPS * dxy)
+        # a face the ray meets: the surface ahead is higher than the ray there
+        hit = (p[:, 2] < z_far) & (p[:, 2] > z_near)
+        rows, cols, tt, m_far = rows[hit], cols[hit], tt[hit], m_far[hit]
+        if rows.size == 0:
+            return
+        order = np.lexsort((tt, rows))  # nearest face per ray first
+        rows, cols, tt, m_far = rows[order], cols[order], tt[order], m_far[order]
+        first = np.r_[True, rows[1:] != rows[:-1]]
+        rows, cols, tt, m_far = rows[first], cols[first], tt[first], m_far[first]
+        closer = tt < hits.t[rows]
+        rows, cols, tt, m_far = rows[closer], cols[closer], tt[closer], m_far[closer]
+        en = np.stack([-e[cols, 1], e[cols, 0]], 1)
+        en /= np.linalg.norm(en, axis=1, keepdims=True)
+        flip = -np.sign((en * d[rows, :2]).sum(axis=1))
+        hits.t[rows] = tt
+        hits.normal[rows] = np.c_[en * flip[:, None], np.zeros(rows.size)]
+        hits.material[rows] = m_far
 
     def _cast_meshes(self, o, d, groups, hits: Hits) -> None:
         """Rays against the triangle meshes (Moller-Trumbore, vectorised over rays x
@@ -333,6 +412,7 @@ def _plane(o, d, p, nrm, m):
     return t, normal, np.full(n, m, dtype=np.int64)
 
 
+_WALL_EPS = 1e-6  # metres: the two sides of a region edge
 _MESH_CHUNK = 4096  # rays per Moller-Trumbore block (bounds the (rays, triangles) arrays)
 
 
