@@ -61,6 +61,7 @@ class Scene:
     capsules: list[tuple[np.ndarray, np.ndarray, float, int]] = field(default_factory=list)
     # triangle meshes in world coordinates: (triangles (m, 3, 3) float64, material)
     meshes: list[tuple[np.ndarray, int]] = field(default_factory=list)
+    use_embree: bool = True  # for meshes, when embreex and trimesh are installed
 
     def material_index(self, name: str) -> int:
         if name not in self.materials:
@@ -81,7 +82,8 @@ class Scene:
         if self.regions or self.below is not None:
             hits.merge(*self._floor(o, d))
             if self.regions:
-                self._cast_walls(o, d, hits)
+                for g in groups if groups is not None else [slice(0, o.shape[0])]:
+                    self._cast_walls(o[g], d[g], hits, g)
         for p, nrm, m in self.planes:
             hits.merge(*_plane(o, d, p, nrm, m))
         if self.meshes:
@@ -138,9 +140,11 @@ class Scene:
             m = np.where(top < 0, self.below[1], m)
         return z, m
 
-    def _wall_edges(self) -> tuple[np.ndarray, np.ndarray]:
+    def _wall_edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Region edges ``(a (e, 2), b (e, 2))`` across which the surface height changes
-        somewhere (sampled along each edge; cached until the regions change)."""
+        somewhere (sampled along each edge), each edge's unit normal toward its higher
+        side ``(e, 2)`` and whether that side is the same all along it ``(e,)`` (cached
+        until the regions change)."""
         key = (len(self.regions), self.below)
         if getattr(self, "_wall_key", None) != key:
             a_list, b_list = [], []
@@ -158,15 +162,35 @@ class Scene:
             pts = a[:, None] + u[None, :, None] * along[:, None]  # (e, k, 2)
             h1, _ = self._heights((pts + _WALL_EPS * nrm[:, None]).reshape(-1, 2))
             h2, _ = self._heights((pts - _WALL_EPS * nrm[:, None]).reshape(-1, 2))
-            keep = (h1 != h2).reshape(len(a), -1).any(axis=1) & (length[:, 0] > 1e-9)
-            self._walls, self._wall_key = (a[keep], b[keep]), key
+            with np.errstate(invalid="ignore"):  # -inf - -inf: no face there
+                up = np.nan_to_num(np.sign(h1 - h2)).reshape(len(a), -1)
+            keep = (up != 0).any(axis=1) & (length[:, 0] > 1e-9)
+            side = np.where((up >= 0).all(axis=1), 1.0, -1.0)
+            one_side = (up >= 0).all(axis=1) | (up <= 0).all(axis=1)
+            self._walls = (a[keep], b[keep], (nrm * side[:, None])[keep], one_side[keep])
+            self._wall_key = key
         return self._walls
 
-    def _cast_walls(self, o, d, hits: Hits) -> None:
-        """Rays against the floor's vertical faces, before each ray's hit so far."""
-        a, b = self._wall_edges()
+    def _cast_walls(self, o, d, hits: Hits, g: slice) -> None:
+        """Rays ``g`` against the floor's vertical faces, before each ray's hit so far.
+
+        A face is met only from its lower side: a group of rays from one origin skips
+        every face whose line has that origin on its higher side (the far side of a
+        divot's near wall, the inside of the floor's outer edge)."""
+        a, b, up, one_side = self._wall_edges()
         if a.shape[0] == 0:
             return
+        if o.shape[0] == 0:
+            return
+        keep = ~one_side
+        if (o[:, :2] == o[0, :2]).all():  # one origin (else: no culling)
+            keep |= ((o[0, :2] - a) * up).sum(axis=1) < 0
+        else:
+            keep[:] = True
+        if not keep.any():
+            return
+        a, b = a[keep], b[keep]
+        base = np.arange(hits.t.size)[g]
         # the ray's xy path against each edge: o + t d = a + s (b - a)
         e = b - a  # (w, 2)
         den = d[:, 0:1] * e[:, 1] - d[:, 1:2] * e[:, 0]  # (n, w)
@@ -174,7 +198,8 @@ class Scene:
         with np.errstate(divide="ignore", invalid="ignore"):
             t = (ax * e[:, 1] - ay * e[:, 0]) / den
             sp = (ax * d[:, 1:2] - ay * d[:, 0:1]) / den
-        ok = (np.abs(den) > 1e-12) & (sp >= 0) & (sp <= 1) & (t > _EPS) & (t < hits.t[:, None])
+        best = hits.t[g]
+        ok = (np.abs(den) > 1e-12) & (sp >= 0) & (sp <= 1) & (t > _EPS) & (t < best[:, None])
         rows, cols = np.nonzero(ok)
         if rows.size == 0:
             return
@@ -192,22 +217,44 @@ class Scene:
         rows, cols, tt, m_far = rows[order], cols[order], tt[order], m_far[order]
         first = np.r_[True, rows[1:] != rows[:-1]]
         rows, cols, tt, m_far = rows[first], cols[first], tt[first], m_far[first]
-        closer = tt < hits.t[rows]
-        rows, cols, tt, m_far = rows[closer], cols[closer], tt[closer], m_far[closer]
         en = np.stack([-e[cols, 1], e[cols, 0]], 1)
         en /= np.linalg.norm(en, axis=1, keepdims=True)
         flip = -np.sign((en * d[rows, :2]).sum(axis=1))
+        rows = base[rows]
         hits.t[rows] = tt
         hits.normal[rows] = np.c_[en * flip[:, None], np.zeros(rows.size)]
         hits.material[rows] = m_far
 
     def _cast_meshes(self, o, d, groups, hits: Hits) -> None:
-        """Rays against the triangle meshes (Moller-Trumbore, vectorised over rays x
-        triangles in chunks). Per sensor group, a mesh whose bounding sphere a ray misses
-        (or meets only beyond its hit so far) is not tested for that ray."""
+        """Rays against the triangle meshes: Embree (``embreex`` through ``trimesh``) when
+        installed, ~15-400x faster here (``tests/benchmarks/bench_sim.py``); else numpy
+        Moller-Trumbore, vectorised over rays x triangles in chunks. Either way, per
+        sensor group, a ray that misses a mesh's bounding sphere (or meets it only beyond
+        its hit so far) is not cast against it."""
         groups = groups if groups is not None else [slice(0, o.shape[0])]
         index = np.arange(o.shape[0])
-        for tri, m, centre, radius in self._mesh_arrays():
+        for tri, m, centre, radius, embree in self._mesh_arrays():
+            if embree is not None:
+                oc = centre - o
+                along = (oc * d).sum(axis=1)
+                miss2 = (oc * oc).sum(axis=1) - along * along
+                near = (miss2 <= radius * radius) & (along >= -radius) & (along - radius < hits.t)
+                rows = index[near]
+                if rows.size == 0:
+                    continue
+                first = embree.intersects_first(o[rows], d[rows])
+                found = first >= 0
+                r, i_tri = rows[found], first[found]
+                # the range from the triangle's plane, in float64 (Embree works in float32)
+                n = _unit_normals(tri[i_tri])
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    t = ((tri[i_tri, 0] - o[r]) * n).sum(axis=1) / (d[r] * n).sum(axis=1)
+                closer = (t > _EPS) & (t < hits.t[r])
+                r, t, n = r[closer], t[closer], n[closer]
+                hits.t[r] = t
+                hits.normal[r] = n * -np.sign((n * d[r]).sum(axis=1))[:, None]
+                hits.material[r] = m
+                continue
             for g in groups:
                 rows = index[g]
                 oc = centre - o[rows]  # (n, 3)
@@ -225,8 +272,9 @@ class Scene:
                     hits.material[sel] = m
 
     def _mesh_arrays(self) -> list:
-        """Per mesh: ``(triangles (m, 3, 3), material, centre (3,), radius)``, cached."""
-        key = tuple(id(t) for t, _ in self.meshes)
+        """Per mesh: ``(triangles (m, 3, 3), material, centre (3,), radius, Embree
+        intersector or None)``, cached."""
+        key = (tuple(id(t) for t, _ in self.meshes), self.use_embree)
         if getattr(self, "_mesh_key", None) != key:
             out = []
             for tri, m in self.meshes:
@@ -236,7 +284,7 @@ class Scene:
                 pts = tri.reshape(-1, 3)
                 centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
                 radius = float(np.sqrt(((pts - centre) ** 2).sum(axis=1).max()))
-                out.append((tri, int(m), centre, radius))
+                out.append((tri, int(m), centre, radius, _embree(tri) if self.use_embree else None))
             self._meshes_cache, self._mesh_key = out, key
         return self._meshes_cache
 
@@ -414,6 +462,24 @@ def _plane(o, d, p, nrm, m):
 
 _WALL_EPS = 1e-6  # metres: the two sides of a region edge
 _MESH_CHUNK = 4096  # rays per Moller-Trumbore block (bounds the (rays, triangles) arrays)
+
+
+def _embree(tri: np.ndarray):
+    """An Embree intersector of triangles ``(m, 3, 3)``, or None if not installed."""
+    try:
+        import trimesh
+        from trimesh.ray.ray_pyembree import RayMeshIntersector
+    except ImportError:
+        return None
+    mesh = trimesh.Trimesh(
+        vertices=tri.reshape(-1, 3), faces=np.arange(3 * len(tri)).reshape(-1, 3), process=False
+    )
+    return RayMeshIntersector(mesh)
+
+
+def _unit_normals(tri: np.ndarray) -> np.ndarray:
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
 
 
 def _triangles(o: np.ndarray, d: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -124,3 +124,26 @@ def test_scene_culling_never_changes_a_mesh_hit():
     ts = np.stack([_triangles(o, d, tri)[0] for tri, _ in s.meshes], 1)
     np.testing.assert_array_equal(a.t, ts.min(axis=1))
     assert np.isfinite(a.t).sum() > 30
+
+
+def test_embree_and_numpy_find_the_same_mesh_hits():
+    pytest.importorskip("trimesh")
+    pytest.importorskip("embreex")
+    rng = np.random.default_rng(2)
+    tri = rng.uniform(-0.1, 0.1, (200, 3, 3)) + [0.5, 0.0, 0.0]
+    n = 3000
+    d = rng.normal([1.0, 0, 0], 0.3, (n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = np.zeros((n, 3))
+    out = []
+    for use in (True, False):
+        s = Scene(use_embree=use)
+        s.meshes.append((tri, s.material_index("white")))
+        out.append(s.cast(o, d, groups=[slice(0, n)]))
+    a, b = out
+    assert np.isfinite(a.t).sum() > 500
+    both = np.isfinite(a.t) & np.isfinite(b.t)
+    # Embree works in float32: a ray grazing a triangle's edge may go either way
+    assert (np.isfinite(a.t) != np.isfinite(b.t)).mean() < 0.002
+    np.testing.assert_allclose(a.t[both], b.t[both], atol=1e-6)
+    np.testing.assert_allclose(a.normal[both], b.normal[both], atol=1e-9)
