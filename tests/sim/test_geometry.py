@@ -108,7 +108,7 @@ def test_mesh_hits_match_a_plain_loop():
 
 def test_scene_culling_never_changes_a_mesh_hit():
     rng = np.random.default_rng(1)
-    s = Scene()
+    s = Scene(use_embree=False)  # the numpy path's culling (Embree: the test above)
     for k in range(3):
         s.meshes.append(
             (
