@@ -114,6 +114,20 @@ class TMF8820Emulator:
     # -- expected counts ---------------------------------------------------------------
     def expected(self, poses: list[Pose]) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free histograms ``(s, 9, 128)`` and the ambient level ``(s, 9)``."""
+        imp, amb = self.impulses(poses)
+        op = self.optics
+        hist = imp @ self._pulse
+        if op.spread > 0:
+            hist = np.einsum("yz,szb->syb", self._mix, hist)
+        hist += amb[..., None]
+        hist += op.unit.crosstalk_counts * self._pulse[13 * op.pulse_steps][None, None, :]
+        if self.pileup:
+            hist = pile_up(hist, op.pileup_n)
+        return hist, amb
+
+    def impulses(self, poses: list[Pose]) -> tuple[np.ndarray, np.ndarray]:
+        """The returns before the pulse: counts at ``1 / pulse_steps``-bin positions
+        ``(s, 9, 128 * pulse_steps)``, and the ambient level ``(s, 9)``."""
         self.retexture()
         n_s, n_r = len(poses), self.rays_per_zone
         op = self.optics
@@ -160,20 +174,13 @@ class TMF8820Emulator:
         size = n_s * 9 * n_fine
         imp = np.bincount(idx, w - w * frac, minlength=size)
         imp += np.bincount(idx + 1, w * frac, minlength=size)
-        hist = imp.reshape(n_s, 9, n_fine) @ self._pulse
-        if op.spread > 0:
-            hist = np.einsum("yz,szb->syb", self._mix, hist)
         # ambient: room light reflected by what the zone sees, shaded near the sensor
         s3 = op.ambient_shade_m**3
         tz3 = tz2 * tz
         lit = np.where(hit, albedo * tz3 / (tz3 + s3), 0.0)
         amb = np.bincount(c["zone_index"], lit * c["amb_w"], minlength=n_s * 9).reshape(n_s, 9)
         amb = amb * op.ambient * op.ambient_white_counts * self.ambient + 1.0
-        hist += amb[..., None]
-        hist += op.unit.crosstalk_counts * self._pulse[13 * steps][None, None, :]
-        if self.pileup:
-            hist = pile_up(hist, op.pileup_n)
-        return hist, amb
+        return imp.reshape(n_s, 9, n_fine), amb
 
     def _ray_constants(self, n_s: int) -> dict[str, np.ndarray]:
         """Per-ray constants for ``n_s`` sensors (ordered sensor, zone, ray), cached."""

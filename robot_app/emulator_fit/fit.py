@@ -22,7 +22,7 @@ import logging
 from types import SimpleNamespace
 
 import numpy as np
-from scipy.optimize import curve_fit
+from scipy.optimize import curve_fit, lsq_linear
 
 from drivers.labjson import read_lab_json
 from robot_app.detection.peaks import spline_peak_bins
@@ -38,6 +38,9 @@ PULSE_PEAK = 4  # bins of the pulse table before the peak
 PULSE_LEN = 40  # bins the table spans
 PULSE_STEPS = 4  # table entries per bin
 PEAK_WINDOW = (13, 100)
+DECONVOLVE = True  # fit the pulse without the zones' spread of ranges
+SMOOTH = 0.02  # second-difference penalty of the deconvolved pulse
+PULSE_EVERY = 3  # every 3rd capture at 15-35 cm fits the deconvolved pulse (speed)
 
 
 def _binned_pulse(r: np.ndarray, peaks: np.ndarray, use: np.ndarray) -> np.ndarray:
@@ -182,12 +185,71 @@ def _optics(v: dict, base: Optics, gain, ambient, crosstalk: float) -> Optics:
     )
 
 
+def deconvolved_pulse(
+    caps: list, pileup_n: float, optics: Optics, use: np.ndarray, smooth: float = SMOOTH
+) -> np.ndarray:
+    """The binned pulse without the zones' own spread of ranges.
+
+    A real return from the plane is the pulse convolved with the spread of ranges the
+    zone sees (about 1.6 bins in a corner zone at 25 cm); the emulator's rays add that
+    spread themselves. So the pulse table ``P`` is the non-negative least-squares
+    solution of ``real_cz ~ sum_q imp_cz[q] P[i * steps - q + peak * steps]`` over the
+    captures ``use`` and zones, where ``imp_cz`` is the emulator's own impulse response
+    of zone ``z`` at the capture's distance (pile-up undone, ambient removed, each
+    L1-normalised), with a small second-difference penalty ``smooth``; each sub-bin
+    phase then sums to one.
+    """
+    s, n = optics.pulse_steps, PULSE_LEN * optics.pulse_steps
+    peak = optics.pulse_peak
+    d = np.array([c.dist_to_plane_m for c in caps])
+    rows_a, rows_b = [], []
+    bins = np.arange(128)
+    for i in np.flatnonzero(use)[::PULSE_EVERY]:
+        h = unpile(caps[i].frame.histograms[None].astype(np.float64), pileup_n)[0]
+        r = h - h[:, :10].mean(axis=1, keepdims=True)
+        emu = TMF8820Emulator(plane_scene(float(d[i]), 0.0, "white"), seed=0, optics=optics)
+        imp = emu.impulses([Pose(np.zeros(3), np.eye(3))])[0][0]  # (9, fine)
+        for z in range(9):
+            q = np.flatnonzero(imp[z] > 0)
+            w = imp[z, q] / imp[z, q].sum()
+            top = int(np.argmax(r[z, 13:100])) + 13
+            span = bins[max(top - peak, 0) : top - peak + PULSE_LEN]
+            j = span[:, None] * s - q[None, :] + peak * s
+            a = np.zeros((span.size, n))
+            ok = (j >= 0) & (j < n)
+            np.add.at(a, (np.nonzero(ok)[0], j[ok]), np.broadcast_to(w, j.shape)[ok])
+            seg = r[z, span]
+            rows_a.append(a)
+            rows_b.append(seg / seg.sum())
+    a, b = np.concatenate(rows_a), np.concatenate(rows_b)
+    # the penalty: second differences within each phase's own grid
+    pen = []
+    for phase in range(s):
+        idx = np.arange(phase, n, s)
+        for k in range(1, idx.size - 1):
+            row = np.zeros(n)
+            row[idx[k - 1]], row[idx[k]], row[idx[k + 1]] = 1.0, -2.0, 1.0
+            pen.append(row)
+    a = np.vstack([a, smooth * np.array(pen)])
+    b = np.concatenate([b, np.zeros(len(pen))])
+    pulse = lsq_linear(a, b, bounds=(0.0, np.inf), method="bvls").x
+    for phase in range(s):
+        pulse[phase::s] /= pulse[phase::s].sum()
+    return pulse
+
+
 def _fit_all(caps: list, pileup_n: float, base: Optics) -> Optics:
-    """``fit``, then the gains and ambient factors against the emulator itself."""
+    """``fit``, then the pulse deconvolved, then the gains and ambient factors against
+    the emulator itself."""
     v = fit(caps, pileup_n)
     # First pass: the measured map and a unit gain, then scale gains and ambient factors.
     # Signal only, as fitted: no crosstalk, no pile-up (it was undone in the real data).
     unit_optics = _optics(v, base, np.ones(9), np.ones(9), 0.0)
+    if DECONVOLVE:
+        v["pulse"] = deconvolved_pulse(
+            caps, pileup_n, unit_optics, (v["d"] >= 0.15) & (v["d"] <= 0.35)
+        )
+        unit_optics = _optics(v, base, np.ones(9), np.ones(9), 0.0)
     ref_d = np.array([0.1, 0.2, 0.3, 0.4])
     emu_tot, emu_amb = [], []
     for dist in ref_d:

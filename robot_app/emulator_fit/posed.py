@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import os
 import struct
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -111,6 +111,48 @@ def load_pyramid(directory: Path | None = None) -> PosedCaptures:
     )
 
 
+@dataclass(frozen=True, eq=False)
+class Setup:
+    """How a capture set's recorded poses miss the truth, fixed for the whole set (a
+    hand-eye calibration): the sensor's offset ``sensor_offset_m (3,)`` and small
+    rotation ``sensor_rotvec_rad (3,)`` in the dataset's sensor frame, and the mesh's
+    offset ``mesh_offset_m (3,)`` in the world. Zero: the poses as recorded."""
+
+    sensor_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    mesh_offset_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    sensor_rotvec_rad: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def apply(self, poses: np.ndarray) -> np.ndarray:
+        """Corrected poses ``(n, 4, 4)``."""
+        from scipy.spatial.transform import Rotation
+
+        out = np.array(poses, dtype=np.float64, copy=True)
+        rot = Rotation.from_rotvec(np.asarray(self.sensor_rotvec_rad, float)).as_matrix()
+        out[:, :3, :3] = poses[:, :3, :3] @ rot
+        out[:, :3, 3] += poses[:, :3, :3] @ np.asarray(self.sensor_offset_m, float)
+        out[:, :3, 3] -= np.asarray(self.mesh_offset_m, float)
+        return out
+
+    def vector(self) -> np.ndarray:
+        return np.r_[self.sensor_offset_m, self.mesh_offset_m, self.sensor_rotvec_rad]
+
+    @classmethod
+    def from_vector(cls, x: np.ndarray) -> Setup:
+        x = np.asarray(x, dtype=np.float64)
+        return cls(x[0:3].copy(), x[3:6].copy(), x[6:9].copy())
+
+
+def subset(caps: PosedCaptures, mask: np.ndarray) -> PosedCaptures:
+    """The captures ``mask`` (same mesh and files)."""
+    keep = ("triangles", "files")
+    return PosedCaptures(
+        **{
+            k: getattr(caps, k) if k in keep else getattr(caps, k)[mask]
+            for k in caps.__dataclass_fields__
+        }
+    )
+
+
 def sensor_pose(pose: np.ndarray, roll_deg: float) -> Pose:
     """The emulator's pose for a dataset pose (4 x 4, sensor to world) and package roll."""
     axes = pose[:3, [2, 0, 1]]  # forward, left, up
@@ -125,9 +167,12 @@ def pyramid_scene(triangles: np.ndarray, material: str = "white") -> Scene:
     return scene
 
 
-def emulate(caps: PosedCaptures, emulator: TMF8820Emulator, roll_deg: float) -> np.ndarray:
+def emulate(
+    caps: PosedCaptures, emulator: TMF8820Emulator, roll_deg: float, setup: Setup | None = None
+) -> np.ndarray:
     """One emulated frame per capture, ``(n, 9, 128)`` float64."""
-    poses = [sensor_pose(p, roll_deg) for p in caps.poses]
+    recorded = caps.poses if setup is None else setup.apply(caps.poses)
+    poses = [sensor_pose(p, roll_deg) for p in recorded]
     out = []
     for lo in range(0, len(poses), 32):
         frames = emulator.render(poses[lo : lo + 32], names=["s"] * len(poses[lo : lo + 32]))
@@ -138,6 +183,7 @@ def emulate(caps: PosedCaptures, emulator: TMF8820Emulator, roll_deg: float) -> 
 def compare_all(
     caps: PosedCaptures,
     optics: Optics | None = None,
+    setup: Setup | None = None,
     *,
     roll_deg: float = LAB_BOARD_ROLL_DEG,
     seed: int = 0,
@@ -147,7 +193,7 @@ def compare_all(
     emu = TMF8820Emulator(
         pyramid_scene(caps.triangles), seed=seed, optics=optics, rays_per_zone=rays_per_zone
     )
-    return compare(caps.histograms, emulate(caps, emu, roll_deg))
+    return compare(caps.histograms, emulate(caps, emu, roll_deg, setup))
 
 
 def returns(h: np.ndarray) -> np.ndarray:
