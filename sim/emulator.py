@@ -100,8 +100,7 @@ class TMF8820Emulator:
         wsum = self._omega.sum(axis=1)
         self._k = 1.0 / ((self._omega / centre[:, :, 0]).sum(axis=1) / wsum)
         self._emitter = np.log(2) / np.radians(zones.EMITTER_FWHM_DEG / 2) ** 2
-        s = op.spread
-        self._mix = (1.0 - s) * np.eye(9) + s * (np.ones((9, 9)) - np.eye(9)) / 8.0
+        self._mix = spread_matrix(op.spread)
         self._frames = 0
         self._constants: dict[int, dict[str, np.ndarray]] = {}
 
@@ -117,8 +116,6 @@ class TMF8820Emulator:
         imp, amb = self.impulses(poses)
         op = self.optics
         hist = imp @ self._pulse
-        if op.spread > 0:
-            hist = np.einsum("yz,szb->syb", self._mix, hist)
         hist += amb[..., None]
         hist += op.unit.crosstalk_counts * self._pulse[13 * op.pulse_steps][None, None, :]
         if self.pileup:
@@ -174,6 +171,8 @@ class TMF8820Emulator:
         size = n_s * 9 * n_fine
         imp = np.bincount(idx, w - w * frac, minlength=size)
         imp += np.bincount(idx + 1, w * frac, minlength=size)
+        if op.spread > 0:
+            imp = (1.0 - op.spread) * imp + self._spread(w, tz, ok, c, n_s)
         # ambient: room light reflected by what the zone sees, shaded near the sensor
         s3 = op.ambient_shade_m**3
         tz3 = tz2 * tz
@@ -181,6 +180,41 @@ class TMF8820Emulator:
         amb = np.bincount(c["zone_index"], lit * c["amb_w"], minlength=n_s * 9).reshape(n_s, 9)
         amb = amb * op.ambient * op.ambient_white_counts * self.ambient + 1.0
         return imp.reshape(n_s, 9, n_fine), amb
+
+    def _spread(self, w, tz, ok, c, n_s: int) -> np.ndarray:
+        """The light the optics spread from each zone to the others, on the fine bins of
+        the zone that records it (its own time zero and scale): ranges are binned on one
+        grid for all zones, mixed by ``spread_matrix`` (without the diagonal), then placed
+        on each receiving zone's fine bins."""
+        op = self.optics
+        steps = op.pulse_steps
+        n_fine = zones.N_BINS * steps
+        n_r = n_fine
+        r_step = 1.0 / (float(np.max(op.bins_per_m * self._k)) * steps)
+        rr = np.where(ok, tz / r_step, 0.0)
+        r0 = np.minimum(rr.astype(np.int64), n_r - 2)
+        fr = rr - r0
+        ridx = c["zone_index"] * n_r + r0
+        size = n_s * 9 * n_r
+        by_range = np.bincount(ridx, w - w * fr, minlength=size)
+        by_range += np.bincount(ridx + 1, w * fr, minlength=size)
+        mix = self._mix - np.diag(np.diag(self._mix))
+        received = np.einsum("yz,szr->syr", mix, by_range.reshape(n_s, 9, n_r))
+        # range grid point j of zone y -> fine bin position (cached per zone)
+        if getattr(self, "_spread_map", None) is None:
+            j = np.arange(n_r) * r_step
+            pos = (op.unit.zero_bin[:, None] + (op.bins_per_m * self._k)[:, None] * j) * steps
+            pos = np.clip(pos, 0.0, n_fine - 1.000001)
+            p0 = pos.astype(np.int64)
+            self._spread_map = (p0, pos - p0)
+        p0, pf = self._spread_map
+        base = (np.arange(n_s)[:, None, None] * 9 + np.arange(9)[None, :, None]) * n_fine
+        idx = (base + p0[None]).ravel()
+        val = received.ravel()
+        frac = np.broadcast_to(pf[None], received.shape).ravel()
+        out = np.bincount(idx, val - val * frac, minlength=n_s * 9 * n_fine)
+        out += np.bincount(idx + 1, val * frac, minlength=n_s * 9 * n_fine)
+        return out
 
     def _ray_constants(self, n_s: int) -> dict[str, np.ndarray]:
         """Per-ray constants for ``n_s`` sensors (ordered sensor, zone, ray), cached."""
@@ -236,6 +270,12 @@ class TMF8820Emulator:
         return frames
 
 
+def spread_matrix(spread: float) -> np.ndarray:
+    """``(9, 9)``: zone ``y`` receives ``M[y, z]`` of zone ``z``'s light (a share
+    ``spread`` of each zone's light spread evenly over the other eight)."""
+    return (1.0 - spread) * np.eye(9) + spread * (np.ones((9, 9)) - np.eye(9)) / 8.0
+
+
 def pile_up(expected: np.ndarray, n: float) -> np.ndarray:
     """First-photon pile-up of expected counts ``(..., bins)`` (Coates' model).
 
@@ -273,8 +313,10 @@ def onsensor_distances(counts: np.ndarray, optics: Optics | None = None):
     Ambient is taken from the tail of the histogram; a peak must rise 8 Poisson sigmas
     above it beyond the crosstalk bins; its position is refined by a parabola; the
     distance carries the real sensor's bias; confidence grows with the peak's SNR. The
-    second object is the strongest other peak at least 6 bins away. ``optics``: the
-    time-to-bin map and bias (the shipped fit by default).
+    other object is the strongest other peak at least 6 bins away and at least
+    ``optics.onsensor_second_share`` of the strongest; of the two, the nearer is reported
+    first (the real sensor does so in every zone of the lab's posed captures where it
+    reports two). ``optics``: the time-to-bin map and bias (the shipped fit by default).
     """
     op = optics if optics is not None else default_optics()
     lead = counts.shape[:-1]  # (..., zones)
@@ -293,10 +335,16 @@ def onsensor_distances(counts: np.ndarray, optics: Optics | None = None):
     rows = np.arange(score.shape[0])
     first = np.argmax(score, axis=1)
     away = np.abs(np.arange(score.shape[1]) - first[:, None]) >= 6
-    second = np.argmax(np.where(away, score, -np.inf), axis=1)
+    strongest = score[rows, first]
+    away &= score >= op.onsensor_second_share * strongest[:, None]
+    masked = np.where(away, score, -np.inf)
+    second = np.argmax(masked, axis=1)
+    found1 = np.isfinite(strongest)
+    found2 = np.isfinite(masked[rows, second])
+    near, far = np.minimum(first, second), np.maximum(first, second)
+    first, second = np.where(found2, near, first), np.where(found2, far, second)
     out = []
-    for k in (first, second):
-        found = np.isfinite(score[rows, k])
+    for k, found in ((first, found1), (second, found2)):
         i = np.clip(k + lo, 1, h.shape[1] - 2)
         y0, y1, y2 = sig[rows, i - 1], sig[rows, i], sig[rows, i + 1]
         den = y0 - 2 * y1 + y2

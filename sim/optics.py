@@ -29,7 +29,9 @@ firmware order):
 - ``Optics.edge_deg`` (scalar): the zones' soft edge - a zone's sensitivity across its
   nominal boundary falls as a normal CDF of this width (0 = the hard cones);
 - ``Optics.spread`` (scalar): share of a zone's light that the optics spread evenly into
-  the zones around it (halo beyond the soft edges).
+  the other eight zones (halo beyond the soft edges);
+- ``Optics.onsensor_second_share`` (scalar): the emulated on-sensor peak finder reports a
+  second object only if its peak is at least this share of the strongest.
 """
 
 from __future__ import annotations
@@ -59,6 +61,7 @@ _OPTICS_SCALAR = (
     "pileup_n",
     "edge_deg",
     "spread",
+    "onsensor_second_share",
 )
 
 
@@ -101,6 +104,7 @@ class Optics:
     reference: np.ndarray
     edge_deg: float = 0.0
     spread: float = 0.0
+    onsensor_second_share: float = 0.0
     source: str = ""
 
     def __post_init__(self) -> None:

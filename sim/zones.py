@@ -7,9 +7,11 @@ same convention as the table's ``roll_deg``). Sensor frame: x forward, y left, z
 azimuth positive to the left, elevation positive up.
 
 A zone's sensitivity over direction is its nominal extent with soft edges: the product
-of two normal-CDF steps (azimuth, elevation) of width ``edge_deg``; rays are stratified
-over the extent widened by ``3 * edge_deg`` on every side and weighted by it. The fitted
-constants live in ``sim.optics`` (a frozen value from a data file), not here.
+of two normal-CDF steps (azimuth, elevation) of width ``edge_deg`` (a box blurred by a
+normal of that width). Rays are stratified in proportion to it (inverse-CDF sampling in
+each angle over the extent widened by ``3 * edge_deg``), so every ray of a zone carries
+the same weight and soft edges cost no extra ray noise. The fitted constants live in
+``sim.optics`` (a frozen value from a data file), not here.
 """
 
 from __future__ import annotations
@@ -30,36 +32,50 @@ EDGE_MARGIN = 3.0  # rays reach this many edge widths beyond a zone's nominal ex
 def stratified_directions(
     rays_per_zone: int, rng: np.random.Generator | None = None, edge_deg: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Unit ray directions in the sensor frame, ``(9, rays, 3)``, and each ray's solid
-    angle times the zone's sensitivity in its direction, ``(9, rays)``.
+    """Unit ray directions in the sensor frame, ``(9, rays, 3)``, and each ray's weight
+    ``(9, rays)``: its share of the zone's sensitivity-weighted solid angle.
 
-    Rays are stratified on a ``g x g`` grid over each zone's angular extent (widened by
-    ``EDGE_MARGIN * edge_deg``), jittered within their cells when ``rng`` is given (else
-    cell centres). With ``edge_deg = 0`` the weights are the plain solid angles.
+    Rays are stratified on a ``g x g`` grid in the zone's (azimuth, elevation)
+    sensitivity, jittered within their cells when ``rng`` is given (else cell centres).
+    With ``edge_deg = 0`` this is a uniform grid over the nominal extent and the weights
+    are the plain solid angles.
     """
     g = round(np.sqrt(rays_per_zone))
     if g * g != rays_per_zone:
         raise ValueError(f"rays_per_zone must be a square number, got {rays_per_zone}")
     nominal = np.radians(np.array([zone_extent_deg(z) for z in range(N_ZONES)]))  # (9, 4)
-    m = np.radians(EDGE_MARGIN * edge_deg)
-    ext = nominal + np.array([-m, m, -m, m])
     cell = np.arange(g * g)
     if rng is not None:
         ju, jv = rng.random((2, N_ZONES, g * g))
     else:
         ju = jv = np.full((N_ZONES, g * g), 0.5)
-    daz, delv = (ext[:, 1] - ext[:, 0])[:, None], (ext[:, 3] - ext[:, 2])[:, None]
-    az = ext[:, 0:1] + (cell % g + ju) * daz / g
-    el = ext[:, 2:3] + (cell // g + jv) * delv / g
+    u, v = (cell % g + ju) / g, (cell // g + jv) / g  # (9, g*g) in [0, 1)
+    daz, delv = (nominal[:, 1] - nominal[:, 0])[:, None], (nominal[:, 3] - nominal[:, 2])[:, None]
+    if edge_deg > 0:
+        az = _soft_quantile(u, nominal[:, 0], nominal[:, 1], np.radians(edge_deg))
+        el = _soft_quantile(v, nominal[:, 2], nominal[:, 3], np.radians(edge_deg))
+    else:
+        az = nominal[:, 0:1] + u * daz
+        el = nominal[:, 2:3] + v * delv
     ce = np.cos(el)
     dirs = np.stack([ce * np.cos(az), ce * np.sin(az), np.sin(el)], -1)
-    omega = ce * daz * delv / (g * g)
-    if edge_deg > 0:
-        s = np.radians(edge_deg)
-        step = lambda x, lo, hi: ndtr((x - lo) / s) - ndtr((x - hi) / s)  # noqa: E731
-        omega = omega * step(az, nominal[:, 0:1], nominal[:, 1:2])
-        omega = omega * step(el, nominal[:, 2:3], nominal[:, 3:4])
-    return dirs, omega
+    # the soft profile integrates to the nominal width, so the weights keep their sum
+    return dirs, ce * daz * delv / (g * g)
+
+
+_QUANTILE_GRID = 512
+
+
+def _soft_quantile(u: np.ndarray, lo: np.ndarray, hi: np.ndarray, sigma: float) -> np.ndarray:
+    """Angles ``(9, k)`` at quantiles ``u`` of the soft box ``Phi((x - lo) / s) - Phi((x -
+    hi) / s)`` of each zone (``lo``, ``hi``: ``(9,)``)."""
+    out = np.empty_like(u)
+    for z in range(u.shape[0]):
+        x = np.linspace(lo[z] - EDGE_MARGIN * sigma, hi[z] + EDGE_MARGIN * sigma, _QUANTILE_GRID)
+        pdf = ndtr((x - lo[z]) / sigma) - ndtr((x - hi[z]) / sigma)
+        cdf = np.concatenate([[0.0], np.cumsum(0.5 * (pdf[1:] + pdf[:-1]) * np.diff(x))])
+        out[z] = np.interp(u[z], cdf / cdf[-1], x)
+    return out
 
 
 def pulse_matrix(pulse: np.ndarray, pulse_peak: int, pulse_steps: int) -> np.ndarray:

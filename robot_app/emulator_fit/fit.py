@@ -27,7 +27,7 @@ from scipy.optimize import curve_fit, lsq_linear
 from drivers.labjson import read_lab_json
 from robot_app.detection.peaks import spline_peak_bins
 from robot_app.emulator_fit.plane import compare
-from sim.emulator import Pose, TMF8820Emulator, plane_scene, unpile
+from sim.emulator import Pose, TMF8820Emulator, plane_scene, spread_matrix, unpile
 from sim.optics import Optics, Unit, default_optics
 
 log = logging.getLogger(__name__)
@@ -40,7 +40,7 @@ PULSE_STEPS = 4  # table entries per bin
 PEAK_WINDOW = (13, 100)
 DECONVOLVE = True  # fit the pulse without the zones' spread of ranges
 SMOOTH = 0.02  # second-difference penalty of the deconvolved pulse
-PULSE_EVERY = 3  # every 3rd capture at 15-35 cm fits the deconvolved pulse (speed)
+PULSE_EVERY = 1  # every capture at 15-35 cm fits the deconvolved pulse
 
 
 def _binned_pulse(r: np.ndarray, peaks: np.ndarray, use: np.ndarray) -> np.ndarray:
@@ -132,9 +132,10 @@ def calibrate(path: str, *, base: Optics | None = None, report=None) -> Optics:
         dist_to_plane_m=np.array([c.dist_to_plane_m for c in caps]),
     )
     best = None
+    # the candidates with the plain aligned pulse; the chosen one then deconvolved
     for n in PILEUP_GRID:
         try:
-            optics = _fit_all(caps, n, base)
+            optics = _fit_all(caps, n, base, deconvolve=False)
         except ValueError as err:  # the real counts rule this n out
             line = f"pile-up n = {n:.3g}: impossible ({err})"
             log.info(line)
@@ -147,8 +148,14 @@ def calibrate(path: str, *, base: Optics | None = None, report=None) -> Optics:
         if report is not None:
             report(line)
         if best is None or score < best[0]:
-            best = (score, optics)
-    return best[1]
+            best = (score, n)
+    optics = _fit_all(caps, best[1], base, deconvolve=DECONVOLVE)
+    if report is not None:
+        score = float(np.mean([r["l1"].max() for r in compare(sweep, optics=optics)]))
+        report(
+            f"pile-up n = {best[1]:.3g} with the deconvolved pulse: mean worst-zone L1 {score:.3f}"
+        )
+    return optics
 
 
 def _ambient_shade(v: dict) -> float:
@@ -238,28 +245,31 @@ def deconvolved_pulse(
     return pulse
 
 
-def _fit_all(caps: list, pileup_n: float, base: Optics) -> Optics:
+def _fit_all(caps: list, pileup_n: float, base: Optics, deconvolve: bool = True) -> Optics:
     """``fit``, then the pulse deconvolved, then the gains and ambient factors against
     the emulator itself."""
     v = fit(caps, pileup_n)
     # First pass: the measured map and a unit gain, then scale gains and ambient factors.
     # Signal only, as fitted: no crosstalk, no pile-up (it was undone in the real data).
     unit_optics = _optics(v, base, np.ones(9), np.ones(9), 0.0)
-    if DECONVOLVE:
+    if deconvolve:
         v["pulse"] = deconvolved_pulse(
             caps, pileup_n, unit_optics, (v["d"] >= 0.15) & (v["d"] <= 0.35)
         )
         unit_optics = _optics(v, base, np.ones(9), np.ones(9), 0.0)
     ref_d = np.array([0.1, 0.2, 0.3, 0.4])
     emu_tot, emu_amb = [], []
+    # each zone's own light (no spread): the real totals are the spread's mix of them
+    own = unit_optics.replace(spread=0.0)
     for dist in ref_d:
         lam, amb = TMF8820Emulator(
-            plane_scene(dist, 0.0, "white"), seed=0, optics=unit_optics, pileup=False
+            plane_scene(dist, 0.0, "white"), seed=0, optics=own, pileup=False
         ).expected([Pose(np.zeros(3), np.eye(3))])
         emu_tot.append((lam[0] - amb[0][:, None]).sum(axis=1))
         emu_amb.append(amb[0])
     emu_tot, emu_amb = np.array(emu_tot), np.array(emu_amb)
     real_tot = np.array([v["scale"] / (x**2 + v["near"] ** 2) for x in ref_d])
+    real_tot = np.linalg.solve(spread_matrix(base.spread), real_tot.T).T
     gain = np.exp(np.mean(np.log(real_tot / emu_tot), axis=0))
     real_amb = np.array([v["amb"][np.argmin(np.abs(v["d"] - x))] for x in ref_d[1:]])
     ambient = np.mean(real_amb / emu_amb[1:], axis=0)

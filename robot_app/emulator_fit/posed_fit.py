@@ -29,12 +29,13 @@ import numpy as np
 from drivers.errors import ConfigError
 from robot_app.detection.peaks import spline_peak_bins
 from robot_app.emulator_fit import posed
-from sim.emulator import TMF8820Emulator
+from sim.emulator import TMF8820Emulator, onsensor_distances
 from sim.optics import Optics, Unit
 
 log = logging.getLogger(__name__)
 EDGE_GRID_DEG = (0.0, 1.0, 2.0, 3.0)
-SPREAD_GRID = (0.0, 0.02, 0.04, 0.06, 0.08)
+SPREAD_GRID = (0.0, 0.04, 0.08, 0.12, 0.16, 0.24)
+SECOND_SHARES = (0.0, 0.0025, 0.005, 0.01, 0.02, 0.05, 0.1)
 SETUP_STEPS = np.r_[[0.003] * 6, [0.01] * 3]  # finite-difference steps (m, m, rad)
 UNIT_NAME = "lcspc-pyramid unit"
 FIT_FILE = Path(__file__).resolve().parents[1] / "data" / "lcspc-pyramid-fit.json"
@@ -133,6 +134,32 @@ def fit_setup(caps, optics: Optics, setup: posed.Setup, iterations: int = 2) -> 
     return posed.Setup.from_vector(x)
 
 
+def fit_onsensor(caps, optics: Optics, setup: posed.Setup, shares=SECOND_SHARES) -> float:
+    """The emulated on-sensor finder's threshold for a second object (a share of the
+    strongest peak) that best matches when the real sensor reports one (its ``#Obj``)."""
+    emu = TMF8820Emulator(posed.pyramid_scene(caps.triangles), seed=0, optics=optics)
+    poses = [posed.sensor_pose(p, posed.LAB_BOARD_ROLL_DEG) for p in setup.apply(caps.poses)]
+    counts = np.concatenate(
+        [
+            np.stack(
+                [
+                    f.histograms
+                    for f in emu.render(poses[i : i + 32], names=["s"] * len(poses[i : i + 32]))
+                ]
+            )
+            for i in range(0, len(poses), 32)
+        ]
+    )
+    real = caps.confidences2 > 0
+    agree = [
+        np.mean(
+            (onsensor_distances(counts, optics.replace(onsensor_second_share=s))[3] > 0) == real
+        )
+        for s in shares
+    ]
+    return float(shares[int(np.argmax(agree))])
+
+
 def score(c: dict[str, np.ndarray]) -> float:
     """What the angular fit minimises: the mean shape L1 plus the share of zones whose
     two-return verdict differs."""
@@ -177,5 +204,10 @@ def fit_posed(
     _, physics, unit = best
     setup = fit_setup(fit, physics.with_unit(unit), setup, iterations=1)
     unit = fit_unit(fit, physics, setup)
-    say(f"chosen: edge {physics.edge_deg:.1f} deg, spread {physics.spread:.3f}")
+    share = fit_onsensor(fit, physics.with_unit(unit), setup)
+    physics = physics.replace(onsensor_second_share=share)
+    say(
+        f"chosen: edge {physics.edge_deg:.1f} deg, spread {physics.spread:.3f}, "
+        f"on-sensor second object at >= {share:.4f} of the strongest"
+    )
     return physics, PosedFit(unit, setup)

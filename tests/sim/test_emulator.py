@@ -8,6 +8,7 @@ from robot_app.emulator_fit.plane import compare, table
 from sim import emulate_plane
 from sim.emulator import Pose, TMF8820Emulator, plane_scene, rotation_ypr
 from sim.geometry import Scene
+from sim.optics import Unit, default_optics
 
 
 @pytest.fixture(scope="module")
@@ -17,20 +18,59 @@ def rows(sweep):
     return out
 
 
-def test_peak_bin_within_one_bin_from_5_to_40_cm(rows):
+# What the fit reaches on the real sweep, plus the capture-to-capture spread of the real
+# captures themselves (adjacent captures: totals 0.6-0.8% after 1/d^2, spline peaks
+# 0.08-0.10 bins about each zone's line, at most 0.29): the fit puts every zone's peak
+# within 0.2 bins from 10 to 40 cm (0.5 at 5-7.5 cm, where pile-up is strongest) and its
+# totals within 0.98-1.02.
+PEAK_MAX_BINS = {0.05: 0.7, 0.075: 0.7}  # else 0.45
+COUNTS_WITHIN = 1.06  # from 10 to 40 cm
+
+
+def plane_failures(rows) -> list[str]:
+    """Every way the plane-sweep table misses the tightened limits (empty: it passes)."""
+    out = []
     for r in rows:
-        assert r["peak_err_bins"].max() <= 1.0, r["d_m"]
+        d = r["d_m"]
+        limit = next((v for k, v in PEAK_MAX_BINS.items() if abs(k - d) < 1e-6), 0.45)
+        if r["peak_err_bins"].max() > limit:
+            out.append(f"{d:.3f} m: peak error {r['peak_err_bins'].max():.2f} > {limit} bins")
+        if d >= 0.10 - 1e-9 and not (
+            1 / COUNTS_WITHIN <= r["count_ratio"].min() and r["count_ratio"].max() <= COUNTS_WITHIN
+        ):
+            out.append(
+                f"{d:.3f} m: counts {r['count_ratio'].min():.2f}..{r['count_ratio'].max():.2f}"
+            )
+        if r["l1"].max() > 0.25:
+            out.append(f"{d:.3f} m: L1 {r['l1'].max():.3f} > 0.25")
+    return out
 
 
-def test_total_counts_within_a_factor_1_5_from_10_to_40_cm(rows):
-    for r in rows:
-        if r["d_m"] >= 0.10 - 1e-9:
-            assert 1 / 1.5 <= r["count_ratio"].min() and r["count_ratio"].max() <= 1.5, r["d_m"]
+def test_the_plane_sweep_table_meets_the_tightened_limits(rows):
+    assert plane_failures(rows) == []
 
 
-def test_normalised_shape_l1_at_most_0_25_in_every_zone_from_5_to_40_cm(rows):
-    for r in rows:
-        assert r["l1"].max() <= 0.25, r["d_m"]
+@pytest.mark.parametrize("seed", [2, 3])
+def test_the_limits_hold_for_other_noise_seeds(sweep, seed):
+    assert plane_failures(compare(sweep, seed=seed)) == []
+
+
+@pytest.mark.parametrize(
+    "what, change",
+    [
+        ("gain 1.4x too high", lambda u: dict(gain=1.4 * u.gain)),
+        ("gain 1.1x too high", lambda u: dict(gain=1.1 * u.gain)),
+        ("time zero 0.8 bins late", lambda u: dict(zero_bin=u.zero_bin + 0.8)),
+        ("time zero 0.5 bins late", lambda u: dict(zero_bin=u.zero_bin + 0.5)),
+    ],
+)
+def test_a_miscalibrated_unit_fails_the_limits(sweep, what, change):
+    op = default_optics()
+    u = op.unit
+    fields = dict(zero_bin=u.zero_bin, gain=u.gain, onsensor_bias_mm=u.onsensor_bias_mm)
+    fields.update(change(u))
+    bad = op.with_unit(Unit(**fields, crosstalk_counts=u.crosstalk_counts))
+    assert plane_failures(compare(sweep, optics=bad)), what
 
 
 def test_pile_up_suppresses_ambient_after_a_strong_return_as_the_real_sensor_does(sweep):
@@ -97,7 +137,8 @@ def test_a_cliff_empties_the_far_bins():
     top = slice(0, 3)  # the top row looks past the edge; the bottom row sees near floor
     sig_f = (lam_floor[0] - amb_f[0][:, None])[top, far].sum()
     sig_c = (lam_cliff[0] - amb_c[0][:, None])[top, far].sum()
-    assert sig_f > 1000 and sig_c < 0.01 * sig_f
+    # what is left is the optical spread of the near returns' pulse tails (~3%)
+    assert sig_f > 1000 and sig_c < 0.05 * sig_f
 
 
 def test_a_taller_object_returns_earlier():
