@@ -76,14 +76,19 @@ def cliff_ranges(optics: Optics | None = None, rays: int = 256, seed: int = 0) -
 
 
 def main() -> None:
+    from sim.optics import default_optics
+
     paper = {"histograms (ours)": 0.35, "histogram peaks": 0.25, "on-sensor distances": 0.10}
-    res = cliff_ranges()
-    print(
-        f"{'method':<22}{'emulated range cm':>18}{'paper (real) cm':>17}   detected share 5..75 cm"
-    )
-    for name, r in res.items():
-        shares = " ".join(f"{v:.2f}" for v in r["share"].values())
-        print(f"{name:<22}{100 * r['range_m']:>18.0f}{100 * paper[name]:>17.0f}   {shares}")
+    shipped = default_optics()
+    for label, optics in (
+        ("shipped fit", shipped),
+        ("hard cones, no spread", shipped.replace(edge_deg=0.0, spread=0.0)),
+    ):
+        print(f"{label}:")
+        print(f"{'method':<22}{'emulated cm':>12}{'paper cm':>10}   detected share at 5..75 cm")
+        for name, r in cliff_ranges(optics).items():
+            shares = " ".join(f"{v:.2f}" for v in r["share"].values())
+            print(f"{name:<22}{100 * r['range_m']:>12.0f}{100 * paper[name]:>10.0f}   {shares}")
 
 
 if __name__ == "__main__":
