@@ -26,8 +26,9 @@ firmware order):
   ``pulse_peak`` bins before the peak;
 - ``Optics.pileup_n`` (scalar): detection chances per zone (first-photon pile-up);
 - ``Optics.reference`` ``(128,)``: the mean reference channel;
-- ``Optics.edge_deg`` (scalar): the zones' soft edge - a zone's sensitivity across its
-  nominal boundary falls as a normal CDF of this width (0 = the hard cones);
+- ``Optics.edge_deg`` (per zone; a number is taken for all nine): the zones' soft edges -
+  a zone's sensitivity across its nominal boundary falls as a normal CDF of this width
+  (0 = the hard cones);
 - ``Optics.spread`` (scalar): share of a zone's light that the optics spread evenly into
   the other eight zones (halo beyond the soft edges);
 - ``Optics.onsensor_second_share`` (scalar): the emulated on-sensor peak finder reports a
@@ -59,7 +60,6 @@ _OPTICS_SCALAR = (
     "pulse_peak",
     "pulse_steps",
     "pileup_n",
-    "edge_deg",
     "spread",
     "onsensor_second_share",
 )
@@ -102,15 +102,18 @@ class Optics:
     pulse_steps: int
     pileup_n: float
     reference: np.ndarray
-    edge_deg: float = 0.0
+    edge_deg: np.ndarray | float = 0.0
     spread: float = 0.0
     onsensor_second_share: float = 0.0
     source: str = ""
 
     def __post_init__(self) -> None:
-        for key in (*_OPTICS_ZONE, "pulse", "reference"):
+        edge = self.edge_deg
+        if isinstance(edge, int | float) and not isinstance(edge, bool):
+            object.__setattr__(self, "edge_deg", np.full(N_ZONES, float(edge)))
+        for key in (*_OPTICS_ZONE, "edge_deg", "pulse", "reference"):
             object.__setattr__(self, key, _frozen(getattr(self, key)))
-        _check(self, _OPTICS_ZONE, _OPTICS_SCALAR, "optics")
+        _check(self, (*_OPTICS_ZONE, "edge_deg"), _OPTICS_SCALAR, "optics")
         if self.reference.shape != (N_BINS,):
             raise ConfigError(f"optics: reference must have {N_BINS} bins")
         if self.pulse.ndim != 1 or self.pulse.size < self.pulse_steps:
@@ -119,7 +122,7 @@ class Optics:
             raise ConfigError(
                 f"optics: pulse_steps must be a positive integer, got {self.pulse_steps}"
             )
-        if self.pileup_n <= 0 or self.edge_deg < 0 or not 0 <= self.spread < 1:
+        if self.pileup_n <= 0 or (self.edge_deg < 0).any() or not 0 <= self.spread < 1:
             raise ConfigError("optics: pileup_n > 0, edge_deg >= 0 and 0 <= spread < 1 needed")
 
     def with_unit(self, unit: Unit) -> Optics:

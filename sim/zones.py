@@ -30,15 +30,17 @@ EDGE_MARGIN = 3.0  # rays reach this many edge widths beyond a zone's nominal ex
 
 
 def stratified_directions(
-    rays_per_zone: int, rng: np.random.Generator | None = None, edge_deg: float = 0.0
+    rays_per_zone: int,
+    rng: np.random.Generator | None = None,
+    edge_deg: float | np.ndarray = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Unit ray directions in the sensor frame, ``(9, rays, 3)``, and each ray's weight
     ``(9, rays)``: its share of the zone's sensitivity-weighted solid angle.
 
     Rays are stratified on a ``g x g`` grid in the zone's (azimuth, elevation)
     sensitivity, jittered within their cells when ``rng`` is given (else cell centres).
-    With ``edge_deg = 0`` this is a uniform grid over the nominal extent and the weights
-    are the plain solid angles.
+    ``edge_deg``: one width or one per zone. A zone with ``edge_deg = 0`` gets a uniform
+    grid over its nominal extent and the weights are the plain solid angles.
     """
     g = round(np.sqrt(rays_per_zone))
     if g * g != rays_per_zone:
@@ -51,12 +53,13 @@ def stratified_directions(
         ju = jv = np.full((N_ZONES, g * g), 0.5)
     u, v = (cell % g + ju) / g, (cell // g + jv) / g  # (9, g*g) in [0, 1)
     daz, delv = (nominal[:, 1] - nominal[:, 0])[:, None], (nominal[:, 3] - nominal[:, 2])[:, None]
-    if edge_deg > 0:
-        az = _soft_quantile(u, nominal[:, 0], nominal[:, 1], np.radians(edge_deg))
-        el = _soft_quantile(v, nominal[:, 2], nominal[:, 3], np.radians(edge_deg))
-    else:
-        az = nominal[:, 0:1] + u * daz
-        el = nominal[:, 2:3] + v * delv
+    sigma = np.radians(np.broadcast_to(np.asarray(edge_deg, dtype=np.float64), (N_ZONES,)))
+    az = nominal[:, 0:1] + u * daz
+    el = nominal[:, 2:3] + v * delv
+    if (sigma > 0).any():
+        soft = np.flatnonzero(sigma > 0)
+        az[soft] = _soft_quantile(u[soft], nominal[soft, 0], nominal[soft, 1], sigma[soft])
+        el[soft] = _soft_quantile(v[soft], nominal[soft, 2], nominal[soft, 3], sigma[soft])
     ce = np.cos(el)
     dirs = np.stack([ce * np.cos(az), ce * np.sin(az), np.sin(el)], -1)
     # the soft profile integrates to the nominal width, so the weights keep their sum
@@ -66,13 +69,14 @@ def stratified_directions(
 _QUANTILE_GRID = 512
 
 
-def _soft_quantile(u: np.ndarray, lo: np.ndarray, hi: np.ndarray, sigma: float) -> np.ndarray:
-    """Angles ``(9, k)`` at quantiles ``u`` of the soft box ``Phi((x - lo) / s) - Phi((x -
-    hi) / s)`` of each zone (``lo``, ``hi``: ``(9,)``)."""
+def _soft_quantile(u: np.ndarray, lo: np.ndarray, hi: np.ndarray, sigma: np.ndarray) -> np.ndarray:
+    """Angles ``(z, k)`` at quantiles ``u`` of the soft box ``Phi((x - lo) / s) - Phi((x -
+    hi) / s)`` of each zone (``lo``, ``hi``, ``sigma``: ``(z,)``)."""
     out = np.empty_like(u)
     for z in range(u.shape[0]):
-        x = np.linspace(lo[z] - EDGE_MARGIN * sigma, hi[z] + EDGE_MARGIN * sigma, _QUANTILE_GRID)
-        pdf = ndtr((x - lo[z]) / sigma) - ndtr((x - hi[z]) / sigma)
+        s = sigma[z]
+        x = np.linspace(lo[z] - EDGE_MARGIN * s, hi[z] + EDGE_MARGIN * s, _QUANTILE_GRID)
+        pdf = ndtr((x - lo[z]) / s) - ndtr((x - hi[z]) / s)
         cdf = np.concatenate([[0.0], np.cumsum(0.5 * (pdf[1:] + pdf[:-1]) * np.diff(x))])
         out[z] = np.interp(u[z], cdf / cdf[-1], x)
     return out

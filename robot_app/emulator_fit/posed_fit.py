@@ -35,6 +35,7 @@ from sim.optics import Optics, Unit
 log = logging.getLogger(__name__)
 EDGE_GRID_DEG = (0.0, 1.0, 2.0, 3.0)
 SPREAD_GRID = (0.0, 0.04, 0.08, 0.12, 0.16, 0.24)
+ZONE_EDGES_DEG = (0.0, 1.0, 2.0, 3.0, 4.0)
 SECOND_SHARES = (0.0, 0.0025, 0.005, 0.01, 0.02, 0.05, 0.1)
 SETUP_STEPS = np.r_[[0.003] * 6, [0.01] * 3]  # finite-difference steps (m, m, rad)
 UNIT_NAME = "lcspc-pyramid unit"
@@ -134,6 +135,29 @@ def fit_setup(caps, optics: Optics, setup: posed.Setup, iterations: int = 2) -> 
     return posed.Setup.from_vector(x)
 
 
+def refine_edges(caps, optics: Optics, unit: Unit, setup, say=None) -> Optics:
+    """Each zone's own edge width: one pass of coordinate descent over ``ZONE_EDGES_DEG``,
+    a zone at a time, on that zone's shape L1 and two-return agreement (a zone's edge
+    changes its own histogram only, but for the small spread)."""
+    edges = np.array(optics.edge_deg, dtype=np.float64)
+    for z in range(9):
+        scores = []
+        for e in ZONE_EDGES_DEG:
+            trial = edges.copy()
+            trial[z] = e
+            c = posed.compare(
+                caps.histograms,
+                _emulate(caps, optics.replace(edge_deg=trial).with_unit(unit), setup),
+            )
+            scores.append(
+                float(np.mean(c["l1"][:, z]) + np.mean(c["two_real"][:, z] != c["two_emu"][:, z]))
+            )
+        edges[z] = ZONE_EDGES_DEG[int(np.argmin(scores))]
+        if say is not None:
+            say(f"zone {z}: edge {edges[z]:.1f} deg (scores {np.round(scores, 3).tolist()})")
+    return optics.replace(edge_deg=edges)
+
+
 def fit_onsensor(caps, optics: Optics, setup: posed.Setup, shares=SECOND_SHARES) -> float:
     """The emulated on-sensor finder's threshold for a second object (a share of the
     strongest peak) that best matches when the real sensor reports one (its ``#Obj``)."""
@@ -174,8 +198,10 @@ def fit_posed(
     spreads=SPREAD_GRID,
     report: Callable[[str], None] | None = None,
 ) -> tuple[Optics, PosedFit]:
-    """Unit and setup, then ``edge_deg`` and ``spread`` by grid search (each candidate
-    with its own unit), then the setup and unit again; on the captures not held out.
+    """Unit and setup, then ``edge_deg`` (one for all zones) and ``spread`` by grid
+    search (each candidate with its own unit), then each zone's own edge, then the setup
+    and unit again, then the on-sensor second-object threshold; on the captures not held
+    out.
     Returns the optics (physics updated, ``optics.unit`` unchanged) and the fit."""
 
     def say(line: str) -> None:
@@ -202,12 +228,13 @@ def fit_posed(
             if best is None or s < best[0]:
                 best = (s, trial, u)
     _, physics, unit = best
+    physics = refine_edges(fit, physics, unit, setup, say)
     setup = fit_setup(fit, physics.with_unit(unit), setup, iterations=1)
     unit = fit_unit(fit, physics, setup)
     share = fit_onsensor(fit, physics.with_unit(unit), setup)
     physics = physics.replace(onsensor_second_share=share)
     say(
-        f"chosen: edge {physics.edge_deg:.1f} deg, spread {physics.spread:.3f}, "
+        f"chosen: edges {physics.edge_deg.tolist()} deg, spread {physics.spread:.3f}, "
         f"on-sensor second object at >= {share:.4f} of the strongest"
     )
     return physics, PosedFit(unit, setup)
