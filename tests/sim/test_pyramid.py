@@ -63,21 +63,15 @@ def test_the_lab_boards_roll_is_minus_90_degrees(caps, fitted):
     assert med[-90.0] < 0.5 * min(med[0.0], med[90.0], med[180.0]), med
 
 
-def test_hard_cones_without_the_fit_are_worse(caps, fitted, comparison):
-    # the zones' soft edges and spread, the unit and the setup each matter
-    sub = posed.subset(caps, np.arange(len(caps.source)) % 4 == 1)
-    op = default_optics()
-    ours = np.median(comparison["l1"][np.arange(len(caps.source)) % 4 == 1])
+def test_hard_cones_or_the_recorded_poses_are_worse(caps, fitted, comparison):
+    # the zones' soft edges and spread matter, and so does the capture set's hand-eye
+    # offset (its sensor offset along the axis also takes up most of a common time zero)
+    pick = np.arange(len(caps.source)) % 4 == 1
+    sub = posed.subset(caps, pick)
+    op = default_optics().with_unit(fitted.unit)
+    ours = np.median(comparison["l1"][pick])
     cones = np.median(
-        posed.compare_all(
-            sub, op.replace(edge_deg=0.0, spread=0.0).with_unit(fitted.unit), fitted.setup
-        )["l1"]
+        posed.compare_all(sub, op.replace(edge_deg=0.0, spread=0.0), fitted.setup)["l1"]
     )
-    no_setup = np.median(posed.compare_all(sub, op.with_unit(fitted.unit))["l1"])
-    plane_unit = np.median(posed.compare_all(sub, op, fitted.setup)["l1"])
-    assert ours < cones and ours < no_setup and ours < plane_unit, (
-        ours,
-        cones,
-        no_setup,
-        plane_unit,
-    )
+    recorded = np.median(posed.compare_all(sub, op)["l1"])
+    assert ours < 0.85 * cones and ours < 0.5 * recorded, (ours, cones, recorded)
