@@ -102,7 +102,7 @@ class TMF8820Emulator:
         self._emitter = np.log(2) / np.radians(zones.EMITTER_FWHM_DEG / 2) ** 2
         self._mix = spread_matrix(op.spread)
         self._frames = 0
-        self._constants: dict[int, dict[str, np.ndarray]] = {}
+        self._constants: dict = {}  # per sensor count: per-ray constants, spread maps
 
     def retexture(self) -> None:
         """Give every material of the scene its texture (new ones since the last call)."""
@@ -198,23 +198,34 @@ class TMF8820Emulator:
         size = n_s * 9 * n_r
         by_range = np.bincount(ridx, w - w * fr, minlength=size)
         by_range += np.bincount(ridx + 1, w * fr, minlength=size)
-        mix = self._mix - np.diag(np.diag(self._mix))
-        received = np.einsum("yz,szr->syr", mix, by_range.reshape(n_s, 9, n_r))
-        # range grid point j of zone y -> fine bin position (cached per zone)
-        if getattr(self, "_spread_map", None) is None:
-            j = np.arange(n_r) * r_step
-            pos = (op.unit.zero_bin[:, None] + (op.bins_per_m * self._k)[:, None] * j) * steps
-            pos = np.clip(pos, 0.0, n_fine - 1.000001)
-            p0 = pos.astype(np.int64)
-            self._spread_map = (p0, pos - p0)
-        p0, pf = self._spread_map
-        base = (np.arange(n_s)[:, None, None] * 9 + np.arange(9)[None, :, None]) * n_fine
-        idx = (base + p0[None]).ravel()
+        # spread_matrix without its diagonal: each zone gets spread / 8 of every other's
+        by_range = by_range.reshape(n_s, 9, n_r)
+        received = (op.spread / 8.0) * (by_range.sum(axis=1, keepdims=True) - by_range)
+        idx, frac = self._spread_map(n_s, r_step)
         val = received.ravel()
-        frac = np.broadcast_to(pf[None], received.shape).ravel()
         out = np.bincount(idx, val - val * frac, minlength=n_s * 9 * n_fine)
         out += np.bincount(idx + 1, val * frac, minlength=n_s * 9 * n_fine)
         return out
+
+    def _spread_map(self, n_s: int, r_step: float) -> tuple[np.ndarray, np.ndarray]:
+        """Range grid point ``j`` of zone ``y`` -> its fine bin (index into the flat
+        ``(n_s, 9, fine)`` array, and the share of the next bin), cached per ``n_s``."""
+        key = ("spread", n_s)
+        cached = self._constants.get(key)
+        if cached is None:
+            op = self.optics
+            steps = op.pulse_steps
+            n_fine = zones.N_BINS * steps
+            j = np.arange(n_fine) * r_step
+            pos = (op.unit.zero_bin[:, None] + (op.bins_per_m * self._k)[:, None] * j) * steps
+            pos = np.clip(pos, 0.0, n_fine - 1.000001)
+            p0 = pos.astype(np.int64)
+            base = (np.arange(n_s)[:, None, None] * 9 + np.arange(9)[None, :, None]) * n_fine
+            idx = (base + p0[None]).ravel()
+            frac = np.broadcast_to((pos - p0)[None], (n_s, 9, n_fine)).ravel()
+            cached = (idx, frac)
+            self._constants[key] = cached
+        return cached
 
     def _ray_constants(self, n_s: int) -> dict[str, np.ndarray]:
         """Per-ray constants for ``n_s`` sensors (ordered sensor, zone, ray), cached."""

@@ -16,6 +16,8 @@ the same weight and soft edges cost no extra ray noise. The fitted constants liv
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.special import ndtr
 
@@ -45,7 +47,7 @@ def stratified_directions(
     g = round(np.sqrt(rays_per_zone))
     if g * g != rays_per_zone:
         raise ValueError(f"rays_per_zone must be a square number, got {rays_per_zone}")
-    nominal = np.radians(np.array([zone_extent_deg(z) for z in range(N_ZONES)]))  # (9, 4)
+    nominal = _NOMINAL_RAD  # (9, 4)
     cell = np.arange(g * g)
     if rng is not None:
         ju, jv = rng.random((2, N_ZONES, g * g))
@@ -67,18 +69,31 @@ def stratified_directions(
 
 
 _QUANTILE_GRID = 512
+# each zone's nominal (az_lo, az_hi, el_lo, el_hi) in radians, from the zone table
+_NOMINAL_RAD = np.radians(np.array([zone_extent_deg(z) for z in range(N_ZONES)]))
+_NOMINAL_RAD.setflags(write=False)
 
 
 def _soft_quantile(u: np.ndarray, lo: np.ndarray, hi: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     """Angles ``(z, k)`` at quantiles ``u`` of the soft box ``Phi((x - lo) / s) - Phi((x -
     hi) / s)`` of each zone (``lo``, ``hi``, ``sigma``: ``(z,)``)."""
+    tables = _quantile_tables(tuple(lo.tolist()), tuple(hi.tolist()), tuple(sigma.tolist()))
     out = np.empty_like(u)
-    for z in range(u.shape[0]):
-        s = sigma[z]
-        x = np.linspace(lo[z] - EDGE_MARGIN * s, hi[z] + EDGE_MARGIN * s, _QUANTILE_GRID)
-        pdf = ndtr((x - lo[z]) / s) - ndtr((x - hi[z]) / s)
+    for z, (x, cdf) in enumerate(tables):
+        out[z] = np.interp(u[z], cdf, x)
+    return out
+
+
+@lru_cache(maxsize=64)
+def _quantile_tables(lo: tuple, hi: tuple, sigma: tuple) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per zone, the angle grid and the normalised CDF of its soft box (cached: the same
+    few zone profiles are sampled every frame)."""
+    out = []
+    for a, b, s in zip(lo, hi, sigma, strict=True):
+        x = np.linspace(a - EDGE_MARGIN * s, b + EDGE_MARGIN * s, _QUANTILE_GRID)
+        pdf = ndtr((x - a) / s) - ndtr((x - b) / s)
         cdf = np.concatenate([[0.0], np.cumsum(0.5 * (pdf[1:] + pdf[:-1]) * np.diff(x))])
-        out[z] = np.interp(u[z], cdf / cdf[-1], x)
+        out.append((x, cdf / cdf[-1]))
     return out
 
 
