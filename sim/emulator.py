@@ -1,18 +1,20 @@
 """What a TMF8820 would measure: rays -> transient histograms, noise, on-sensor distances.
 
-Per zone, stratified rays over the zone's real angular extent (``sim.zones``) are cast
-into the scene (``sim.geometry``). Each hit returns
+Per zone, stratified rays over the zone's angular extent with soft edges (``sim.zones``)
+are cast into the scene (``sim.geometry``). Each hit returns
 
-    gain_z * omega * emitter(angle) * (albedo * cos(incidence) + specular) / r^2 * near_z(r)
+    gain_z * omega_z(dir) * emitter(angle) * (albedo * cos(incidence) + specular) / r^2 * near_z(r)
 
-where ``near_z(r) = r^2 / (r^2 + NEAR_M_z^2)`` is the emitter/receiver overlap fitted to
+where ``omega_z`` is the ray's solid angle times the zone's sensitivity in its direction,
+``near_z(r) = r^2 / (r^2 + near_m_z^2)`` is the emitter/receiver overlap fitted to
 the real captures and ``specular = ks * cos(incidence)^n`` (a Phong lobe; the sensor is
-monostatic). Its time of flight puts it at bin ``ZERO_BIN_z + BINS_PER_M_z * k_z * r``
+monostatic). Its time of flight puts it at bin ``zero_bin_z + bins_per_m_z * k_z * r``
 (shared between the two nearest quarter-bin steps); the impulses become the zones' real
-binned pulse. Then: cover-glass crosstalk, the ambient level (light x albedo in view,
-shaded near the sensor), first-photon pile-up (which includes saturation; ``pile_up``),
+binned pulse; a share ``spread`` of each zone's light goes to the other zones (optical
+halo). Then: cover-glass crosstalk, the ambient level (light x albedo in view, shaded
+near the sensor), first-photon pile-up (which includes saturation; ``pile_up``),
 Poisson noise, the reference channel, and the on-sensor distance and confidence per zone
-from an emulated peak finder.
+from an emulated peak finder. The constants are one frozen ``sim.optics.Optics``.
 Everything is numpy, deterministic for a seed.
 """
 
@@ -26,9 +28,7 @@ from drivers.tmf8820.frame import Frame
 from sim import zones
 from sim.geometry import Scene
 from sim.materials import Texture, get_material
-
-PILEUP = True  # off only while calibrating
-CROSSTALK_COUNTS = 150.0  # cover-glass return at zero distance, per zone (real: ~100-200)
+from sim.optics import Optics, default_optics
 
 
 @dataclass(frozen=True)
@@ -41,7 +41,11 @@ class Pose:
 
 
 def rotation_ypr(yaw: float, pitch_down: float, roll: float = 0.0) -> np.ndarray:
-    """Rotation of a sensor yawed (left +), pitched down (+) and rolled, in radians."""
+    """Rotation of a sensor yawed (left +), pitched down (+) and rolled, in radians.
+
+    ``roll`` is right-handed about the sensor's optical axis (x): +90 deg turns the
+    package's left toward up, the ``roll_deg`` of ``drivers.tmf8820.zones`` (the lab's
+    boards: -90 deg)."""
     cy, sy = np.cos(yaw), np.sin(yaw)
     cp, sp = np.cos(pitch_down), np.sin(pitch_down)
     cr, sr = np.cos(roll), np.sin(roll)
@@ -63,11 +67,24 @@ class TMF8820Emulator:
         Room light relative to the real captures' (1.0 ~ 183 counts/bin on white).
     seed : int
         Seeds textures and noise: the same seed gives the same frames.
+    optics : Optics, optional
+        The fitted constants (``sim.optics``); the shipped fit by default.
+    pileup : bool
+        First-photon pile-up on (the real sensor); off only to fit the optics.
     """
 
     def __init__(
-        self, scene: Scene, *, rays_per_zone: int = 256, ambient: float = 1.0, seed: int = 0
+        self,
+        scene: Scene,
+        *,
+        rays_per_zone: int = 256,
+        ambient: float = 1.0,
+        seed: int = 0,
+        optics: Optics | None = None,
+        pileup: bool = True,
     ) -> None:
+        self.optics = optics if optics is not None else default_optics()
+        self.pileup = pileup
         self.scene = scene
         self.rays_per_zone = rays_per_zone
         self.ambient = ambient
@@ -75,13 +92,17 @@ class TMF8820Emulator:
         self._seed = seed
         self._textures: list[Texture] = []
         self.retexture()
-        self._pulse = zones.pulse_matrix()
-        centre, self._omega = zones.stratified_directions(rays_per_zone)
-        # k_z: makes a plane square to the sensor land where the real zone put it
-        self._k = 1.0 / np.mean(1.0 / centre[:, :, 0], axis=1)
+        op = self.optics
+        self._pulse = zones.pulse_matrix(op.pulse, op.pulse_peak, op.pulse_steps)
+        centre, self._omega = zones.stratified_directions(rays_per_zone, edge_deg=op.edge_deg)
+        # k_z: makes a plane square to the sensor land where the real zone put it (its
+        # returns' weighted mean of 1 / cos)
+        wsum = self._omega.sum(axis=1)
+        self._k = 1.0 / ((self._omega / centre[:, :, 0]).sum(axis=1) / wsum)
         self._emitter = np.log(2) / np.radians(zones.EMITTER_FWHM_DEG / 2) ** 2
+        self._mix = spread_matrix(op.spread)
         self._frames = 0
-        self._constants: dict[int, dict[str, np.ndarray]] = {}
+        self._constants: dict = {}  # per sensor count: per-ray constants, spread maps
 
     def retexture(self) -> None:
         """Give every material of the scene its texture (new ones since the last call)."""
@@ -92,9 +113,22 @@ class TMF8820Emulator:
     # -- expected counts ---------------------------------------------------------------
     def expected(self, poses: list[Pose]) -> tuple[np.ndarray, np.ndarray]:
         """Noise-free histograms ``(s, 9, 128)`` and the ambient level ``(s, 9)``."""
+        imp, amb = self.impulses(poses)
+        op = self.optics
+        hist = imp @ self._pulse
+        hist += amb[..., None]
+        hist += op.unit.crosstalk_counts * self._pulse[13 * op.pulse_steps][None, None, :]
+        if self.pileup:
+            hist = pile_up(hist, op.pileup_n)
+        return hist, amb
+
+    def impulses(self, poses: list[Pose]) -> tuple[np.ndarray, np.ndarray]:
+        """The returns before the pulse: counts at ``1 / pulse_steps``-bin positions
+        ``(s, 9, 128 * pulse_steps)``, and the ambient level ``(s, 9)``."""
         self.retexture()
         n_s, n_r = len(poses), self.rays_per_zone
-        dirs_s, _ = zones.stratified_directions(n_r, self.rng)  # (9, r, 3), jittered
+        op = self.optics
+        dirs_s, omega = zones.stratified_directions(n_r, self.rng, op.edge_deg)  # jittered
         rot = np.stack([p.rotation for p in poses])  # (s, 3, 3)
         d = (dirs_s.reshape(-1, 3) @ rot.transpose(0, 2, 1)).reshape(-1, 3)  # (s*9*r, 3)
         o = np.repeat(np.stack([p.position for p in poses]), 9 * n_r, axis=0)
@@ -116,15 +150,16 @@ class TMF8820Emulator:
                 if tex.m.specular > 0:
                     spec[sel] = tex.m.specular * cos_i[sel] ** tex.m.specular_exp
         c = self._ray_constants(n_s)
+        gain = c["gain"] * np.tile(omega.ravel(), n_s)
         tz = np.where(hit, t, 1.0)
         tz2 = tz * tz
         alpha2 = np.arccos(np.clip(dirs_s[..., 0], -1, 1)).ravel() ** 2
         emit = np.tile(np.exp(-self._emitter * alpha2), n_s)
         # gain * solid angle * emitter * (albedo cos + specular) / r^2 * near-field overlap
-        w = c["gain"] * emit * (albedo * cos_i + spec) / (tz2 + c["near2"])
+        w = gain * emit * (albedo * cos_i + spec) / (tz2 + c["near2"])
         # each return's peak position, in 1/PULSE_STEPS bins, shared linearly between the
         # two nearest steps of the binned-pulse table
-        steps = zones.PULSE_STEPS
+        steps = op.pulse_steps
         n_fine = zones.N_BINS * steps
         b = (c["zero_bin"] + c["bins_per_m"] * tz) * steps
         ok = hit & (b >= 0) & (b < n_fine - 1)
@@ -136,18 +171,61 @@ class TMF8820Emulator:
         size = n_s * 9 * n_fine
         imp = np.bincount(idx, w - w * frac, minlength=size)
         imp += np.bincount(idx + 1, w * frac, minlength=size)
-        hist = imp.reshape(n_s, 9, n_fine) @ self._pulse
+        if op.spread > 0:
+            imp = (1.0 - op.spread) * imp + self._spread(w, tz, ok, c, n_s)
         # ambient: room light reflected by what the zone sees, shaded near the sensor
-        s3 = zones.AMBIENT_SHADE_M**3
+        s3 = op.ambient_shade_m**3
         tz3 = tz2 * tz
         lit = np.where(hit, albedo * tz3 / (tz3 + s3), 0.0)
-        amb = np.bincount(c["zone_index"], lit, minlength=n_s * 9).reshape(n_s, 9) / n_r
-        amb = amb * zones.AMBIENT * zones.AMBIENT_WHITE_COUNTS * self.ambient + 1.0
-        hist += amb[..., None]
-        hist += CROSSTALK_COUNTS * self._pulse[13 * zones.PULSE_STEPS][None, None, :]
-        if PILEUP:
-            hist = pile_up(hist, zones.PILEUP_N)
-        return hist, amb
+        amb = np.bincount(c["zone_index"], lit * c["amb_w"], minlength=n_s * 9).reshape(n_s, 9)
+        amb = amb * op.ambient * op.ambient_white_counts * self.ambient + 1.0
+        return imp.reshape(n_s, 9, n_fine), amb
+
+    def _spread(self, w, tz, ok, c, n_s: int) -> np.ndarray:
+        """The light the optics spread from each zone to the others, on the fine bins of
+        the zone that records it (its own time zero and scale): ranges are binned on one
+        grid for all zones, mixed by ``spread_matrix`` (without the diagonal), then placed
+        on each receiving zone's fine bins."""
+        op = self.optics
+        steps = op.pulse_steps
+        n_fine = zones.N_BINS * steps
+        n_r = n_fine
+        r_step = 1.0 / (float(np.max(op.bins_per_m * self._k)) * steps)
+        rr = np.where(ok, tz / r_step, 0.0)
+        r0 = np.minimum(rr.astype(np.int64), n_r - 2)
+        fr = rr - r0
+        ridx = c["zone_index"] * n_r + r0
+        size = n_s * 9 * n_r
+        by_range = np.bincount(ridx, w - w * fr, minlength=size)
+        by_range += np.bincount(ridx + 1, w * fr, minlength=size)
+        # spread_matrix without its diagonal: each zone gets spread / 8 of every other's
+        by_range = by_range.reshape(n_s, 9, n_r)
+        received = (op.spread / 8.0) * (by_range.sum(axis=1, keepdims=True) - by_range)
+        idx, frac = self._spread_map(n_s, r_step)
+        val = received.ravel()
+        out = np.bincount(idx, val - val * frac, minlength=n_s * 9 * n_fine)
+        out += np.bincount(idx + 1, val * frac, minlength=n_s * 9 * n_fine)
+        return out
+
+    def _spread_map(self, n_s: int, r_step: float) -> tuple[np.ndarray, np.ndarray]:
+        """Range grid point ``j`` of zone ``y`` -> its fine bin (index into the flat
+        ``(n_s, 9, fine)`` array, and the share of the next bin), cached per ``n_s``."""
+        key = ("spread", n_s)
+        cached = self._constants.get(key)
+        if cached is None:
+            op = self.optics
+            steps = op.pulse_steps
+            n_fine = zones.N_BINS * steps
+            j = np.arange(n_fine) * r_step
+            pos = (op.unit.zero_bin[:, None] + (op.bins_per_m * self._k)[:, None] * j) * steps
+            pos = np.clip(pos, 0.0, n_fine - 1.000001)
+            p0 = pos.astype(np.int64)
+            base = (np.arange(n_s)[:, None, None] * 9 + np.arange(9)[None, :, None]) * n_fine
+            idx = (base + p0[None]).ravel()
+            frac = np.broadcast_to((pos - p0)[None], (n_s, 9, n_fine)).ravel()
+            cached = (idx, frac)
+            self._constants[key] = cached
+        return cached
 
     def _ray_constants(self, n_s: int) -> dict[str, np.ndarray]:
         """Per-ray constants for ``n_s`` sensors (ordered sensor, zone, ray), cached."""
@@ -156,15 +234,18 @@ class TMF8820Emulator:
             n_r = self.rays_per_zone
             zone = np.tile(np.repeat(np.arange(9), n_r), n_s)
             sensor = np.repeat(np.arange(n_s), 9 * n_r)
-            near2 = zones.NEAR_M[zone] ** 2
+            op = self.optics
+            # ambient: each ray's share of its zone's view (sensitivity-weighted mean)
+            amb_w = self._omega / self._omega.sum(axis=1, keepdims=True)
             cached = {
                 # gain / (r^2) * r^2 / (r^2 + near^2) = gain / (r^2 + near^2)
-                "gain": zones.GAIN[zone] * np.tile(self._omega.ravel(), n_s),
-                "near2": near2,
-                "zero_bin": zones.ZERO_BIN[zone],
-                "bins_per_m": zones.BINS_PER_M[zone] * self._k[zone],
+                "gain": op.unit.gain[zone],
+                "near2": op.near_m[zone] ** 2,
+                "zero_bin": op.unit.zero_bin[zone],
+                "bins_per_m": op.bins_per_m[zone] * self._k[zone],
                 "zone_index": sensor * 9 + zone,
                 "row": (sensor * 9 + zone) * zones.N_BINS,
+                "amb_w": np.tile(amb_w.ravel(), n_s),
             }
             self._constants[n_s] = cached
         return cached
@@ -175,10 +256,10 @@ class TMF8820Emulator:
         lam, _ = self.expected(poses)
         counts = self.rng.poisson(lam).astype(np.uint32)
         # the on-sensor peak finder for all sensors' zones at once
-        found = onsensor_distances(counts)
+        found = onsensor_distances(counts, self.optics)
         frames = []
         for i, name in enumerate(names):
-            ref = self.rng.poisson(zones.REFERENCE).astype(np.uint32)
+            ref = self.rng.poisson(self.optics.reference).astype(np.uint32)
             d1, c1, d2, c2 = (a[i] for a in found)
             frames.append(
                 Frame(
@@ -198,6 +279,12 @@ class TMF8820Emulator:
             )
             self._frames += 1
         return frames
+
+
+def spread_matrix(spread: float) -> np.ndarray:
+    """``(9, 9)``: zone ``y`` receives ``M[y, z]`` of zone ``z``'s light (a share
+    ``spread`` of each zone's light spread evenly over the other eight)."""
+    return (1.0 - spread) * np.eye(9) + spread * (np.ones((9, 9)) - np.eye(9)) / 8.0
 
 
 def pile_up(expected: np.ndarray, n: float) -> np.ndarray:
@@ -228,7 +315,7 @@ def unpile(measured: np.ndarray, n: float) -> np.ndarray:
     return out
 
 
-def onsensor_distances(counts: np.ndarray):
+def onsensor_distances(counts: np.ndarray, optics: Optics | None = None):
     """An emulated on-sensor peak finder: the two strongest returns per zone.
 
     ``counts (..., zones, bins)`` -> ``(distances_mm, confidences, distances2_mm,
@@ -237,28 +324,38 @@ def onsensor_distances(counts: np.ndarray):
     Ambient is taken from the tail of the histogram; a peak must rise 8 Poisson sigmas
     above it beyond the crosstalk bins; its position is refined by a parabola; the
     distance carries the real sensor's bias; confidence grows with the peak's SNR. The
-    second object is the strongest other peak at least 6 bins away.
+    other object is the strongest other peak at least 6 bins away and at least
+    ``optics.onsensor_second_share`` of the strongest; of the two, the nearer is reported
+    first (the real sensor does so in every zone of the lab's posed captures where it
+    reports two). ``optics``: the time-to-bin map and bias (the shipped fit by default).
     """
+    op = optics if optics is not None else default_optics()
     lead = counts.shape[:-1]  # (..., zones)
     h = counts.astype(np.float64).reshape(-1, counts.shape[-1])
-    zero_bin = np.broadcast_to(zones.ZERO_BIN, lead).ravel()
-    bins_per_m = np.broadcast_to(zones.BINS_PER_M, lead).ravel()
-    bias_mm = np.broadcast_to(zones.ONSENSOR_BIAS_MM, lead).ravel()
+    zero_bin = np.broadcast_to(op.unit.zero_bin, lead).ravel()
+    bins_per_m = np.broadcast_to(op.bins_per_m, lead).ravel()
+    bias_mm = np.broadcast_to(op.unit.onsensor_bias_mm, lead).ravel()
     tail = np.sort(h[:, 100:], axis=1)
     base = tail[:, tail.shape[1] // 2 : tail.shape[1] // 2 + 1]  # median (cheaper than np's)
     sig = h - base
     noise = np.sqrt(np.maximum(base, 1.0))
-    lo = int(np.ceil(zones.ZERO_BIN.max())) + 3
+    lo = int(np.ceil(op.unit.zero_bin.max())) + 3
     inner = sig[:, lo:-1]
     peak = (inner > sig[:, lo - 1 : -2]) & (inner >= sig[:, lo + 1 :]) & (inner > 8 * noise)
     score = np.where(peak, inner, -np.inf)
     rows = np.arange(score.shape[0])
     first = np.argmax(score, axis=1)
     away = np.abs(np.arange(score.shape[1]) - first[:, None]) >= 6
-    second = np.argmax(np.where(away, score, -np.inf), axis=1)
+    strongest = score[rows, first]
+    away &= score >= op.onsensor_second_share * strongest[:, None]
+    masked = np.where(away, score, -np.inf)
+    second = np.argmax(masked, axis=1)
+    found1 = np.isfinite(strongest)
+    found2 = np.isfinite(masked[rows, second])
+    near, far = np.minimum(first, second), np.maximum(first, second)
+    first, second = np.where(found2, near, first), np.where(found2, far, second)
     out = []
-    for k in (first, second):
-        found = np.isfinite(score[rows, k])
+    for k, found in ((first, found1), (second, found2)):
         i = np.clip(k + lo, 1, h.shape[1] - 2)
         y0, y1, y2 = sig[rows, i - 1], sig[rows, i], sig[rows, i + 1]
         den = y0 - 2 * y1 + y2
@@ -290,6 +387,7 @@ def emulate_plane(
     seed: int = 0,
     ambient: float = 1.0,
     rays_per_zone: int = 256,
+    optics: Optics | None = None,
 ) -> np.ndarray:
     """Histograms ``(n, 9, 128)`` uint32 of a sensor square to (or tilted against) a plane.
 
@@ -302,6 +400,7 @@ def emulate_plane(
         rays_per_zone=rays_per_zone,
         ambient=ambient,
         seed=seed,
+        optics=optics,
     )
     pose = Pose(np.zeros(3), np.eye(3))
     out = np.empty((n, 9, zones.N_BINS), np.uint32)

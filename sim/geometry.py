@@ -6,7 +6,9 @@ in 3D: objects have heights and the floor has levels. The scene is a set of prim
 - floor regions: horizontal polygons at a height ``z`` (a table top at 0, a divot below
   it); a later region covers an earlier one where they overlap. Where no region is, the
   ray falls to the ``below`` plane (the floor under a table, ``depth`` below) or to nothing.
-  The vertical faces of drops are not modelled (seen from above they face away);
+  Where the surface height changes across a region's edge, the edge is a vertical face
+  between the two heights (a divot's far wall, a raised region's near face; down to
+  the ``below`` plane, or without end where there is none), in the higher side's material;
 - infinite planes (``emulate_plane``);
 - boxes (footprint rectangle with yaw, a z range), vertical cylinders, spheres, and
   capsules (a cable: segments with a radius).
@@ -59,6 +61,7 @@ class Scene:
     capsules: list[tuple[np.ndarray, np.ndarray, float, int]] = field(default_factory=list)
     # triangle meshes in world coordinates: (triangles (m, 3, 3) float64, material)
     meshes: list[tuple[np.ndarray, int]] = field(default_factory=list)
+    use_embree: bool = True  # for meshes, when embreex and trimesh are installed
 
     def material_index(self, name: str) -> int:
         if name not in self.materials:
@@ -78,8 +81,13 @@ class Scene:
         hits = Hits.empty(o.shape[0])
         if self.regions or self.below is not None:
             hits.merge(*self._floor(o, d))
+            if self.regions:
+                for g in groups if groups is not None else [slice(0, o.shape[0])]:
+                    self._cast_walls(o[g], d[g], hits, g)
         for p, nrm, m in self.planes:
             hits.merge(*_plane(o, d, p, nrm, m))
+        if self.meshes:
+            self._cast_meshes(o, d, groups, hits)
         arrays = self._arrays()
         kinds = [(fn, *arrays[name]) for name, fn in _SOLIDS if len(arrays[name][0])]
         if not kinds:
@@ -119,6 +127,166 @@ class Scene:
                     mat[closer],
                 )
         return hits
+
+    def _heights(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Surface height under each point (the ``below`` plane outside every region, -inf
+        where there is nothing) and the material there (-1 for nothing)."""
+        top = self.top_region(xy)
+        zs = np.array([z for z, _, _ in self.regions] + [-np.inf])
+        ms = np.array([m for _, _, m in self.regions] + [-1], dtype=np.int64)
+        z, m = zs[top], ms[top]
+        if self.below is not None:
+            z = np.where(top < 0, self.below[0], z)
+            m = np.where(top < 0, self.below[1], m)
+        return z, m
+
+    def _wall_edges(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Region edges ``(a (e, 2), b (e, 2))`` across which the surface height changes
+        somewhere (sampled along each edge), each edge's unit normal toward its higher
+        side ``(e, 2)`` and whether that side is the same all along it ``(e,)`` (cached
+        until the regions change)."""
+        key = (len(self.regions), self.below)
+        if getattr(self, "_wall_key", None) != key:
+            a_list, b_list = [], []
+            for _, poly, _ in self.regions:
+                a_list.append(poly)
+                b_list.append(np.roll(poly, -1, axis=0))
+            a, b = (
+                np.concatenate(a_list).astype(np.float64),
+                np.concatenate(b_list).astype(np.float64),
+            )
+            u = np.linspace(0.02, 0.98, 25)
+            along = b - a
+            length = np.maximum(np.linalg.norm(along, axis=1, keepdims=True), 1e-12)
+            nrm = np.stack([-along[:, 1], along[:, 0]], 1) / length
+            pts = a[:, None] + u[None, :, None] * along[:, None]  # (e, k, 2)
+            h1, _ = self._heights((pts + _WALL_EPS * nrm[:, None]).reshape(-1, 2))
+            h2, _ = self._heights((pts - _WALL_EPS * nrm[:, None]).reshape(-1, 2))
+            with np.errstate(invalid="ignore"):  # -inf - -inf: no face there
+                up = np.nan_to_num(np.sign(h1 - h2)).reshape(len(a), -1)
+            keep = (up != 0).any(axis=1) & (length[:, 0] > 1e-9)
+            side = np.where((up >= 0).all(axis=1), 1.0, -1.0)
+            one_side = (up >= 0).all(axis=1) | (up <= 0).all(axis=1)
+            self._walls = (a[keep], b[keep], (nrm * side[:, None])[keep], one_side[keep])
+            self._wall_key = key
+        return self._walls
+
+    def _cast_walls(self, o, d, hits: Hits, g: slice) -> None:
+        """Rays ``g`` against the floor's vertical faces, before each ray's hit so far.
+
+        A face is met only from its lower side: a group of rays from one origin skips
+        every face whose line has that origin on its higher side (the far side of a
+        divot's near wall, the inside of the floor's outer edge)."""
+        a, b, up, one_side = self._wall_edges()
+        if a.shape[0] == 0:
+            return
+        if o.shape[0] == 0:
+            return
+        keep = ~one_side
+        if (o[:, :2] == o[0, :2]).all():  # one origin (else: no culling)
+            keep |= ((o[0, :2] - a) * up).sum(axis=1) < 0
+        else:
+            keep[:] = True
+        if not keep.any():
+            return
+        a, b = a[keep], b[keep]
+        base = np.arange(hits.t.size)[g]
+        # the ray's xy path against each edge: o + t d = a + s (b - a)
+        e = b - a  # (w, 2)
+        den = d[:, 0:1] * e[:, 1] - d[:, 1:2] * e[:, 0]  # (n, w)
+        ax, ay = a[:, 0] - o[:, 0:1], a[:, 1] - o[:, 1:2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (ax * e[:, 1] - ay * e[:, 0]) / den
+            sp = (ax * d[:, 1:2] - ay * d[:, 0:1]) / den
+        best = hits.t[g]
+        ok = (np.abs(den) > 1e-12) & (sp >= 0) & (sp <= 1) & (t > _EPS) & (t < best[:, None])
+        rows, cols = np.nonzero(ok)
+        if rows.size == 0:
+            return
+        tt = t[rows, cols]
+        p = o[rows] + tt[:, None] * d[rows]
+        dxy = d[rows, :2] / np.maximum(np.linalg.norm(d[rows, :2], axis=1, keepdims=True), 1e-12)
+        z_near, _ = self._heights(p[:, :2] - _WALL_EPS * dxy)  # the side the ray comes from
+        z_far, m_far = self._heights(p[:, :2] + _WALL_EPS * dxy)
+        # a face the ray meets: the surface ahead is higher than the ray there
+        hit = (p[:, 2] < z_far) & (p[:, 2] > z_near)
+        rows, cols, tt, m_far = rows[hit], cols[hit], tt[hit], m_far[hit]
+        if rows.size == 0:
+            return
+        order = np.lexsort((tt, rows))  # nearest face per ray first
+        rows, cols, tt, m_far = rows[order], cols[order], tt[order], m_far[order]
+        first = np.r_[True, rows[1:] != rows[:-1]]
+        rows, cols, tt, m_far = rows[first], cols[first], tt[first], m_far[first]
+        en = np.stack([-e[cols, 1], e[cols, 0]], 1)
+        en /= np.linalg.norm(en, axis=1, keepdims=True)
+        flip = -np.sign((en * d[rows, :2]).sum(axis=1))
+        rows = base[rows]
+        hits.t[rows] = tt
+        hits.normal[rows] = np.c_[en * flip[:, None], np.zeros(rows.size)]
+        hits.material[rows] = m_far
+
+    def _cast_meshes(self, o, d, groups, hits: Hits) -> None:
+        """Rays against the triangle meshes: Embree (``embreex`` through ``trimesh``) when
+        installed, ~15-400x faster here (``tests/benchmarks/bench_sim.py``); else numpy
+        Moller-Trumbore, vectorised over rays x triangles in chunks. Either way, per
+        sensor group, a ray that misses a mesh's bounding sphere (or meets it only beyond
+        its hit so far) is not cast against it."""
+        groups = groups if groups is not None else [slice(0, o.shape[0])]
+        index = np.arange(o.shape[0])
+        for tri, m, centre, radius, embree in self._mesh_arrays():
+            if embree is not None:
+                oc = centre - o
+                along = (oc * d).sum(axis=1)
+                miss2 = (oc * oc).sum(axis=1) - along * along
+                near = (miss2 <= radius * radius) & (along >= -radius) & (along - radius < hits.t)
+                rows = index[near]
+                if rows.size == 0:
+                    continue
+                first = embree.intersects_first(o[rows], d[rows])
+                found = first >= 0
+                r, i_tri = rows[found], first[found]
+                # the range from the triangle's plane, in float64 (Embree works in float32)
+                n = _unit_normals(tri[i_tri])
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    t = ((tri[i_tri, 0] - o[r]) * n).sum(axis=1) / (d[r] * n).sum(axis=1)
+                closer = (t > _EPS) & (t < hits.t[r])
+                r, t, n = r[closer], t[closer], n[closer]
+                hits.t[r] = t
+                hits.normal[r] = n * -np.sign((n * d[r]).sum(axis=1))[:, None]
+                hits.material[r] = m
+                continue
+            for g in groups:
+                rows = index[g]
+                oc = centre - o[rows]  # (n, 3)
+                along = (oc * d[rows]).sum(axis=1)
+                miss2 = (oc * oc).sum(axis=1) - along * along
+                near = (miss2 <= radius * radius) & (along >= -radius)
+                near &= along - radius < hits.t[rows]
+                rows = rows[near]
+                for lo in range(0, rows.size, _MESH_CHUNK):
+                    r = rows[lo : lo + _MESH_CHUNK]
+                    t, normal = _triangles(o[r], d[r], tri)
+                    closer = t < hits.t[r]
+                    sel = r[closer]
+                    hits.t[sel], hits.normal[sel] = t[closer], normal[closer]
+                    hits.material[sel] = m
+
+    def _mesh_arrays(self) -> list:
+        """Per mesh: ``(triangles (m, 3, 3), material, centre (3,), radius, Embree
+        intersector or None)``, cached."""
+        key = (tuple(id(t) for t, _ in self.meshes), self.use_embree)
+        if getattr(self, "_mesh_key", None) != key:
+            out = []
+            for tri, m in self.meshes:
+                tri = np.asarray(tri, dtype=np.float64)
+                if tri.ndim != 3 or tri.shape[1:] != (3, 3) or not np.isfinite(tri).all():
+                    raise ValueError(f"a mesh must be finite triangles (m, 3, 3), got {tri.shape}")
+                pts = tri.reshape(-1, 3)
+                centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+                radius = float(np.sqrt(((pts - centre) ** 2).sum(axis=1).max()))
+                out.append((tri, int(m), centre, radius, _embree(tri) if self.use_embree else None))
+            self._meshes_cache, self._mesh_key = out, key
+        return self._meshes_cache
 
     def _arrays(self) -> dict:
         """Primitive arrays with bounding spheres and boxes, cached until the scene changes."""
@@ -290,6 +458,51 @@ def _plane(o, d, p, nrm, m):
     t = np.where((np.abs(denom) > _EPS) & (t > _EPS), t, np.inf)
     normal = np.broadcast_to(nrm, (n, 3)) * -np.sign(denom)[:, None]
     return t, normal, np.full(n, m, dtype=np.int64)
+
+
+_WALL_EPS = 1e-6  # metres: the two sides of a region edge
+_MESH_CHUNK = 4096  # rays per Moller-Trumbore block (bounds the (rays, triangles) arrays)
+
+
+def _embree(tri: np.ndarray):
+    """An Embree intersector of triangles ``(m, 3, 3)``, or None if not installed."""
+    try:
+        import trimesh
+        from trimesh.ray.ray_pyembree import RayMeshIntersector
+    except ImportError:
+        return None
+    mesh = trimesh.Trimesh(
+        vertices=tri.reshape(-1, 3), faces=np.arange(3 * len(tri)).reshape(-1, 3), process=False
+    )
+    return RayMeshIntersector(mesh)
+
+
+def _unit_normals(tri: np.ndarray) -> np.ndarray:
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+
+def _triangles(o: np.ndarray, d: np.ndarray, tri: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Moller-Trumbore: per ray, the range ``t`` to the nearest of triangles ``(m, 3, 3)``
+    (inf if none) and that triangle's unit normal facing the ray. Two-sided."""
+    v0 = tri[:, 0]
+    e1, e2 = tri[:, 1] - v0, tri[:, 2] - v0  # (m, 3)
+    pv = np.cross(d[:, None, :], e2[None])  # (n, m, 3)
+    det = np.einsum("nmk,mk->nm", pv, e1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / det
+        tv = o[:, None, :] - v0[None]
+        u = np.einsum("nmk,nmk->nm", tv, pv) * inv
+        qv = np.cross(tv, e1[None])
+        v = np.einsum("nk,nmk->nm", d, qv) * inv
+        t = np.einsum("nmk,mk->nm", qv, e2) * inv
+    ok = (np.abs(det) > 1e-15) & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > _EPS)
+    t = np.where(ok, t, np.inf)
+    _, j, tb = _nearest(t)
+    n = np.cross(e1, e2)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    normal = n[j] * -np.sign((n[j] * d).sum(axis=1))[:, None]
+    return tb, normal
 
 
 def _nearest(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

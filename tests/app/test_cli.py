@@ -55,22 +55,20 @@ def test_demo_refuses_a_bad_save_path_before_the_run(tmp_path):
     assert r.returncode == 2 and "not a regular file" in r.stderr
 
 
-def test_calibrate_emulator_dry_run_reproduces_the_committed_constants():
+def test_calibrate_emulator_dry_run_writes_nothing():
+    """The fit's determinism against the committed optics is tests/sim/test_optics.py's;
+    here: the command runs, prints its table, and a dry run leaves the files alone."""
     from pathlib import Path
 
-    import sim.zones
+    import sim.optics
 
-    zones_py = Path(sim.zones.__file__)
-    before = zones_py.read_text()
+    optics = Path(sim.optics.__file__).with_name("optics_tmf8820.json")
+    before = optics.read_bytes()
     data = Path(robot_app.__file__).parent / "data" / "tmf8820-plane-sweep.json.gz"
     r = run("calibrate-emulator", "--dry-run", str(data))
     assert r.returncode == 0, r.stderr
-    assert "pile-up n = " in r.stdout and "(dry run: nothing written)" in r.stdout
-    assert zones_py.read_text() == before  # nothing written
-    # the fit is deterministic: every constant it prints is the committed one
-    for line in r.stdout.splitlines():
-        if line.startswith(("ZERO_BIN", "GAIN", "PILEUP_N", "AMBIENT_SHADE_M", "PULSE =")):
-            assert line in before, line
+    assert "dry run" in r.stdout
+    assert optics.read_bytes() == before
 
 
 def test_calibrate_emulator_without_the_file_is_a_clear_error(tmp_path):
