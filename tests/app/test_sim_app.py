@@ -185,3 +185,19 @@ def test_kill_9_leaves_a_log_that_replays(tmp_path):
     assert s["check"] or s["check_message"] == f"recorded {n} decisions, replayed {n + 1}", s[
         "check_message"
     ]
+
+
+def test_serial_runs_the_real_drivers_on_the_simulator(tmp_path):
+    """--serial: emulated frames as the firmware's bytes through pty fakes, read by the
+    real TMF8820 driver; commands through the real Create 2 driver to a fake Create 2."""
+    from robot_app.serial_sim import run_sim_serial
+
+    cfg = load_sim_config(ROOT / "configs/sim.yaml")
+    s = run_sim_serial(
+        cfg, world_path=WORLD, seed=0, duration_s=10.0, log_dir=str(tmp_path), rays_per_zone=16
+    )
+    assert s["reason"] == "duration" and s["exit_code"] == 0, s
+    assert s["wheels_stopped_at_end"] and s["distance_m"] > 0.2
+    assert all(n >= 30 for n in s["frames"].values()), s["frames"]
+    rep = run_replay(Path(s["log_dir"]), log_dir=str(tmp_path / "replays"))
+    assert rep["check"], rep["check_message"]
