@@ -19,7 +19,7 @@ from robot_app.evaluation.datasets import band_split, load_plane_sweep
 from robot_app.evaluation.metrics import auroc
 
 BANDS_M = ((0.0125, 0.02), (0.02, 0.05), (0.05, 1.0))
-MIN_FIT = 3  # frames: every calibration fold model needs two to fit
+MIN_FIT = 4  # frames: every fold model (and its inner folds) needs two to fit
 
 
 def _check_save_path(path: Path) -> None:

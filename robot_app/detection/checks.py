@@ -19,6 +19,7 @@ FLAT_TOP_BINS = 3  # this many equal bins at a zone's maximum: a clipped (piled-
 FLAT_TOP_MIN_COUNTS = 1000.0  # ... when the maximum is this far above ambient
 RETURN_SIGMAS = 6.0  # a return: some kept bin this many Poisson sigmas above ambient ...
 RETURN_MIN_COUNTS = 20.0  # ... and at least this many counts above it
+FIRST_FLOOR_BIN = 17  # bins 13-16 (0-6 cm) hold the cover-glass crosstalk every zone shows
 
 
 def check_calibration_frames(
@@ -48,7 +49,15 @@ def check_calibration_frames(
     pile-up flat tops); two identical frames (a stuck sensor or a repeated read: real
     frames carry shot noise and never repeat); a zone all zero in every frame; a zone with
     no return (``RETURN_SIGMAS`` Poisson sigmas and ``RETURN_MIN_COUNTS`` above its
-    ambient) inside its trim window in any frame.
+    ambient) inside its trim window, from bin ``FIRST_FLOOR_BIN`` on (before it, the
+    cover glass's crosstalk), in any frame.
+
+    The last one matters with ``norm_range="trim"``: such a zone's features are
+    normalised noise, far wider than a floor's, and the mixture's one variance per
+    component widens for every zone, which blunts the model. A sensor pitched down with
+    the top of its field of view level sees the floor in its top zones only from about
+    ``height / sin(12 deg)`` (0.48 m at 10 cm up): give those zones a longer window
+    (per-zone ``trim``) or the whole sensor a longer range.
     """
     where = f"{name}: calibration frames"
     arr = np.asarray(H)
@@ -120,8 +129,13 @@ def check_calibration_frames(
         windows = [tuple(int(v) for v in trim)] * n_zones
     else:
         windows = [tuple(int(v) for v in t) for t in trim]
+    # The crosstalk of the cover glass returns at zero distance in every zone, floor or
+    # not, and can rise above a dark floor's ambient: it is not a view of the floor.
     excess = np.stack(
-        [(h[:, z, a:b] - ambient[:, z, None]).max(axis=1) for z, (a, b) in enumerate(windows)],
+        [
+            (h[:, z, max(a, FIRST_FLOOR_BIN) : b] - ambient[:, z, None]).max(axis=1, initial=0.0)
+            for z, (a, b) in enumerate(windows)
+        ],
         axis=1,
     )
     need = RETURN_SIGMAS * np.sqrt(np.maximum(ambient, 0.0) + 1.0) + RETURN_MIN_COUNTS

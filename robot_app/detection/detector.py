@@ -6,13 +6,18 @@ contiguous groups, one per zone (``_features``, ``_groups``); everything else is
 Model selection (``selection``): a spherical mixture is fitted for component counts from
 ``components`` (capped so that every calibration fold can fit them) and one is kept:
 
+- ``"cv"`` (default): most held-out log-likelihood over contiguous folds of the frames
+  it is given (``n_folds`` for the model on all frames, 3 inside each calibration fold's
+  training frames, which bounds the cost); the count sweep stops once three counts in a
+  row are no better than the best. A component that holds one frame earns nothing on
+  held-out frames, so this does not run to the edge.
+- ``"bic"``: least ``rho ln(n) - 2 sum log L`` (same stop). A component holding one
+  frame collapses to the variance floor and gains about ``k/2 ln(spread / reg_covar)``;
+  BIC charges ``k/2 ln(n)``, so once the frames' spread exceeds ``n * reg_covar`` (30
+  simulated carpet frames normalised over a 0.6 m trim) BIC runs to the edge too.
 - ``"aic"``: the paper's Eq. 4, least ``2 rho - 2 sum log L`` over every count (as the
-  paper's tables were made). On histograms it tends to run to the largest count: a
-  component holding one frame shrinks to the variance floor and gains more likelihood
-  than AIC charges for its ~k parameters.
-- ``"bic"`` (default): least ``rho ln(n) - 2 sum log L``; the count sweep stops once three
-  counts in a row are no better than the best.
-- ``"cv"``: most held-out log-likelihood over ``n_folds`` contiguous folds (same stop).
+  paper's tables were made). On floors it takes the largest count allowed, for the
+  same reason with a smaller charge.
 
 Whichever is used, ``fit`` warns when the choice is the largest count tried.
 
@@ -62,9 +67,15 @@ from .persistence import fingerprint, load_detector, save_detector
 
 log = logging.getLogger(__name__)
 
-SELECTIONS = ("bic", "cv", "aic")
+SELECTIONS = ("cv", "bic", "aic")
 CONFORMALS = ("cross", "split")
 _PATIENCE = 3  # bic / cv: stop the sweep after this many counts no better than the best
+_INNER_FOLDS = 3  # cv inside each calibration fold's training frames (cost: K x 3 fits)
+
+
+def _cv_train(n: int, folds: int) -> int:
+    """The smallest training set of ``folds`` contiguous folds of ``n`` frames."""
+    return n - math.ceil(n / max(1, min(folds, n)))
 
 
 class MixtureDetector:
@@ -88,7 +99,7 @@ class MixtureDetector:
         components: Iterable[int] = range(1, 16),
         target_fpr: float = 0.05,
         random_state: int | None = 0,
-        selection: str = "bic",
+        selection: str = "cv",
         conformal: str = "cross",
         n_folds: int = 5,
         reg_covar: float = 1e-6,
@@ -161,13 +172,13 @@ class MixtureDetector:
         n_folds = min(int(self.n_folds), n)
         folds = _calibration_folds(n, n_folds, self.conformal)
         largest = n - max(len(f) for f in folds)  # the smallest training set
-        if self.selection == "cv":
-            largest -= math.ceil(largest / min(n_folds, max(largest, 1)))  # its inner folds
+        if self.selection == "cv":  # the full model's folds, and those inside each fold
+            largest = min(_cv_train(n, n_folds), _cv_train(largest, _INNER_FOLDS))
         if largest < 2:  # every fold model (and inner fold) is fitted on 2 or more frames
             raise ModelError(
                 f"fit needs more frames: {n} frames leave {max(largest, 0)} to fit a fold "
                 f"model ({self.conformal} conformal, {n_folds} folds, selection "
-                f"{self.selection!r}); at least 2 are needed (3 frames for the defaults), "
+                f"{self.selection!r}); at least 2 are needed (4 frames with the defaults), "
                 "and 30+ for useful p-values"
             )
         tried = sorted({int(c) for c in self.components if 1 <= int(c) <= largest})
@@ -186,7 +197,7 @@ class MixtureDetector:
         if len(tried) > 1 and c == tried[-1]:
             log.warning(
                 "%s chose %d components, the largest tried (%s): the criterion may not have "
-                "a minimum in range; consider selection='bic' or 'cv', or more components",
+                "a minimum in range; consider selection='cv' or more components",
                 self.selection,
                 c,
                 tried,
@@ -206,12 +217,13 @@ class MixtureDetector:
         return self
 
     def _select(
-        self, feats: np.ndarray, tried: list[int]
+        self, feats: np.ndarray, tried: list[int], cv_folds: int | None = None
     ) -> tuple[int, SphericalMixture, np.ndarray, np.ndarray]:
         """Choose a count on ``feats`` by ``selection``: ``(c, mixture, criterion, aic)``.
 
         ``criterion`` and ``aic`` hold one value per count tried (NaN where the sweep
-        stopped early); lower criterion is better.
+        stopped early); lower criterion is better. ``cv_folds``: folds of held-out
+        likelihood (default ``n_folds``).
         """
         crit = np.full(len(tried), np.nan)
         aics = np.full(len(tried), np.nan)
@@ -219,7 +231,8 @@ class MixtureDetector:
         best = 0
         for j, c in enumerate(tried):
             if self.selection == "cv":
-                crit[j] = -2.0 * self._held_out_log_likelihood(feats, c)
+                k = int(self.n_folds) if cv_folds is None else cv_folds
+                crit[j] = -2.0 * self._held_out_log_likelihood(feats, c, k)
             else:
                 fits[c] = self._fit_mixture(feats, c)
                 aics[j] = aic(fits[c], feats)
@@ -234,10 +247,10 @@ class MixtureDetector:
             aics[best] = aic(mixture, feats)
         return c, mixture, crit, aics
 
-    def _held_out_log_likelihood(self, feats: np.ndarray, c: int) -> float:
+    def _held_out_log_likelihood(self, feats: np.ndarray, c: int, folds: int) -> float:
         n = feats.shape[0]
         total = 0.0
-        for held in np.array_split(np.arange(n), min(int(self.n_folds), n)):
+        for held in np.array_split(np.arange(n), min(folds, n)):
             train = np.setdiff1d(np.arange(n), held)
             total += float(self._fit_mixture(feats[train], c).log_density(feats[held]).sum())
         return total
@@ -251,8 +264,10 @@ class MixtureDetector:
             train = np.setdiff1d(np.arange(n), held)
             cap = len(train)
             if self.selection == "cv":
-                cap -= math.ceil(cap / min(int(self.n_folds), cap))
-            c, m, _, _ = self._select(feats[train], [t for t in tried if t <= cap])
+                cap = _cv_train(cap, _INNER_FOLDS)
+            c, m, _, _ = self._select(
+                feats[train], [t for t in tried if t <= cap], cv_folds=_INNER_FOLDS
+            )
             models.append(m)
             comps.append(c)
             fold_of[held] = k

@@ -33,8 +33,9 @@ class SurfaceModel(MixtureDetector):
         ``robot_app.detection.detector`` for the guarantee).
     random_state : int or None
         Seed of scikit-learn's EM initialisation: a given seed gives the same model.
-    selection : "bic" (default), "cv" or "aic"
-        How the component count is chosen (``"aic"`` is the paper's criterion).
+    selection : "cv" (default), "bic" or "aic"
+        How the component count is chosen: held-out log-likelihood over the folds, BIC,
+        or the paper's AIC (see ``robot_app.detection.detector``).
     conformal : "cross" (default) or "split"
         How the p-values are calibrated (cross-conformal over ``n_folds`` contiguous folds,
         or split conformal on the second half of the frames).
@@ -73,7 +74,7 @@ class SurfaceModel(MixtureDetector):
         target_fpr: float = 0.05,
         random_state: int | None = 0,
         *,
-        selection: str = "bic",
+        selection: str = "cv",
         conformal: str = "cross",
         ambient: bool = True,
         normalize: bool = True,

@@ -29,18 +29,18 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout's code
 
-from robot_app.detection import SurfaceModel  # noqa: E402
-from robot_app.evaluation.datasets import band_split, load_plane_sweep  # noqa: E402
-from robot_app.evaluation.metrics import auroc  # noqa: E402
-from sim.world import OBJECT_KINDS  # noqa: E402
-from tests.detection.sim_frames import floor_frames  # noqa: E402
+from robot_app.detection import SurfaceModel
+from robot_app.evaluation.datasets import band_split, load_plane_sweep
+from robot_app.evaluation.metrics import auroc
+from sim.world import OBJECT_KINDS
+from tests.detection.sim_frames import floor_frames
 
 TARGETS = (0.01, 0.05, 0.1)
 SIZES = (30, 60, 120)
 CRITERIA = ("aic", "bic", "cv")
 
 
-def fpr_table(draws: int, pool_size: int, seed: int) -> None:
+def fpr_table(draws: int, pool_size: int, seed: int, conformal: str = "cross") -> None:
     t0 = time.perf_counter()
     pool = floor_frames(pool_size, seed)
     print(
@@ -48,7 +48,8 @@ def fpr_table(draws: int, pool_size: int, seed: int) -> None:
     )
     rng = np.random.default_rng(seed)
     print(
-        f"\nachieved FPR over {draws} calibration draws per size: mean [5th pct, 95th pct]"
+        f"\nSurfaceModel(conformal={conformal!r}): achieved FPR over {draws} calibration draws "
+        "per size: mean [5th pct, 95th pct]"
         "\n(frame = p_value, what is_deviation uses; any zone = min zone_p_value; previous ="
         "\n full-model query ranked among out-of-fold scores, the calibration before this change)"
     )
@@ -60,7 +61,7 @@ def fpr_table(draws: int, pool_size: int, seed: int) -> None:
         for _ in range(draws):
             idx = rng.permutation(pool_size)
             fit, test = pool[idx[:n]], pool[idx[n : n + 400]]
-            m = SurfaceModel().fit(fit)
+            m = SurfaceModel(conformal=conformal).fit(fit)
             s = m.score(test)
             ref = np.sort(m.calibration_log_likelihood_)
             prev = (1.0 + np.searchsorted(ref, s["log_likelihood"], side="right")) / (len(ref) + 1)
@@ -76,10 +77,14 @@ def fpr_table(draws: int, pool_size: int, seed: int) -> None:
                 cells.append(
                     f"{r.mean():.3f} [{np.percentile(r, 5):.3f}, {np.percentile(r, 95):.3f}]"
                 )
-            grid = np.floor(a * (n + 1) + 1e-9) / (n + 1)
+            n_ref = n if conformal == "cross" else n - n // 2
+            grid = np.floor(a * (n_ref + 1) + 1e-9) / (n_ref + 1)
             print(f"{n:>4} {a:>7.2f} {cells[0]:>22} {cells[1]:>22} {cells[2]:>22} {grid:>7.3f}")
         print(f"     (fit + score {per_fit:.2f} s per draw)")
-    print("grid: floor(target (n+1)) / (n+1), the rate exchangeable frames would give exactly")
+    print(
+        "grid: floor(target (m+1)) / (m+1) with m reference frames (n cross, n/2 split): the"
+        " rate split conformal gives exactly on exchangeable frames"
+    )
 
 
 def criterion_table(seeds: tuple[int, ...]) -> None:
@@ -96,7 +101,7 @@ def criterion_table(seeds: tuple[int, ...]) -> None:
             m = SurfaceModel(selection=crit).fit(sweep.histograms[fit_i])
             score = -m.log_likelihood(sweep.histograms)
             print(
-                f"{centre:>7.2f} {crit:>9} {m.n_components_:>3} {str(m.fold_components_.tolist()):>16}"
+                f"{centre:>7.2f} {crit:>9} {m.n_components_:>3} {m.fold_components_.tolist()!s:>16}"
                 f" {auroc(score[held_i], score[near]):>8.3f} {auroc(score[held_i], score[far]):>8.3f}"
             )
     kinds = [k for k in OBJECT_KINDS]
@@ -130,12 +135,13 @@ def main() -> None:
     ap.add_argument("--draws", type=int, default=40, help="calibration draws per size")
     ap.add_argument("--pool", type=int, default=2000, help="simulated planar frames in the pool")
     ap.add_argument("--seed", type=int, default=11)
+    ap.add_argument("--conformal", choices=("cross", "split"), default="cross")
     ap.add_argument("--skip-fpr", action="store_true")
     ap.add_argument("--skip-criteria", action="store_true")
     args = ap.parse_args()
     logging.basicConfig(level=logging.ERROR)
     if not args.skip_fpr:
-        fpr_table(args.draws, args.pool, args.seed)
+        fpr_table(args.draws, args.pool, args.seed, args.conformal)
     if not args.skip_criteria:
         criterion_table((1, 2, 3))
 

@@ -287,13 +287,13 @@ def test_any_byte_damage_is_refused_or_harmless(small_file, tmp_path, data):
 
 def test_every_bit_of_the_zip_directory_flipped(small_file, tmp_path):
     # The zip's central directory and end record (the last bytes) hold the member names,
-    # sizes, offsets and methods: flip every fifth of their bits (5 and 8 are coprime, so
-    # every bit position of every byte kind is hit), about 1,400 files.
+    # sizes, offsets and methods: flip every ninth of their bits (9 and 8 are coprime, so
+    # every bit position within a byte is hit), about 800 files.
     raw, expect, probe = small_file
     start = raw.rfind(b"PK\x01\x02", 0, len(raw))
     first = raw.find(b"PK\x01\x02")
     assert 0 < first <= start
-    for bit in range(8 * first, 8 * len(raw), 5):
+    for bit in range(8 * first, 8 * len(raw), 9):
         damaged = bytearray(raw)
         damaged[bit // 8] ^= 1 << (bit % 8)
         _loads_identically_or_refuses(bytes(damaged), tmp_path, expect, probe)

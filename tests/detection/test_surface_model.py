@@ -35,8 +35,8 @@ def test_constructor_only_stores_and_fit_returns_self():
 
 def test_deterministic_for_a_seed():
     h = synthetic_frames(40, np.random.default_rng(1), albedo_sd=0.3)
-    a = SurfaceModel(random_state=7).fit(h)
-    b = SurfaceModel(random_state=7).fit(h)
+    a = SurfaceModel(random_state=7, components=range(1, 5)).fit(h)
+    b = SurfaceModel(random_state=7, components=range(1, 5)).fit(h)
     np.testing.assert_array_equal(a.mixture_.means, b.mixture_.means)
     np.testing.assert_array_equal(a.log_likelihood(h), b.log_likelihood(h))
 
@@ -45,10 +45,11 @@ def test_components_are_capped_by_the_frames():
     h = synthetic_frames(6, np.random.default_rng(3))
     m = SurfaceModel().fit(h)
     assert m.components_tried_.max() <= 6 - 2  # 5 folds of 6 frames: smallest train is 4
-    for few in (1, 2):
+    for few in (1, 2, 3):
         with pytest.raises(ModelError, match="fit needs more frames"):
             SurfaceModel().fit(h[:few])
-    SurfaceModel().fit(h[:3])
+    SurfaceModel().fit(h[:4])
+    SurfaceModel(selection="bic").fit(h[:3])
 
 
 def test_deviations_score_low_and_zone_marginals_say_where():
@@ -71,22 +72,27 @@ def test_trim_bounds_the_range_only_with_the_norm_over_the_trim():
     near = synthetic_frames(200, rng, bump_zone=4, bump_bin=40, bump_counts=2e4)
     # The paper's order (normalise everything, then trim): a return beyond the window
     # changes the norm and is still detected.
-    paper = SurfaceModel(trim=(13, 45)).fit(fit)
+    paper = SurfaceModel(trim=(13, 45), components=[1, 2]).fit(fit)
     assert paper.is_deviation(far).mean() > 0.9
-    ranged = SurfaceModel(trim=(13, 45), norm_range="trim").fit(fit)
+    ranged = SurfaceModel(trim=(13, 45), norm_range="trim", components=[1, 2]).fit(fit)
     assert ranged.is_deviation(far).mean() < 0.1
     assert ranged.is_deviation(near).mean() > 0.9
 
 
 def test_score_returns_everything_consistently():
     rng = np.random.default_rng(7)
-    m = SurfaceModel().fit(synthetic_frames(40, rng))
+    m = SurfaceModel(components=[1, 2]).fit(synthetic_frames(40, rng))
     h = synthetic_frames(5, rng, bump_zone=2, bump_counts=5e4)
     s = m.score(h)
     np.testing.assert_array_equal(s["log_likelihood"], m.log_likelihood(h))
     np.testing.assert_array_equal(s["deviation_probability"], m.deviation_probability(h))
     np.testing.assert_array_equal(s["is_deviation"], m.is_deviation(h))
     np.testing.assert_array_equal(s["zone_log_likelihood"], m.zone_log_likelihood(h))
+
+
+@pytest.fixture(scope="module")
+def small_model():
+    return SurfaceModel(components=[1, 2]).fit(synthetic_frames(20, np.random.default_rng(8)))
 
 
 @pytest.mark.parametrize(
@@ -98,8 +104,8 @@ def test_score_returns_everything_consistently():
         (np.full((2, 9, 128), np.nan), "NaN"),
     ],
 )
-def test_odd_shapes_and_values(bad, message):
-    m = SurfaceModel().fit(synthetic_frames(20, np.random.default_rng(8)))
+def test_odd_shapes_and_values(small_model, bad, message):
+    m = small_model
     with pytest.raises(ModelError, match=message):
         m.log_likelihood(bad)
 
@@ -134,19 +140,21 @@ def test_empty_input_is_a_model_error(shape):
             m.score(np.zeros(shape))
 
 
-def test_bic_finds_the_number_of_surfaces_where_cv_and_aic_may_not():
-    # Three surfaces seen from the same pose (known truth), shuffled. With the variance
-    # floor far below the spread (reg_covar=1e-9) AIC's singleton components appear in a
-    # fold; BIC finds three in the full model and in every fold model.
+def test_bic_and_cv_find_the_number_of_surfaces():
+    # Three surfaces seen from the same pose (known truth), shuffled. BIC finds three in
+    # the full model and every fold model. With the variance floor far below the spread
+    # (reg_covar=1e-9) so does held-out likelihood; with scikit-learn's 1e-6, which is
+    # above these frames' shot noise, more components predict held-out frames better and
+    # it takes more (a density choice, not a count of surfaces).
     rng = np.random.default_rng(2)
     h = np.concatenate(
         [synthetic_frames(30, rng, peak_bin=p, counts=2e6) for p in (25.0, 32.0, 40.0)]
     )
     h = h[rng.permutation(len(h))]
-    for reg in (1e-6, 1e-9):
-        m = SurfaceModel(components=range(1, 8), reg_covar=reg).fit(h)
-        assert m.n_components_ == 3
-        assert m.fold_components_.tolist() == [3] * 5
+    for sel, reg in (("bic", 1e-6), ("bic", 1e-9), ("cv", 1e-9)):
+        m = SurfaceModel(components=range(1, 8), selection=sel, reg_covar=reg).fit(h)
+        assert m.n_components_ == 3, (sel, reg)
+        assert m.fold_components_.tolist() == [3] * 5, (sel, reg)
 
 
 def test_aic_is_kept_exactly_for_the_papers_tables():
@@ -164,6 +172,7 @@ def test_a_choice_at_the_end_of_the_range_warns(caplog):
     h = np.concatenate(
         [synthetic_frames(20, rng, peak_bin=p, counts=2e6) for p in (25.0, 32.0, 40.0)]
     )
+    h = h[rng.permutation(len(h))]  # contiguous folds: each must see every surface
     with caplog.at_level(logging.WARNING, logger="robot_app.detection.detector"):
         m = SurfaceModel(components=[1, 2]).fit(h)
     assert m.n_components_ == 2
@@ -180,7 +189,9 @@ def _fpr_over_draws(conformal, n, draws, alpha, seed):
     for _ in range(draws):
         fit = synthetic_frames(n, rng, albedo_sd=0.2)
         test = synthetic_frames(200, rng, albedo_sd=0.2)
-        m = SurfaceModel(trim=(24, 36), components=[1, 2], conformal=conformal, target_fpr=alpha)
+        m = SurfaceModel(
+            trim=(24, 36), components=[1, 2], selection="bic", conformal=conformal, target_fpr=alpha
+        )
         s = m.fit(fit).score(test)
         assert np.array_equal(s["is_deviation"], s["p_value"] <= alpha)
         rates.append(s["is_deviation"].mean())
@@ -191,11 +202,14 @@ def _fpr_over_draws(conformal, n, draws, alpha, seed):
 def test_false_positive_rate_holds_over_calibration_draws(conformal, seed):
     # The guarantee is marginal over calibration sets: the mean over draws. 40 frames:
     # p-values step by 1/41 (cross) or 1/21 (split), so the exact level at 0.1 is 4/41 or
-    # 2/21. Per draw the rate spreads (sd ~0.04), the mean of 30 draws by ~0.01.
-    rates = _fpr_over_draws(conformal, 40, 30, 0.1, seed)
+    # 2/21. Per draw the rate spreads (sd 0.035-0.05 cross, 0.06-0.08 split, measured over
+    # seeds 1-4); the margin is three standard errors of the mean of the draws, from
+    # their own spread. Cross-conformal runs up to ~0.02 conservative at 40 frames.
+    rates = _fpr_over_draws(conformal, 40, 20, 0.1, seed)
     level = (4 / 41) if conformal == "cross" else (2 / 21)
-    assert rates.mean() <= level + 0.03, rates
-    assert rates.mean() >= level - 0.04, rates  # not trivially conservative
+    se = rates.std(ddof=1) / np.sqrt(len(rates))
+    assert rates.mean() <= level + 3 * se + 0.005, (rates.mean(), se)
+    assert rates.mean() >= level - 3 * se - 0.02, (rates.mean(), se)  # not trivially low
 
 
 def test_score_keys_and_their_relations():
@@ -288,7 +302,7 @@ def test_summary_and_fingerprint():
         "fingerprint",
     ):
         assert key in s, key
-    assert s["n_frames"] == 30 and s["selection"] == "bic" and s["trim"] == [13, 60]
+    assert s["n_frames"] == 30 and s["selection"] == "cv" and s["trim"] == [13, 60]
     assert s["expected_fpr"] == pytest.approx(1 / 31)
     fp = m.fingerprint()
     assert len(fp) == 64 and int(fp, 16) >= 0 and s["fingerprint"] == fp

@@ -38,7 +38,7 @@ EXPECT = {
 
 @pytest.fixture(scope="module")
 def results():
-    """AUROC per seed set, method and object kind; and the BIC fits' component counts."""
+    """AUROC per seed set, method and object kind; and our fits' component counts."""
     out = {m: {k: [] for k in EXPECT} for m in ("ours", "peaks", "distances")}
     chosen = []
     for s in SEED_SETS:
@@ -79,7 +79,7 @@ def test_on_average_over_the_objects_the_margin_is_large(results):
     assert ours - base > 0.08, (ours, base)
 
 
-def test_bic_does_not_run_to_the_edge_on_simulated_carpet(results, caplog):
+def test_the_default_selection_does_not_run_to_the_edge_on_simulated_carpet(results, caplog):
     _, chosen = results
     for c, largest in chosen:
         assert c < largest - 5, chosen  # AIC takes 15 of 15 here (bench_calibration.py)
