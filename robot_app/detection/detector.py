@@ -163,10 +163,13 @@ class MixtureDetector:
     def fit(self, x: np.ndarray) -> MixtureDetector:
         """Fit the surface model to frames of a deviation-free plane; returns ``self``.
 
-        ``x``: the detector's input for ``n >= 2`` planar frames (``(n, zones, bins)``
-        raw counts for histogram models).
+        ``x``: the detector's input for ``n`` planar frames (``(n, zones, bins)`` raw
+        counts for histogram models); ``n >= 4`` with the defaults, 30+ for useful
+        p-values. Learned attributes of an earlier fit are cleared first.
         """
         self._check_params()
+        for name in [k for k in vars(self) if k.endswith("_") or k == "_reference_cache"]:
+            delattr(self, name)  # a refit that fails must not leave the old model half-there
         feats = self._features(x, fitting=True)
         n = feats.shape[0]
         n_folds = min(int(self.n_folds), n)

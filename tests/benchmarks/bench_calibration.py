@@ -4,17 +4,19 @@ Run from the repository root: ``python tests/benchmarks/bench_calibration.py [--
 
 1. Achieved false-positive rate. A pool of simulated clear-floor frames (solid carpet,
    centre sensor, a new place, texture draw and noise per frame: exchangeable frames).
-   Each draw fits ``SurfaceModel()`` (BIC, cross-conformal) on ``n`` random frames and
+   Each draw fits ``SurfaceModel()`` (defaults: cv selection, cross-conformal) on ``n``
+   random frames and
    scores 400 other frames; the rate of ``p_value <= target`` is that draw's FPR. Reported
    per ``n`` and target: mean, 5th and 95th percentile over draws, for the frame-level
    p-value, for acting on *any* zone's p-value, and for the previous calibration (query
    scored by the model fitted on all frames, ranked among out-of-fold scores) as the
    baseline from the same fits. The guarantee is about the mean over draws.
 2. Criterion -> components and AUROC: the real plane sweep (fit on the captures within
-   12.5 mm of 0.20 m and 0.28 m as ``tests/detection/test_real_data.py``; held-out planar
-   against planes 2-5 cm and > 5 cm off) and simulated floors (30 clear frames to fit,
-   60 held-out clear against 30 frames of each of the paper's eight objects 0.25-0.6 m
-   ahead; three seeds).
+   12.5 mm of 0.20 m and 0.28 m as ``tests/detection/test_real_data.py``, and within 25 mm
+   for more frames; held-out planar against planes 2-5 cm and > 5 cm off) and simulated
+   floors (30 clear frames to fit, 60 held-out clear against 30 frames of each of the
+   paper's eight objects 0.25-0.6 m ahead; three seeds), with the paper's pre-processing
+   and with the application's (per-zone trims for 0.6 m, normalised over the trim).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout's code
 
-from robot_app.detection import SurfaceModel
+from robot_app.detection import SurfaceModel, zone_trims_for_range
 from robot_app.evaluation.datasets import band_split, load_plane_sweep
 from robot_app.evaluation.metrics import auroc
 from sim.world import OBJECT_KINDS
@@ -91,23 +93,33 @@ def criterion_table(seeds: tuple[int, ...]) -> None:
     print("\ncriterion -> components chosen (full model; fold models) and AUROC")
     sweep = load_plane_sweep()
     print(f"\nreal plane sweep ({sweep.source})")
-    print(f"{'fit at':>7} {'criterion':>9} {'c':>3} {'folds':>16} {'2-5 cm':>8} {'>5 cm':>8}")
-    for centre in (0.20, 0.28):
-        fit_i, held_i = band_split(sweep.dist_to_plane_m, centre)
+    print(
+        f"{'fit at':>7} {'band':>6} {'n':>3} {'criterion':>9} {'c':>3} {'folds':>16} "
+        f"{'2-5 cm':>8} {'>5 cm':>8}  (2-5 cm: 2.5-5 cm for the 25 mm band)"
+    )
+    for centre, half in ((0.20, 0.0125), (0.28, 0.0125), (0.20, 0.025), (0.28, 0.025)):
+        fit_i, held_i = band_split(sweep.dist_to_plane_m, centre, half)
         off = np.abs(sweep.dist_to_plane_m - centre)
-        near = (off >= 0.02 - 1e-9) & (off <= 0.05 + 1e-9)
+        near = (off >= max(0.02, half) - 1e-9) & (off <= 0.05 + 1e-9)  # outside the band
         far = off > 0.05 + 1e-9
         for crit in CRITERIA:
             m = SurfaceModel(selection=crit).fit(sweep.histograms[fit_i])
             score = -m.log_likelihood(sweep.histograms)
             print(
-                f"{centre:>7.2f} {crit:>9} {m.n_components_:>3} {m.fold_components_.tolist()!s:>16}"
+                f"{centre:>7.2f} {half:>6.4f} {len(fit_i):>3} {crit:>9} {m.n_components_:>3} "
+                f"{m.fold_components_.tolist()!s:>16}"
                 f" {auroc(score[held_i], score[near]):>8.3f} {auroc(score[held_i], score[far]):>8.3f}"
             )
-    kinds = [k for k in OBJECT_KINDS]
-    print("\nsimulated floors: 30 frames to fit, AUROC held-out clear vs each object")
+    kinds = list(OBJECT_KINDS)
+    configs = (
+        ("paper", {}),  # trim (13, 73), norm over the histogram
+        ("0.6m/trim", {"trim": zone_trims_for_range(0.6), "norm_range": "trim"}),  # the app's
+    )
     print(
-        f"{'floor':>13} {'seed':>4} {'criterion':>9} {'c':>3} "
+        "\nsimulated floors (centre sensor): 30 frames to fit, AUROC held-out clear vs each object"
+    )
+    print(
+        f"{'floor':>13} {'config':>9} {'seed':>4} {'criterion':>9} {'c':>3} {'folds':>17} "
         + " ".join(f"{k[:7]:>7}" for k in kinds)
         + f" {'mean':>6}"
     )
@@ -119,15 +131,18 @@ def criterion_table(seeds: tuple[int, ...]) -> None:
                 k: floor_frames(30, 10 * seed + 3 + j, kind=k, material=floor)
                 for j, k in enumerate(kinds)
             }
-            for crit in CRITERIA:
-                m = SurfaceModel(selection=crit).fit(fit)
-                h = -m.log_likelihood(held)
-                a = [auroc(h, -m.log_likelihood(objs[k])) for k in kinds]
-                print(
-                    f"{floor:>13} {seed:>4} {crit:>9} {m.n_components_:>3} "
-                    + " ".join(f"{v:>7.3f}" for v in a)
-                    + f" {np.mean(a):>6.3f}"
-                )
+            for cname, cfg in configs:
+                for crit in CRITERIA:
+                    m = SurfaceModel(selection=crit, **cfg).fit(fit)
+                    h = -m.log_likelihood(held)
+                    a = [auroc(h, -m.log_likelihood(objs[k])) for k in kinds]
+                    print(
+                        f"{floor:>13} {cname:>9} {seed:>4} {crit:>9} {m.n_components_:>3} "
+                        f"{m.fold_components_.tolist()!s:>17} "
+                        + " ".join(f"{v:>7.3f}" for v in a)
+                        + f" {np.mean(a):>6.3f}",
+                        flush=True,
+                    )
 
 
 def main() -> None:

@@ -309,3 +309,11 @@ def test_summary_and_fingerprint():
     assert SurfaceModel(trim=(13, 60), components=range(1, 4)).fit(h).fingerprint() == fp
     m.target_fpr = 0.1
     assert m.fingerprint() != fp
+
+
+def test_a_failed_refit_leaves_no_stale_model():
+    m = SurfaceModel(components=[1, 2]).fit(synthetic_frames(20, np.random.default_rng(14)))
+    with pytest.raises(ModelError):
+        m.fit(np.zeros((20, 9, 128)))
+    with pytest.raises(ModelError, match="not fitted"):
+        m.score(synthetic_frames(2, np.random.default_rng(15)))
