@@ -45,11 +45,16 @@ smallest possible p-value is ``1 / (n_ref + 1)``: with fewer reference frames th
 ``1/target_fpr - 1`` (19 at 0.05) ``is_deviation`` can never fire, and ``fit`` warns.
 
 Zones: each zone's marginal log-likelihood (exact for a spherical mixture) gets a p-value
-the same way (``zone_p_value``), for steering. The frame-level p-value (``p_value``, the
-one ``is_deviation`` uses) is the conformal p-value of the joint log-likelihood over all
-zones: one statistic, so its guarantee holds for the frame, whatever zone deviates.
-Reacting to *any* zone's p-value instead tests nine times and can see up to nine times
-``target_fpr``.
+the same way (``zone_p_value``), for steering. Reacting to *any* zone's p-value tests
+nine times and sees up to nine times ``target_fpr`` (measured: 0.21 at 0.05). The
+frame-level p-value (``p_value``, the one ``is_deviation`` uses) is the conformal p-value
+of one statistic per frame over all zones, so its guarantee holds for the frame whatever
+zone deviates. ``frame_statistic="min_zone"`` (default): the least standardised zone
+log-likelihood, ``min_z (ll_z - mean_z) / sd_z`` with each fold model's mean and sd over
+its own training frames: a deviation in one zone counts fully (mean AUROC over the
+paper's eight simulated objects on carpet 0.90-0.94 against 0.88-0.91 for the joint,
+three seeds; ``tests/benchmarks/bench_calibration.py``).
+``"joint"``: the joint log-likelihood over all zones (the paper's score).
 """
 
 from __future__ import annotations
@@ -69,6 +74,7 @@ log = logging.getLogger(__name__)
 
 SELECTIONS = ("cv", "bic", "aic")
 CONFORMALS = ("cross", "split")
+FRAME_STATISTICS = ("min_zone", "joint")
 _PATIENCE = 3  # bic / cv: stop the sweep after this many counts no better than the best
 _INNER_FOLDS = 3  # cv inside each calibration fold's training frames (cost: K x 3 fits)
 
@@ -87,6 +93,7 @@ class MixtureDetector:
         "random_state",
         "selection",
         "conformal",
+        "frame_statistic",
         "n_folds",
         "reg_covar",
         "n_init",
@@ -101,6 +108,7 @@ class MixtureDetector:
         random_state: int | None = 0,
         selection: str = "cv",
         conformal: str = "cross",
+        frame_statistic: str = "min_zone",
         n_folds: int = 5,
         reg_covar: float = 1e-6,
         n_init: int = 1,
@@ -111,6 +119,7 @@ class MixtureDetector:
         self.random_state = random_state
         self.selection = selection
         self.conformal = conformal
+        self.frame_statistic = frame_statistic
         self.n_folds = n_folds
         self.reg_covar = reg_covar
         self.n_init = n_init
@@ -262,7 +271,8 @@ class MixtureDetector:
         """Fold models (each selected and fitted without its fold) and their references."""
         n = feats.shape[0]
         models, comps, fold_of = [], [], np.full(n, -1, dtype=np.int64)
-        joint, zone = [], []
+        joint, zone, stat, centers, scales = [], [], [], [], []
+        groups = self._groups()
         for k, held in enumerate(folds):
             train = np.setdiff1d(np.arange(n), held)
             cap = len(train)
@@ -274,15 +284,34 @@ class MixtureDetector:
             models.append(m)
             comps.append(c)
             fold_of[held] = k
-            z, j = m.group_log_density(feats[held], self._groups())
+            # The zones' scale, from the fold model's own training frames only (so the
+            # statistic stays a function of the model: the conformal argument holds).
+            zt, _ = m.group_log_density(feats[train], groups)
+            center, scale = zt.mean(axis=0), zt.std(axis=0)
+            scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+            centers.append(center)
+            scales.append(scale)
+            z, j = m.group_log_density(feats[held], groups)
             zone.append(z)
             joint.append(j)
+            stat.append(self._frame_stat(z, j, center, scale))
         order = np.concatenate(folds)
         self.fold_mixtures_ = models
         self.fold_components_ = np.array(comps, dtype=np.int64)
+        self.fold_zone_center_ = np.array(centers)
+        self.fold_zone_scale_ = np.array(scales)
         self.calibration_fold_ = fold_of[order]
         self.calibration_log_likelihood_ = np.concatenate(joint)
         self.calibration_zone_log_likelihood_ = np.concatenate(zone, axis=0)
+        self.calibration_statistic_ = np.concatenate(stat)
+
+    def _frame_stat(
+        self, zone: np.ndarray, joint: np.ndarray, center: np.ndarray, scale: np.ndarray
+    ) -> np.ndarray:
+        """The frame statistic (larger = more planar): see ``frame_statistic``."""
+        if self.frame_statistic == "joint":
+            return joint
+        return ((zone - center) / scale).min(axis=1)
 
     def _fit_mixture(self, feats: np.ndarray, c: int) -> SphericalMixture:
         return fit_spherical(
@@ -317,6 +346,10 @@ class MixtureDetector:
             raise ModelError(f"selection must be one of {SELECTIONS}, got {self.selection!r}")
         if self.conformal not in CONFORMALS:
             raise ModelError(f"conformal must be one of {CONFORMALS}, got {self.conformal!r}")
+        if self.frame_statistic not in FRAME_STATISTICS:
+            raise ModelError(
+                f"frame_statistic must be one of {FRAME_STATISTICS}, got {self.frame_statistic!r}"
+            )
         rs = self.random_state
         if rs is not None and (isinstance(rs, bool) or not isinstance(rs, int | np.integer)):
             raise ModelError(f"random_state must be an integer or None, got {rs!r}")
@@ -363,7 +396,7 @@ class MixtureDetector:
 
         - ``log_likelihood (n,)``, ``zone_log_likelihood (n, zones)``: under the model
           fitted on all calibration frames (``mixture_``);
-        - ``p_value (n,)``: the frame-level conformal p-value (joint log-likelihood under
+        - ``p_value (n,)``: the frame-level conformal p-value (the frame statistic under
           every fold model, ranked among that fold's reference frames);
           ``deviation_probability = 1 - p_value``; ``is_deviation = p_value <=
           target_fpr``, whose false-positive rate on planar frames the module docstring
@@ -379,7 +412,8 @@ class MixtureDetector:
         zone_count = np.zeros(zone.shape)
         for k, (ref, zone_ref) in enumerate(self._references()):
             zk, jk = self.fold_mixtures_[k].group_log_density(feats, groups)
-            count += np.searchsorted(ref, jk, side="right")
+            tk = self._frame_stat(zk, jk, self.fold_zone_center_[k], self.fold_zone_scale_[k])
+            count += np.searchsorted(ref, tk, side="right")
             for z in range(zone.shape[1]):
                 zone_count[:, z] += np.searchsorted(zone_ref[:, z], zk[:, z], side="right")
         n_ref = self.calibration_log_likelihood_.shape[0]
@@ -396,18 +430,18 @@ class MixtureDetector:
         }
 
     def _references(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per fold: its frames' sorted joint and per-zone (column-sorted) scores."""
+        """Per fold: its frames' sorted frame statistics and per-zone (column-sorted) scores."""
         cached = self.__dict__.get("_reference_cache")
-        if cached is None or cached[0] is not self.calibration_log_likelihood_:
+        if cached is None or cached[0] is not self.calibration_statistic_:
             fold = self.calibration_fold_
             refs = [
                 (
-                    np.sort(self.calibration_log_likelihood_[fold == k]),
+                    np.sort(self.calibration_statistic_[fold == k]),
                     np.sort(self.calibration_zone_log_likelihood_[fold == k], axis=0),
                 )
                 for k in range(len(self.fold_mixtures_))
             ]
-            cached = (self.calibration_log_likelihood_, refs)
+            cached = (self.calibration_statistic_, refs)
             self._reference_cache = cached
         return cached[1]
 

@@ -48,6 +48,9 @@ _ARRAYS = (
     "fold_means",
     "fold_variances",
     "fold_components",
+    "fold_zone_center",
+    "fold_zone_scale",
+    "calibration_statistic",
     "calibration_log_likelihood",
     "calibration_zone_log_likelihood",
     "calibration_fold",
@@ -104,6 +107,9 @@ def _arrays(model) -> dict[str, np.ndarray]:
         "fold_means": np.concatenate([f.means for f in folds]),
         "fold_variances": np.concatenate([f.variances for f in folds]),
         "fold_components": np.asarray(model.fold_components_, dtype=np.int64),
+        "fold_zone_center": np.asarray(model.fold_zone_center_, dtype=np.float64),
+        "fold_zone_scale": np.asarray(model.fold_zone_scale_, dtype=np.float64),
+        "calibration_statistic": np.asarray(model.calibration_statistic_, dtype=np.float64),
         "calibration_log_likelihood": model.calibration_log_likelihood_,
         "calibration_zone_log_likelihood": model.calibration_zone_log_likelihood_,
         "calibration_fold": np.asarray(model.calibration_fold_, dtype=np.int64),
@@ -333,6 +339,16 @@ def _restore(path: Path, model, a: dict[str, np.ndarray], learned: dict) -> None
         or ref.shape[0] > learned["n_frames_"]
     ):
         raise ModelFileError(f"{path}: calibration arrays do not match the mixtures")
+    center, scale, stat = a["fold_zone_center"], a["fold_zone_scale"], a["calibration_statistic"]
+    if (
+        center.shape != (len(folds), n_zones)
+        or scale.shape != center.shape
+        or stat.shape != ref.shape
+        or any(x.dtype != np.float64 for x in (center, scale, stat))
+        or not (np.isfinite(center).all() and np.isfinite(scale).all() and np.isfinite(stat).all())
+        or not np.all(scale > 0)
+    ):
+        raise ModelFileError(f"{path}: the frame statistic's arrays are invalid")
     tried, aics, crit = a["components_tried"], a["aic"], a["criterion"]
     if (
         tried.ndim != 1
@@ -350,6 +366,9 @@ def _restore(path: Path, model, a: dict[str, np.ndarray], learned: dict) -> None
     model.calibration_log_likelihood_ = ref
     model.calibration_zone_log_likelihood_ = zone_ref
     model.calibration_fold_ = fold
+    model.fold_zone_center_ = center
+    model.fold_zone_scale_ = scale
+    model.calibration_statistic_ = stat
     model.components_tried_ = tried
     model.aic_ = aics
     model.criterion_ = crit

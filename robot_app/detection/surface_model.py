@@ -39,6 +39,9 @@ class SurfaceModel(MixtureDetector):
     conformal : "cross" (default) or "split"
         How the p-values are calibrated (cross-conformal over ``n_folds`` contiguous folds,
         or split conformal on the second half of the frames).
+    frame_statistic : "min_zone" (default) or "joint"
+        What the frame-level p-value ranks: the least standardised zone log-likelihood,
+        or the joint log-likelihood (see ``robot_app.detection.detector``).
     ambient, normalize, norm, norm_range
         Pre-processing switches (see ``robot_app.detection.preprocess``). Use
         ``norm_range="trim"`` when the trim window must bound the detection range.
@@ -48,9 +51,11 @@ class SurfaceModel(MixtureDetector):
     Learned attributes (after ``fit``; the constructor's parameters are never changed):
     ``trim_`` (validated window(s)), ``mixture_`` (fitted on all frames), ``n_components_``,
     ``components_tried_``, ``criterion_``, ``aic_``, ``n_frames_``, ``n_zones_``,
-    ``n_bins_``, ``fold_mixtures_``, ``fold_components_``, ``calibration_fold_ (n_ref,)``,
-    ``calibration_log_likelihood_ (n_ref,)``, ``calibration_zone_log_likelihood_ (n_ref,
-    zones)`` (each reference frame under its fold's model).
+    ``n_bins_``, ``fold_mixtures_``, ``fold_components_``, ``fold_zone_center_``,
+    ``fold_zone_scale_ (folds, zones)``, ``calibration_fold_ (n_ref,)``,
+    ``calibration_statistic_ (n_ref,)``, ``calibration_log_likelihood_ (n_ref,)``,
+    ``calibration_zone_log_likelihood_ (n_ref, zones)`` (each reference frame under its
+    fold's model).
 
     Input everywhere: ``H (n, zones, bins)`` raw counts (zones=9, bins=128 for the TMF8820).
     ``fit`` first runs ``check_calibration_frames``.
@@ -76,6 +81,7 @@ class SurfaceModel(MixtureDetector):
         *,
         selection: str = "cv",
         conformal: str = "cross",
+        frame_statistic: str = "min_zone",
         ambient: bool = True,
         normalize: bool = True,
         norm: str = "ambient_removed",
@@ -91,6 +97,7 @@ class SurfaceModel(MixtureDetector):
             random_state=random_state,
             selection=selection,
             conformal=conformal,
+            frame_statistic=frame_statistic,
             n_folds=n_folds,
             reg_covar=reg_covar,
             n_init=n_init,

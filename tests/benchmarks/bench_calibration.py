@@ -11,12 +11,14 @@ Run from the repository root: ``python tests/benchmarks/bench_calibration.py [--
    p-value, for acting on *any* zone's p-value, and for the previous calibration (query
    scored by the model fitted on all frames, ranked among out-of-fold scores) as the
    baseline from the same fits. The guarantee is about the mean over draws.
-2. Criterion -> components and AUROC: the real plane sweep (fit on the captures within
+2. Criterion -> components and AUROC (of the log-likelihood): the real plane sweep (fit on the captures within
    12.5 mm of 0.20 m and 0.28 m as ``tests/detection/test_real_data.py``, and within 25 mm
    for more frames; held-out planar against planes 2-5 cm and > 5 cm off) and simulated
    floors (30 clear frames to fit, 60 held-out clear against 30 frames of each of the
    paper's eight objects 0.25-0.6 m ahead; three seeds), with the paper's pre-processing
    and with the application's (per-zone trims for 0.6 m, normalised over the trim).
+3. Frame statistic -> AUROC: the joint log-likelihood against the least standardised
+   zone log-likelihood (``frame_statistic="min_zone"``, the default), same protocol.
 """
 
 from __future__ import annotations
@@ -145,6 +147,38 @@ def criterion_table(seeds: tuple[int, ...]) -> None:
                     )
 
 
+def statistic_table(seeds: tuple[int, ...]) -> None:
+    """AUROC of the two frame statistics, each from the model fitted on all frames."""
+    print("\nframe statistic -> AUROC, held-out clear vs each object (solid carpet, 30 to fit)")
+    kinds = list(OBJECT_KINDS)
+    print(f"{'config':>9} {'seed':>4} {'statistic':>9} " + " ".join(f"{k[:7]:>7}" for k in kinds))
+    for cname, cfg in (
+        ("paper", {}),
+        ("0.6m/trim", {"trim": zone_trims_for_range(0.6), "norm_range": "trim"}),
+    ):
+        for seed in seeds:
+            fit = floor_frames(30, 100 * seed + 1)
+            held = floor_frames(60, 100 * seed + 2)
+            objs = {k: floor_frames(30, 100 * seed + 3 + j, kind=k) for j, k in enumerate(kinds)}
+            m = SurfaceModel(**cfg).fit(fit)
+            ins = m.zone_log_likelihood(fit)
+            mu, sd = ins.mean(axis=0), ins.std(axis=0)
+            stats = {
+                "joint": lambda h, m=m: m.log_likelihood(h),
+                "min_zone": lambda h, m=m, mu=mu, sd=sd: ((m.zone_log_likelihood(h) - mu) / sd).min(
+                    axis=1
+                ),
+            }
+            for name, f in stats.items():
+                a = [auroc(-f(held), -f(objs[k])) for k in kinds]
+                print(
+                    f"{cname:>9} {seed:>4} {name:>9} "
+                    + " ".join(f"{v:>7.3f}" for v in a)
+                    + f"  mean {np.mean(a):.3f}",
+                    flush=True,
+                )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--draws", type=int, default=40, help="calibration draws per size")
@@ -153,12 +187,15 @@ def main() -> None:
     ap.add_argument("--conformal", choices=("cross", "split"), default="cross")
     ap.add_argument("--skip-fpr", action="store_true")
     ap.add_argument("--skip-criteria", action="store_true")
+    ap.add_argument("--skip-statistics", action="store_true")
     args = ap.parse_args()
     logging.basicConfig(level=logging.ERROR)
     if not args.skip_fpr:
         fpr_table(args.draws, args.pool, args.seed, args.conformal)
     if not args.skip_criteria:
         criterion_table((1, 2, 3))
+    if not args.skip_statistics:
+        statistic_table((1, 2, 3))
 
 
 if __name__ == "__main__":
