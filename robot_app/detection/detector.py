@@ -450,7 +450,7 @@ class MixtureDetector:
         """What was fitted, as plain values (for logs and session records).
 
         Keys: ``class``, ``n_components``, ``components_tried``, ``selection``,
-        ``conformal``, ``fold_components``, ``target_fpr``, ``n_frames``,
+        ``conformal``, ``frame_statistic``, ``fold_components``, ``target_fpr``, ``n_frames``,
         ``n_reference``, ``min_p_value`` (``1/(n_reference+1)``), ``expected_fpr``
         (the largest attainable p-value at or below ``target_fpr``, which is the
         false-positive rate of exchangeable planar frames up to the cross-conformal
@@ -464,6 +464,7 @@ class MixtureDetector:
             "components_tried": [int(c) for c in self.components_tried_],
             "selection": self.selection,
             "conformal": self.conformal,
+            "frame_statistic": self.frame_statistic,
             "fold_components": [int(c) for c in self.fold_components_],
             "target_fpr": float(self.target_fpr),
             "n_frames": int(self.n_frames_),
