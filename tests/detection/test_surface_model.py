@@ -317,3 +317,29 @@ def test_a_failed_refit_leaves_no_stale_model():
         m.fit(np.zeros((20, 9, 128)))
     with pytest.raises(ModelError, match="not fitted"):
         m.score(synthetic_frames(2, np.random.default_rng(15)))
+
+
+@pytest.mark.parametrize("statistic", ["min_zone", "joint"])
+def test_p_value_is_the_documented_cross_conformal_rank(statistic):
+    rng = np.random.default_rng(16)
+    fit = synthetic_frames(25, rng)
+    m = SurfaceModel(trim=(20, 40), components=[1, 2], frame_statistic=statistic).fit(fit)
+    q = np.concatenate(
+        [synthetic_frames(6, rng), synthetic_frames(3, rng, bump_zone=5, bump_counts=2e4)]
+    )
+    x = m._features(q, fitting=False)
+    count = np.zeros(len(q))
+    for k, fm in enumerate(m.fold_mixtures_):
+        zone, joint = fm.group_log_density(x, 9)
+        if statistic == "joint":
+            t = joint
+        else:
+            t = ((zone - m.fold_zone_center_[k]) / m.fold_zone_scale_[k]).min(axis=1)
+        ref = m.calibration_statistic_[m.calibration_fold_ == k]
+        count += (ref[None, :] <= t[:, None]).sum(axis=1)
+    np.testing.assert_allclose(m.score(q)["p_value"], (1 + count) / 26)
+    # each fold's zone scale comes from its own training frames, not its held-out fold
+    k = 0
+    train = np.flatnonzero(m.calibration_fold_ != k)
+    zt, _ = m.fold_mixtures_[k].group_log_density(m._features(fit, fitting=False)[train], 9)
+    np.testing.assert_allclose(m.fold_zone_center_[k], zt.mean(axis=0))
