@@ -1,8 +1,8 @@
 """Simulated TMF8820 frames of a floor, clear or with one of the paper's objects ahead.
 
 Uses only the simulator's public API (``sim.world.load_world_dict``, ``World.scene()``,
-``World.sensors``, ``sim.emulator.TMF8820Emulator(...).render``, ``Pose``,
-``rotation_ypr``). Each frame is a new place on the floor, with its own emulator seed (so
+``World.sensors``, ``sim.emulator.TMF8820Emulator(...).render`` and its ``Pose``); the
+sensor's rotation is built here (x forward, y left, z up; yaw, then pitch down, then roll). Each frame is a new place on the floor, with its own emulator seed (so
 its own texture draw and noise) and a small pitch jitter like the robot's vibration.
 """
 
@@ -12,10 +12,21 @@ import math
 
 import numpy as np
 
-from sim.emulator import Pose, TMF8820Emulator, rotation_ypr
+from sim.emulator import Pose, TMF8820Emulator
 from sim.world import load_world_dict
 
 VIBRATION_RAD = math.radians(0.3)
+
+
+def rotation_ypr(yaw: float, pitch_down: float, roll: float = 0.0) -> np.ndarray:
+    """Columns: the sensor's forward, left and up axes in world coordinates."""
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    cp, sp = math.cos(pitch_down), math.sin(pitch_down)
+    cr, sr = math.cos(roll), math.sin(roll)
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])  # +pitch tips x down
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return rz @ ry @ rx
 
 
 def floor_frames(
