@@ -39,8 +39,9 @@ frame from a drive over the same floor is close to that, not exactly): with
 ``conformal="split"``, ``P(p <= a) <= a`` for every ``a`` (split conformal; Vovk et al.
 2005, Bates et al. 2023). With ``"cross"``, ``P(p <= a) <= 2a + (1 - K/n) / (K + 1)``
 in the worst case (the CV+ bound of Barber, Candes, Ramdas & Tibshirani 2021,
-Theorem 4); in practice it is close to ``a`` (tests/benchmarks/bench_calibration.py
-measures it over many calibration draws). ``is_deviation = p <= target_fpr``. The
+Theorem 4); measured over 40 calibration draws of simulated carpet it is at or below
+``a`` (0.070, 0.086, 0.077 at ``a = 0.1`` for 30, 60, 120 frames; 0.024, 0.037, 0.039
+at 0.05: tests/benchmarks/bench_calibration.py). ``is_deviation = p <= target_fpr``. The
 smallest possible p-value is ``1 / (n_ref + 1)``: with fewer reference frames than
 ``1/target_fpr - 1`` (19 at 0.05) ``is_deviation`` can never fire, and ``fit`` warns.
 
