@@ -7,10 +7,11 @@ the spread over eight other seed sets (``1000 s + ...``, s = 0..7; mean and sd p
 set measured with this file's protocol, see the table below): the floor is the mean less
 at least 2.5 standard errors of a three-set mean, so another choice of seeds passes too.
 
-measured over 8 seed sets (mean +- sd of one set): ours / best of peaks and distances
-  bottle_cap 0.961+-0.023 / 0.71   cable 0.664+-0.050 / 0.54   chair 0.976+-0.019 / 0.89
-  fork 0.994+-0.007 / 0.83   glove 1.000 / 0.94   sd_card 0.657+-0.026 / 0.52
-  tennis_ball 1.000 / 0.87   wall 0.970+-0.019 / 0.94 (ours - best baseline: +0.028+-0.028)
+measured over 8 seed sets (mean +- sd of one set; defaults: cv selection): ours / best of
+peaks and distances
+  bottle_cap 0.967+-0.021 / 0.68   cable 0.663+-0.056 / 0.56   chair 0.974+-0.020 / 0.89
+  fork 0.996+-0.003 / 0.82   glove 1.000 / 0.94   sd_card 0.663+-0.028 / 0.52
+  tennis_ball 1.000 / 0.87   wall 0.970+-0.020 / 0.95 (ours - best baseline: +0.024+-0.025)
 """
 
 import logging
