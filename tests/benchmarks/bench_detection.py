@@ -2,9 +2,11 @@
 
 Run from the repository root: ``python tests/benchmarks/bench_detection.py [--memory-frames N]``
 
-Both baselines do the same work as ``SurfaceModel()`` (BIC sweep stopping after three
-worse counts, a model selected and fitted per calibration fold, every fold model scoring
-the query, cross-conformal p-value), written plainly:
+Both baselines do the same work as ``SurfaceModel(selection="bic",
+frame_statistic="joint")`` ("ours" in the table: BIC sweep stopping after three worse
+counts, a model selected and fitted per calibration fold, every fold model scoring the
+query, cross-conformal p-value of the joint log-likelihood), written plainly; the
+defaults' own figures (held-out-likelihood selection, min-zone statistic) follow:
 
 - "sklearn": the straightforward port. Ambient level per histogram with
   ``sklearn.neighbors.KernelDensity``: fit on the histogram's values, score them all,
@@ -164,12 +166,13 @@ def main() -> None:
     queries = h[1::2]
     print(f"data: {len(train)} real frames to fit, {len(queries)} real frames to score\n")
 
-    t_ours = timed(lambda: SurfaceModel().fit(train), 3)
+    same = {"selection": "bic", "frame_statistic": "joint"}  # the baselines' work
+    t_ours = timed(lambda: SurfaceModel(**same).fit(train), 3)
     t_sk = timed(lambda: BaselineModel().fit(train), 1)
     t_np = timed(lambda: BaselineModel(grid=True).fit(train), 3)
-    ours = SurfaceModel().fit(train)
+    ours = SurfaceModel(**same).fit(train)
     sk, npg = BaselineModel().fit(train), BaselineModel(grid=True).fit(train)
-    print(f"SurfaceModel: {ours.n_components_} components, folds {ours.fold_components_.tolist()}")
+    print(f"ours: {ours.n_components_} components, folds {ours.fold_components_.tolist()}")
     head = f"{'figure':<40}{'ours':>10}{'sklearn':>10}{'ratio':>8}{'np grid':>10}{'ratio':>8}"
     print(head)
 
@@ -185,7 +188,7 @@ def main() -> None:
     lat_sk = timed(lambda: sk.deviation_probability(one), max(5, args.repeat // 10))
     lat_np = timed(lambda: npg.deviation_probability(one), args.repeat)
     row("one frame -> probability (ms)", lat_ours * 1e3, lat_sk * 1e3, lat_np * 1e3, ".3f")
-    models = [SurfaceModel().fit(train) for _ in range(3)]
+    models = [SurfaceModel(**same).fit(train) for _ in range(3)]
     three = [queries[i : i + 1] for i in range(3)]
     lat3 = timed(
         lambda: [m.deviation_probability(f) for m, f in zip(models, three, strict=True)],
@@ -210,6 +213,16 @@ def main() -> None:
         f"\nmax |P_ours - P_baseline| over {len(queries)} real frames: sklearn "
         f"{np.abs(p - sk.deviation_probability(queries)).max():.3f}, numpy grid "
         f"{np.abs(p - npg.deviation_probability(queries)).max():.3f}"
+    )
+
+    default = SurfaceModel().fit(train)
+    t_def = timed(lambda: SurfaceModel().fit(train), 3)
+    lat_def = timed(lambda: default.deviation_probability(one), args.repeat)
+    t_def_b = timed(lambda: default.deviation_probability(batch), 3)
+    print(
+        f"\nSurfaceModel() defaults ({default.n_components_} components, folds "
+        f"{default.fold_components_.tolist()}): fit {t_def:.3f} s, one frame "
+        f"{lat_def * 1e3:.3f} ms, batch {len(batch) / t_def_b:.0f} frames/s"
     )
 
     n, chunk = args.memory_frames, 1000
