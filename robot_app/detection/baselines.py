@@ -67,7 +67,7 @@ class PeakModel(MixtureDetector):
         self._histogram_shape(h, fitting=fitting)
         if fitting:
             self.window_ = check_trim(self.window, h.shape[2])
-            check_calibration_frames(h, name=type(self).__name__, trim=self.window_)
+            check_calibration_frames(h, name=type(self).__name__, trim=None)
         return bin_to_range(spline_peak_bins(h, self.window_))
 
     def _check_loaded(self) -> None:

@@ -52,12 +52,11 @@ def check_calibration_frames(
     ambient) inside its trim window, from bin ``FIRST_FLOOR_BIN`` on (before it, the
     cover glass's crosstalk), in any frame.
 
-    The last one matters with ``norm_range="trim"``: such a zone's features are
-    normalised noise, far wider than a floor's, and the mixture's one variance per
-    component widens for every zone, which blunts the model. A sensor pitched down with
-    the top of its field of view level sees the floor in its top zones only from about
-    ``height / sin(12 deg)`` (0.48 m at 10 cm up): give those zones a longer window
-    (per-zone ``trim``) or the whole sensor a longer range.
+    ``fit`` runs this with ``trim=None`` (the floor anywhere in the histogram): a sensor
+    pitched down with the top of its field of view level sees the floor in its top zones
+    only from about ``height / sin(12 deg)`` (0.48 m at 10 cm up), and within a shorter
+    range an empty view is those zones' clear view. Pass the trim to ask the stricter
+    question, whether every zone sees the floor inside the detection range.
     """
     where = f"{name}: calibration frames"
     arr = np.asarray(H)

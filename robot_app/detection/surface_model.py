@@ -58,7 +58,7 @@ class SurfaceModel(MixtureDetector):
     fold's model).
 
     Input everywhere: ``H (n, zones, bins)`` raw counts (zones=9, bins=128 for the TMF8820).
-    ``fit`` first runs ``check_calibration_frames``.
+    ``fit`` first runs ``check_calibration_frames`` over the whole histogram (``trim=None``).
     """
 
     _param_names = (
@@ -135,8 +135,11 @@ class SurfaceModel(MixtureDetector):
         if fitting:
             self._check_preprocessing()
             self.trim_ = check_zone_trims(self.trim, h.shape[1], h.shape[2])
+            # the floor must show somewhere in the histogram, not inside the trim: a
+            # forward-looking mount's top row meets the floor only beyond a short range,
+            # and seeing nothing within range is that zone's clear view
             check_calibration_frames(
-                h, name=type(self).__name__, trim=self.trim_, sigma=float(self.sigma)
+                h, name=type(self).__name__, trim=None, sigma=float(self.sigma)
             )
         opts = {
             "sigma": float(self.sigma),

@@ -46,10 +46,11 @@ def test_demo_with_too_few_fit_frames_is_a_clear_error():
 def test_demo_refuses_a_bad_save_path_before_the_run(tmp_path):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    r = run("demo", "--save-model", str(blocker / "m.npz"))
-    assert r.returncode == 1, r.stderr
-    assert "Traceback" not in r.stderr and "--save-model" in r.stderr
-    assert "AUROC" not in r.stdout  # refused before fitting anything
+    for bad in (blocker / "m.npz", tmp_path):
+        r = run("demo", "--save-model", str(bad))
+        assert r.returncode == 1, r.stderr
+        assert "Traceback" not in r.stderr and "--save-model" in r.stderr
+        assert "AUROC" not in r.stdout  # refused before fitting anything
     r = run("demo", "--data", "/dev/zero")
     assert r.returncode == 1 and "not a regular file" in r.stderr
 

@@ -84,5 +84,6 @@ def test_the_floor_must_show_inside_the_trim():
     check_calibration_frames(h, trim=(13, 40))
     with pytest.raises(ModelError, match="never see the floor"):
         check_calibration_frames(h, trim=(100, 128))
-    with pytest.raises(ModelError, match="never see the floor"):
-        PeakModel(window=(100, 128)).fit(h)
+    # fitting checks the whole histogram: a zone that meets the floor only beyond the
+    # detection range (a forward-looking mount's top row) is usable, its clear view is empty
+    PeakModel(window=(100, 128)).fit(h)
