@@ -6,13 +6,18 @@ contiguous groups, one per zone (``_features``, ``_groups``); everything else is
 Model selection (``selection``): a spherical mixture is fitted for component counts from
 ``components`` (capped so that every calibration fold can fit them) and one is kept:
 
+- ``"cv"`` (default): most held-out log-likelihood over contiguous folds of the frames
+  it is given (``n_folds`` for the model on all frames, 3 inside each calibration fold's
+  training frames, which bounds the cost); the count sweep stops once three counts in a
+  row are no better than the best. A component that holds one frame earns nothing on
+  held-out frames, so this does not run to the edge.
+- ``"bic"``: least ``rho ln(n) - 2 sum log L`` (same stop). A component holding one
+  frame collapses to the variance floor and gains about ``k/2 ln(spread / reg_covar)``;
+  BIC charges ``k/2 ln(n)``, so once the frames' spread exceeds ``n * reg_covar`` (30
+  simulated carpet frames normalised over a 0.6 m trim) BIC runs to the edge too.
 - ``"aic"``: the paper's Eq. 4, least ``2 rho - 2 sum log L`` over every count (as the
-  paper's tables were made). On histograms it tends to run to the largest count: a
-  component holding one frame shrinks to the variance floor and gains more likelihood
-  than AIC charges for its ~k parameters.
-- ``"bic"`` (default): least ``rho ln(n) - 2 sum log L``; the count sweep stops once three
-  counts in a row are no better than the best.
-- ``"cv"``: most held-out log-likelihood over ``n_folds`` contiguous folds (same stop).
+  paper's tables were made). On floors it takes the largest count allowed, for the
+  same reason with a smaller charge.
 
 Whichever is used, ``fit`` warns when the choice is the largest count tried.
 
@@ -34,17 +39,23 @@ frame from a drive over the same floor is close to that, not exactly): with
 ``conformal="split"``, ``P(p <= a) <= a`` for every ``a`` (split conformal; Vovk et al.
 2005, Bates et al. 2023). With ``"cross"``, ``P(p <= a) <= 2a + (1 - K/n) / (K + 1)``
 in the worst case (the CV+ bound of Barber, Candes, Ramdas & Tibshirani 2021,
-Theorem 4); in practice it is close to ``a`` (tests/benchmarks/bench_calibration.py
-measures it over many calibration draws). ``is_deviation = p <= target_fpr``. The
+Theorem 4); measured over 40 calibration draws of simulated carpet it is at or below
+``a`` (0.070, 0.086, 0.077 at ``a = 0.1`` for 30, 60, 120 frames; 0.024, 0.037, 0.039
+at 0.05: tests/benchmarks/bench_calibration.py). ``is_deviation = p <= target_fpr``. The
 smallest possible p-value is ``1 / (n_ref + 1)``: with fewer reference frames than
 ``1/target_fpr - 1`` (19 at 0.05) ``is_deviation`` can never fire, and ``fit`` warns.
 
 Zones: each zone's marginal log-likelihood (exact for a spherical mixture) gets a p-value
-the same way (``zone_p_value``), for steering. The frame-level p-value (``p_value``, the
-one ``is_deviation`` uses) is the conformal p-value of the joint log-likelihood over all
-zones: one statistic, so its guarantee holds for the frame, whatever zone deviates.
-Reacting to *any* zone's p-value instead tests nine times and can see up to nine times
-``target_fpr``.
+the same way (``zone_p_value``), for steering. Reacting to *any* zone's p-value tests
+nine times and sees up to nine times ``target_fpr`` (measured: 0.21 at 0.05). The
+frame-level p-value (``p_value``, the one ``is_deviation`` uses) is the conformal p-value
+of one statistic per frame over all zones, so its guarantee holds for the frame whatever
+zone deviates. ``frame_statistic="min_zone"`` (default): the least standardised zone
+log-likelihood, ``min_z (ll_z - mean_z) / sd_z`` with each fold model's mean and sd over
+its own training frames: a deviation in one zone counts fully (mean AUROC over the
+paper's eight simulated objects on carpet 0.90-0.94 against 0.88-0.91 for the joint,
+three seeds; ``tests/benchmarks/bench_calibration.py``).
+``"joint"``: the joint log-likelihood over all zones (the paper's score).
 """
 
 from __future__ import annotations
@@ -62,9 +73,16 @@ from .persistence import fingerprint, load_detector, save_detector
 
 log = logging.getLogger(__name__)
 
-SELECTIONS = ("bic", "cv", "aic")
+SELECTIONS = ("cv", "bic", "aic")
 CONFORMALS = ("cross", "split")
+FRAME_STATISTICS = ("min_zone", "joint")
 _PATIENCE = 3  # bic / cv: stop the sweep after this many counts no better than the best
+_INNER_FOLDS = 3  # cv inside each calibration fold's training frames (cost: K x 3 fits)
+
+
+def _cv_train(n: int, folds: int) -> int:
+    """The smallest training set of ``folds`` contiguous folds of ``n`` frames."""
+    return n - math.ceil(n / max(1, min(folds, n)))
 
 
 class MixtureDetector:
@@ -76,6 +94,7 @@ class MixtureDetector:
         "random_state",
         "selection",
         "conformal",
+        "frame_statistic",
         "n_folds",
         "reg_covar",
         "n_init",
@@ -88,8 +107,9 @@ class MixtureDetector:
         components: Iterable[int] = range(1, 16),
         target_fpr: float = 0.05,
         random_state: int | None = 0,
-        selection: str = "bic",
+        selection: str = "cv",
         conformal: str = "cross",
+        frame_statistic: str = "min_zone",
         n_folds: int = 5,
         reg_covar: float = 1e-6,
         n_init: int = 1,
@@ -100,6 +120,7 @@ class MixtureDetector:
         self.random_state = random_state
         self.selection = selection
         self.conformal = conformal
+        self.frame_statistic = frame_statistic
         self.n_folds = n_folds
         self.reg_covar = reg_covar
         self.n_init = n_init
@@ -152,22 +173,25 @@ class MixtureDetector:
     def fit(self, x: np.ndarray) -> MixtureDetector:
         """Fit the surface model to frames of a deviation-free plane; returns ``self``.
 
-        ``x``: the detector's input for ``n >= 2`` planar frames (``(n, zones, bins)``
-        raw counts for histogram models).
+        ``x``: the detector's input for ``n`` planar frames (``(n, zones, bins)`` raw
+        counts for histogram models); ``n >= 4`` with the defaults, 30+ for useful
+        p-values. Learned attributes of an earlier fit are cleared first.
         """
         self._check_params()
+        for name in [k for k in vars(self) if k.endswith("_") or k == "_reference_cache"]:
+            delattr(self, name)  # a refit that fails must not leave the old model half-there
         feats = self._features(x, fitting=True)
         n = feats.shape[0]
         n_folds = min(int(self.n_folds), n)
         folds = _calibration_folds(n, n_folds, self.conformal)
         largest = n - max(len(f) for f in folds)  # the smallest training set
-        if self.selection == "cv":
-            largest -= math.ceil(largest / min(n_folds, max(largest, 1)))  # its inner folds
+        if self.selection == "cv":  # the full model's folds, and those inside each fold
+            largest = min(_cv_train(n, n_folds), _cv_train(largest, _INNER_FOLDS))
         if largest < 2:  # every fold model (and inner fold) is fitted on 2 or more frames
             raise ModelError(
                 f"fit needs more frames: {n} frames leave {max(largest, 0)} to fit a fold "
                 f"model ({self.conformal} conformal, {n_folds} folds, selection "
-                f"{self.selection!r}); at least 2 are needed (3 frames for the defaults), "
+                f"{self.selection!r}); at least 2 are needed (4 frames with the defaults), "
                 "and 30+ for useful p-values"
             )
         tried = sorted({int(c) for c in self.components if 1 <= int(c) <= largest})
@@ -186,7 +210,7 @@ class MixtureDetector:
         if len(tried) > 1 and c == tried[-1]:
             log.warning(
                 "%s chose %d components, the largest tried (%s): the criterion may not have "
-                "a minimum in range; consider selection='bic' or 'cv', or more components",
+                "a minimum in range; consider selection='cv' or more components",
                 self.selection,
                 c,
                 tried,
@@ -206,12 +230,13 @@ class MixtureDetector:
         return self
 
     def _select(
-        self, feats: np.ndarray, tried: list[int]
+        self, feats: np.ndarray, tried: list[int], cv_folds: int | None = None
     ) -> tuple[int, SphericalMixture, np.ndarray, np.ndarray]:
         """Choose a count on ``feats`` by ``selection``: ``(c, mixture, criterion, aic)``.
 
         ``criterion`` and ``aic`` hold one value per count tried (NaN where the sweep
-        stopped early); lower criterion is better.
+        stopped early); lower criterion is better. ``cv_folds``: folds of held-out
+        likelihood (default ``n_folds``).
         """
         crit = np.full(len(tried), np.nan)
         aics = np.full(len(tried), np.nan)
@@ -219,7 +244,8 @@ class MixtureDetector:
         best = 0
         for j, c in enumerate(tried):
             if self.selection == "cv":
-                crit[j] = -2.0 * self._held_out_log_likelihood(feats, c)
+                k = int(self.n_folds) if cv_folds is None else cv_folds
+                crit[j] = -2.0 * self._held_out_log_likelihood(feats, c, k)
             else:
                 fits[c] = self._fit_mixture(feats, c)
                 aics[j] = aic(fits[c], feats)
@@ -234,10 +260,10 @@ class MixtureDetector:
             aics[best] = aic(mixture, feats)
         return c, mixture, crit, aics
 
-    def _held_out_log_likelihood(self, feats: np.ndarray, c: int) -> float:
+    def _held_out_log_likelihood(self, feats: np.ndarray, c: int, folds: int) -> float:
         n = feats.shape[0]
         total = 0.0
-        for held in np.array_split(np.arange(n), min(int(self.n_folds), n)):
+        for held in np.array_split(np.arange(n), min(folds, n)):
             train = np.setdiff1d(np.arange(n), held)
             total += float(self._fit_mixture(feats[train], c).log_density(feats[held]).sum())
         return total
@@ -246,25 +272,47 @@ class MixtureDetector:
         """Fold models (each selected and fitted without its fold) and their references."""
         n = feats.shape[0]
         models, comps, fold_of = [], [], np.full(n, -1, dtype=np.int64)
-        joint, zone = [], []
+        joint, zone, stat, centers, scales = [], [], [], [], []
+        groups = self._groups()
         for k, held in enumerate(folds):
             train = np.setdiff1d(np.arange(n), held)
             cap = len(train)
             if self.selection == "cv":
-                cap -= math.ceil(cap / min(int(self.n_folds), cap))
-            c, m, _, _ = self._select(feats[train], [t for t in tried if t <= cap])
+                cap = _cv_train(cap, _INNER_FOLDS)
+            c, m, _, _ = self._select(
+                feats[train], [t for t in tried if t <= cap], cv_folds=_INNER_FOLDS
+            )
             models.append(m)
             comps.append(c)
             fold_of[held] = k
-            z, j = m.group_log_density(feats[held], self._groups())
+            # The zones' scale, from the fold model's own training frames only (so the
+            # statistic stays a function of the model: the conformal argument holds).
+            zt, _ = m.group_log_density(feats[train], groups)
+            center, scale = zt.mean(axis=0), zt.std(axis=0)
+            scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+            centers.append(center)
+            scales.append(scale)
+            z, j = m.group_log_density(feats[held], groups)
             zone.append(z)
             joint.append(j)
+            stat.append(self._frame_stat(z, j, center, scale))
         order = np.concatenate(folds)
         self.fold_mixtures_ = models
         self.fold_components_ = np.array(comps, dtype=np.int64)
+        self.fold_zone_center_ = np.array(centers)
+        self.fold_zone_scale_ = np.array(scales)
         self.calibration_fold_ = fold_of[order]
         self.calibration_log_likelihood_ = np.concatenate(joint)
         self.calibration_zone_log_likelihood_ = np.concatenate(zone, axis=0)
+        self.calibration_statistic_ = np.concatenate(stat)
+
+    def _frame_stat(
+        self, zone: np.ndarray, joint: np.ndarray, center: np.ndarray, scale: np.ndarray
+    ) -> np.ndarray:
+        """The frame statistic (larger = more planar): see ``frame_statistic``."""
+        if self.frame_statistic == "joint":
+            return joint
+        return ((zone - center) / scale).min(axis=1)
 
     def _fit_mixture(self, feats: np.ndarray, c: int) -> SphericalMixture:
         return fit_spherical(
@@ -299,6 +347,10 @@ class MixtureDetector:
             raise ModelError(f"selection must be one of {SELECTIONS}, got {self.selection!r}")
         if self.conformal not in CONFORMALS:
             raise ModelError(f"conformal must be one of {CONFORMALS}, got {self.conformal!r}")
+        if self.frame_statistic not in FRAME_STATISTICS:
+            raise ModelError(
+                f"frame_statistic must be one of {FRAME_STATISTICS}, got {self.frame_statistic!r}"
+            )
         rs = self.random_state
         if rs is not None and (isinstance(rs, bool) or not isinstance(rs, int | np.integer)):
             raise ModelError(f"random_state must be an integer or None, got {rs!r}")
@@ -345,7 +397,7 @@ class MixtureDetector:
 
         - ``log_likelihood (n,)``, ``zone_log_likelihood (n, zones)``: under the model
           fitted on all calibration frames (``mixture_``);
-        - ``p_value (n,)``: the frame-level conformal p-value (joint log-likelihood under
+        - ``p_value (n,)``: the frame-level conformal p-value (the frame statistic under
           every fold model, ranked among that fold's reference frames);
           ``deviation_probability = 1 - p_value``; ``is_deviation = p_value <=
           target_fpr``, whose false-positive rate on planar frames the module docstring
@@ -361,7 +413,8 @@ class MixtureDetector:
         zone_count = np.zeros(zone.shape)
         for k, (ref, zone_ref) in enumerate(self._references()):
             zk, jk = self.fold_mixtures_[k].group_log_density(feats, groups)
-            count += np.searchsorted(ref, jk, side="right")
+            tk = self._frame_stat(zk, jk, self.fold_zone_center_[k], self.fold_zone_scale_[k])
+            count += np.searchsorted(ref, tk, side="right")
             for z in range(zone.shape[1]):
                 zone_count[:, z] += np.searchsorted(zone_ref[:, z], zk[:, z], side="right")
         n_ref = self.calibration_log_likelihood_.shape[0]
@@ -378,18 +431,18 @@ class MixtureDetector:
         }
 
     def _references(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per fold: its frames' sorted joint and per-zone (column-sorted) scores."""
+        """Per fold: its frames' sorted frame statistics and per-zone (column-sorted) scores."""
         cached = self.__dict__.get("_reference_cache")
-        if cached is None or cached[0] is not self.calibration_log_likelihood_:
+        if cached is None or cached[0] is not self.calibration_statistic_:
             fold = self.calibration_fold_
             refs = [
                 (
-                    np.sort(self.calibration_log_likelihood_[fold == k]),
+                    np.sort(self.calibration_statistic_[fold == k]),
                     np.sort(self.calibration_zone_log_likelihood_[fold == k], axis=0),
                 )
                 for k in range(len(self.fold_mixtures_))
             ]
-            cached = (self.calibration_log_likelihood_, refs)
+            cached = (self.calibration_statistic_, refs)
             self._reference_cache = cached
         return cached[1]
 
@@ -398,7 +451,7 @@ class MixtureDetector:
         """What was fitted, as plain values (for logs and session records).
 
         Keys: ``class``, ``n_components``, ``components_tried``, ``selection``,
-        ``conformal``, ``fold_components``, ``target_fpr``, ``n_frames``,
+        ``conformal``, ``frame_statistic``, ``fold_components``, ``target_fpr``, ``n_frames``,
         ``n_reference``, ``min_p_value`` (``1/(n_reference+1)``), ``expected_fpr``
         (the largest attainable p-value at or below ``target_fpr``, which is the
         false-positive rate of exchangeable planar frames up to the cross-conformal
@@ -412,6 +465,7 @@ class MixtureDetector:
             "components_tried": [int(c) for c in self.components_tried_],
             "selection": self.selection,
             "conformal": self.conformal,
+            "frame_statistic": self.frame_statistic,
             "fold_components": [int(c) for c in self.fold_components_],
             "target_fpr": float(self.target_fpr),
             "n_frames": int(self.n_frames_),
