@@ -146,7 +146,7 @@ def main() -> None:
     ap.add_argument("--rays", type=int, default=256)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--worlds", nargs="*", default=None, help="world files (default: all shipped)")
-    ap.add_argument("--json", type=Path, default=None, help="also write the runs here")
+    ap.add_argument("--json", type=Path, default=None, help="append each run here (JSON lines)")
     ap.add_argument("--config", type=Path, default=ROOT / "configs/sim.yaml", help="the app config")
     ap.add_argument("--detectors", nargs="*", default=list(DETECTORS), choices=DETECTORS)
     args = ap.parse_args()
@@ -170,6 +170,9 @@ def main() -> None:
     with ProcessPoolExecutor(args.workers) as pool:
         for i, r in enumerate(pool.map(one, jobs, chunksize=1), 1):
             runs.append(r)
+            if args.json:  # as it goes, so a cut-short run still leaves its results
+                with args.json.open("a") as f:
+                    f.write(json.dumps(r, default=str) + "\n")
             print(
                 f"[{i}/{len(jobs)}] {r['world']:>12} seed {r['seed']:2d} {r['detector']:>9}: "
                 f"{r['distance_m']:6.2f} m, {r['reason']}",
@@ -181,8 +184,6 @@ def main() -> None:
         f"{args.rays} rays/zone; {time.monotonic() - t0:.0f} s wall\n"
     )
     report(runs, worlds, args.detectors)
-    if args.json:
-        args.json.write_text(json.dumps(runs, indent=1, default=str))
 
 
 if __name__ == "__main__":
