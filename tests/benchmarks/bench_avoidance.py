@@ -154,11 +154,11 @@ def main() -> None:
     open_floor = Path(tempfile.mkdtemp()) / "open_floor.yaml"
     open_floor.write_text(OPEN_FLOOR)
     duration = 60.0 * args.minutes
-    jobs = [
+    jobs = [  # interleaved, so that a cut-short run has all detectors alike
         (w, s, d, duration, args.rays, str(args.config))
-        for d in args.detectors
-        for w in worlds
         for s in range(args.first_seed, args.first_seed + args.seeds)
+        for w in worlds
+        for d in args.detectors
     ]
     jobs += [(str(open_floor), 0, d, duration, args.rays, str(args.config)) for d in args.detectors]
     empty = [stripped(w, open_floor.parent) for w in worlds]
