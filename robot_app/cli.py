@@ -24,6 +24,9 @@ examples:
 COMMANDS = (
     "demo",
     "calibrate_emulator",
+    "dataset",
+    "eval",
+    "record",
 )
 
 

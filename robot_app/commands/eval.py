@@ -1,0 +1,156 @@
+"""``robot-app eval``: the paper's experiments on a dataset, with its figures beside ours.
+
+DATASET is a directory written by ``robot-app dataset`` or ``robot-app record``, or a lab
+JSON capture file (``dist_to_plane`` captures: planes within ``--band`` of
+``--planar-distance`` are planar, the others deviations). Writes ``report.md``,
+``metrics.json`` and PNG plots to ``--out``.
+
+``--all`` regenerates the committed report: the three simulated datasets (seed
+``--seed``) into a temporary directory, each evaluated, one report; the forward study's
+time (dataset and eval) is measured and written into it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import math
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from drivers.errors import ConfigError
+from robot_app.evaluation.datasets import load_dataset
+from robot_app.evaluation.plots import write_plots
+from robot_app.evaluation.progress import ProgressBar
+from robot_app.evaluation.report import report_md
+from robot_app.evaluation.run import evaluate
+from robot_app.evaluation.simdata import KINDS, emulator_commit
+
+FORWARD_BUDGET_S = 180.0
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(
+        "eval",
+        help="run the paper's experiments on a dataset; write report.md, metrics.json, plots",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("dataset", type=Path, nargs="?", help="dataset directory or lab JSON file")
+    p.add_argument("--out", type=Path, required=True, help="report directory")
+    p.add_argument("--all", action="store_true", help="generate and evaluate all three datasets")
+    p.add_argument("--seed", type=int, default=0, help="--all: dataset seed (0)")
+    p.add_argument("--rays", type=int, default=256, help="--all: emulator rays per zone (256)")
+    p.add_argument(
+        "--repeats", type=int, default=100, help="fitting-samples repeats (100; 0: skip)"
+    )
+    p.add_argument("--workers", type=int, default=None, help="processes (default: every core)")
+    p.add_argument("--planar-distance", type=float, default=0.20, help="lab JSON: planar m")
+    p.add_argument("--band", type=float, default=0.0125, help="lab JSON: planar half-width m")
+    p.set_defaults(run=run)
+
+
+def _clean(x):
+    """NaN -> None, so metrics.json is strict JSON."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {str(k): _clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_clean(v) for v in x]
+    return x
+
+
+def _write(out: Path, metrics: dict, header: str) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    plots = {kind: write_plots(kind, sec, out) for kind, sec in metrics.items()}
+    (out / "metrics.json").write_text(json.dumps(_clean(metrics), indent=1) + "\n")
+    (out / "report.md").write_text(report_md(metrics, plots, header))
+
+
+def _header(title: str, lines: list[str]) -> str:
+    return f"# {title}\n\n" + "\n".join(f"- {x}" for x in lines) + "\n"
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.all == (args.dataset is not None):
+        raise ConfigError("give either a DATASET or --all")
+    if args.repeats < 0:
+        raise ConfigError(f"--repeats must be >= 0, got {args.repeats}")
+    bar = ProgressBar(sys.stderr)
+    if not args.all:
+        ds = load_dataset(args.dataset, planar_m=args.planar_distance, band_m=args.band)
+        t0 = time.perf_counter()
+        sec = evaluate(ds, repeats=args.repeats, workers=args.workers, progress=bar)
+        dt = time.perf_counter() - t0
+        kind = ds.kind
+        header = _header(
+            f"Evaluation of {args.dataset}",
+            [
+                f"`robot-app eval {args.dataset} --out {args.out} --repeats {args.repeats}`",
+                f"{datetime.date.today()}; eval {dt:.1f} s",
+            ],
+        )
+        _write(args.out, {kind: sec}, header)
+        _summary(args.out, {kind: sec})
+        return 0
+    return _run_all(args, bar)
+
+
+def _run_all(args: argparse.Namespace, bar: ProgressBar) -> int:
+    from robot_app.commands.dataset import make
+
+    metrics, timing = {}, {}
+    with tempfile.TemporaryDirectory(prefix="robot-app-eval-") as tmp:
+        for kind in KINDS:
+            path = Path(tmp) / kind
+            _, t_data = make(kind, path, args.seed, args.rays, args.workers)
+            t0 = time.perf_counter()
+            ds = load_dataset(path)
+            metrics[kind] = evaluate(ds, repeats=args.repeats, workers=args.workers, progress=bar)
+            timing[kind] = (t_data, time.perf_counter() - t0)
+    fw_data, fw_eval = timing["forward"]
+    total = fw_data + fw_eval
+    verdict = "within" if total < FORWARD_BUDGET_S else "OVER"
+    header = _header(
+        "Reproducing the paper's experiments in simulation",
+        [
+            f"Regenerate: `python -m robot_app.cli eval --all --out {args.out} --seed "
+            f"{args.seed} --rays {args.rays} --repeats {args.repeats}` (about "
+            f"{sum(a + b for a, b in timing.values()) / 60:.0f} min on this machine).",
+            f"Emulator: commit `{emulator_commit()}` of `sim/`; generated "
+            f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC on "
+            f"{platform.python_implementation()} {platform.python_version()}.",
+            f"Forward-facing study: dataset {fw_data:.1f} s + eval {fw_eval:.1f} s = "
+            f"{total:.1f} s ({verdict} the {FORWARD_BUDGET_S:.0f} s budget), with "
+            f"{args.workers or 'every'} worker process(es) on a machine shared with other jobs.",
+            "Top-down: dataset {:.1f} s + eval {:.1f} s; cliff: {:.1f} s + {:.1f} s.".format(
+                *timing["topdown"], *timing["cliff"]
+            ),
+            "Models: the paper's settings (`SurfaceModel`, `PeakModel`, `DistanceModel` "
+            "defaults; components by AIC), fitted on the fit split (half of the empty "
+            "captures). Scores are negative log-likelihoods.",
+            "Each cell reads `ours (paper)`.",
+        ],
+    )
+    for kind, (a, b) in timing.items():
+        metrics[kind]["timing_s"]["dataset"] = a
+        metrics[kind]["timing_s"]["eval"] = b
+    _write(args.out, metrics, header)
+    _summary(args.out, metrics)
+    print(f"forward study: {total:.1f} s (dataset {fw_data:.1f} s, eval {fw_eval:.1f} s)")
+    return 0
+
+
+def _summary(out: Path, metrics: dict) -> None:
+    for kind, sec in metrics.items():
+        a = sec["auroc"]
+        print(
+            f"{kind}: AUROC histogram {a['histogram']:.3f}, peaks {a['peaks']:.3f}, "
+            f"distances {a['distances']:.3f}"
+        )
+    print(f"wrote {out / 'report.md'}, {out / 'metrics.json'} and plots")

@@ -1,0 +1,229 @@
+"""``report.md``: the tables (ours beside the paper's), the plots, and where they disagree."""
+
+from __future__ import annotations
+
+from robot_app.evaluation import paper, tables
+
+GAP = 0.05  # AUROC differences larger than this are called out as disagreements
+
+TITLES = {
+    "forward": "Forward-facing obstacle detection (Table I-III, Fig. 7-9)",
+    "topdown": "Top-down obstacle detection (Fig. 7)",
+    "cliff": "Cliff detection (Sec. V-D)",
+}
+
+
+def _md(t) -> str:
+    return tables.markdown(t) + "\n"
+
+
+def section_md(kind: str, sec: dict, plots: dict[str, str]) -> str:
+    compare = kind == "forward"
+    out = [f"## {TITLES.get(kind, f'Dataset {kind}')}\n"]
+    meta = sec.get("meta", {})
+    out.append(
+        f"{sec['n_frames']} frames from `{sec['source']}` (kind `{kind}`"
+        + (
+            f", seed {meta['seed']}, {meta['rays_per_zone']} rays per zone"
+            if "seed" in meta
+            else ""
+        )
+        + f"): {sec['n_fit']} planar frames fit each model, {sec['n_test_planar']} held-out "
+        f"planar and {sec['n_test_deviation']} deviation frames test it.\n"
+    )
+    out.append(
+        "### AUROC, overall and per object" + (" (Table I: ours (paper))" if compare else "")
+    )
+    out.append(_md(tables.table1(sec, compare=compare)))
+    if kind == "topdown":
+        out.append(f"Paper: {paper.TOPDOWN_NOTE}.\n")
+    out.append("Components chosen by AIC:\n")
+    out.append(_md(tables.components_table(sec["n_components"], kind)))
+    out.append(f"![ROC curves]({plots['roc']})\n")
+    if "detection_vs_distance" in sec:
+        out.append("### Detection rate against distance (Fig. 8)")
+        out.append(
+            "At each method's threshold that keeps the test false-positive rate under 5%. "
+            "The paper gives this as a plot only (ours higher than both baselines at every "
+            "distance).\n"
+        )
+        out.append(_md(tables.distance_table(sec["detection_vs_distance"])))
+        out.append(f"![detection vs distance]({plots['detection_vs_distance']})\n")
+    if "per_surface" in sec:
+        out.append("### By training surfaces (Table II: ours (paper))")
+        out.append(_md(tables.table2(sec["per_surface"])))
+    if "ablation" in sec:
+        out.append("### Ablation (Table III)")
+        out.append(_md(tables.table3(sec["ablation"])))
+    if "fit_samples" in sec:
+        out.append("### AUROC against the number of fitting frames (Fig. 9)")
+        out.append(_md(tables.fit_samples_table(sec["fit_samples"])))
+        out.append(f"![fitting samples]({plots['fit_samples']})\n")
+    if "cliff" in sec:
+        out.append("### Cliff range (threshold: no false positive on the held-out table top)")
+        out.append(_md(tables.cliff_table(sec["cliff"])))
+        out.append(_md(tables.cliff_rate_table(sec["cliff"])))
+        out.append(f"![cliff detection]({plots['cliff']})\n")
+    out.append("### Beyond the paper: the calibrated threshold")
+    out.append(
+        "`is_deviation` flags a frame whose conformal p-value (its log-likelihood ranked "
+        "among the calibration frames' out-of-fold ones) is at most `target_fpr`. What it "
+        "achieves on the held-out planar frames (few frames: a coarse estimate):\n"
+    )
+    out.append(_md(tables.calibrated_table(sec["calibrated"])))
+    if "localisation" in sec:
+        out.append("### Beyond the paper: which column holds the object")
+        out.append(
+            "The column (left / centre / right looking out, from the one zone table at the "
+            f"mount's roll {meta.get('roll_deg', 0.0):g} deg) of the zone with the highest "
+            "per-zone deviation probability, against the column of the object's bearing. "
+            "Walls and chairs span every column and are left out.\n"
+        )
+        out.append(_md(tables.localisation_table(sec["localisation"])))
+    return "\n".join(out)
+
+
+def disagreements(metrics: dict) -> list[str]:
+    """Sentences naming where our figures and the paper's differ, with likely reasons."""
+    notes = []
+    fw = metrics.get("forward")
+    if fw:
+        ours, ref = fw["auroc"], {m: paper.TABLE1[m]["overall"] for m in paper.TABLE1}
+        gap_ours = ours["histogram"] - max(ours["peaks"], ours["distances"])
+        gap_ref = ref["histogram"] - max(ref["peaks"], ref["distances"])
+        notes.append(
+            f"**Table I.** Overall AUROC: histograms {ours['histogram']:.2f} (paper "
+            f"{ref['histogram']:.2f}), peaks {ours['peaks']:.2f} ({ref['peaks']:.2f}), "
+            f"distances {ours['distances']:.2f} ({ref['distances']:.2f}); the method's lead "
+            f"over the better baseline is {gap_ours:+.2f} (paper {gap_ref:+.2f})."
+        )
+        if ours["peaks"] - ref["peaks"] > GAP or ours["distances"] - ref["distances"] > GAP:
+            notes.append(
+                "The distance-only baselines do much better in simulation. Likely reasons: "
+                "the emulated floor is exactly planar and the mount exactly repeatable (no "
+                "tilt or height error between captures, no robot vibration), so a zone's "
+                "distance varies only with texture and shot noise and a small object's "
+                "shift stands out; the emulated on-sensor peak finder is a model of the "
+                "proprietary one, fitted to a white plane square to the sensor only."
+            )
+        hard = [
+            o
+            for o, v in fw["per_object"]["histogram"].items()
+            if v < paper.TABLE1["histogram"].get(o, 0) - GAP
+        ]
+        easy = [
+            o
+            for o, v in fw["per_object"]["histogram"].items()
+            if v > paper.TABLE1["histogram"].get(o, 1) + GAP
+        ]
+        if easy:
+            notes.append(
+                f"Per object, the simulation finds {', '.join(easy)} easier than the paper "
+                "did: large or tall solids return strong, clean peaks in the emulator, with "
+                "none of the real clutter or the exact-FoV uncertainty of the paper's "
+                "hand-placed captures."
+            )
+        if hard:
+            notes.append(
+                f"It finds {', '.join(hard)} harder: thin, low-lying or dark objects (a 3.5 "
+                "mm rubber cable, a 2 mm SD card) change few rays' returns, and objects "
+                "drawn at 10-15 cm can lie below the field of view (the floor is seen from "
+                "about 15 cm out at this mount); the paper checked every capture with a "
+                "depth camera, we place objects blind."
+            )
+        ps = fw.get("per_surface", {}).get("average")
+        if ps:
+            r = paper.TABLE2["average"]
+            notes.append(
+                f"**Table II.** Averages: All {ps['all']:.2f} ({r['all']:.2f}), Test only "
+                f"{ps['test_only']:.2f} ({r['test_only']:.2f}), All but test "
+                f"{ps['all_but_test']:.2f} ({r['all_but_test']:.2f})."
+            )
+            if ps["all_but_test"] - r["all_but_test"] > GAP:
+                notes.append(
+                    "Models generalise to an unseen surface far better in simulation. The "
+                    "emulated materials differ mainly in mean albedo, which the L1 "
+                    "normalisation removes, and in a texture that is a smooth random field; "
+                    "real floors also differ in their angular reflectance (BRDF) and "
+                    "sub-surface scattering, which change the *shape* of the return at a "
+                    "grazing 60-73 deg incidence. Only the tile has a specular lobe here."
+                )
+            if ps["test_only"] - ps["all"] < r["test_only"] - r["all"] - GAP:
+                notes.append(
+                    "Fitting on the test surface alone helps less than in the paper, for "
+                    "the same reason: the five emulated surfaces, once normalised, look "
+                    "alike, so one surface's model is hardly tighter than all five's."
+                )
+        ab = fw.get("ablation")
+        if ab:
+            d1 = ab["base"]["auroc"] - ab["one_component"]["auroc"]
+            p1 = paper.TABLE3["base"] - paper.TABLE3["one_component"]
+            notes.append(
+                f"**Table III.** One component costs {d1:+.2f} AUROC here vs {p1:+.2f} in the "
+                "paper."
+            )
+            if d1 < p1 - GAP:
+                notes.append(
+                    "The paper explains its large drop by multi-modal bin values across "
+                    "surfaces; the emulated surfaces' normalised histograms are nearly "
+                    "unimodal (see Table II), so one component fits them almost as well."
+                )
+        fs = fw.get("fit_samples")
+        if fs and 5 in fs["per_surface"]:
+            v = fs["mean"][fs["per_surface"].index(5)]
+            notes.append(
+                f"**Fig. 9.** With 5 frames per surface the mean AUROC is {v:.2f} (paper "
+                f"0.80); the curve is flatter than the paper's for the reason above."
+            )
+        nc = fw["n_components"]["histogram"]
+        if nc != paper.N_COMPONENTS["forward"]:
+            notes.append(
+                f"AIC chose {nc} components on the forward set (paper: "
+                f"{paper.N_COMPONENTS['forward']})."
+            )
+    cl = metrics.get("cliff", {}).get("cliff")
+    if cl:
+        parts = [
+            f"{m} {tables.cm(c['range_m'])} ({tables.cm(paper.CLIFF_RANGE_M[m])})"
+            for m, c in cl.items()
+        ]
+        notes.append("**Cliff.** Every cliff detected up to: " + ", ".join(parts) + ".")
+        if cl["histogram"]["range_m"] > paper.CLIFF_RANGE_M["histogram"] + 0.05:
+            notes.append(
+                "The emulated table edge is a perfect step with nothing below it within "
+                "the trimmed range (the floor, 75 cm down, returns after the 80 cm trim), "
+                "so the missing far part of the floor return is clean; the real table's "
+                "edge, its grain and the room behind it blur that."
+            )
+        elif cl["histogram"]["range_m"] < paper.CLIFF_RANGE_M["histogram"] - 0.05:
+            notes.append(
+                "The cliff is seen through the top rows of zones at a grazing angle, whose "
+                "returns are weak; with 15 fitting frames of a textured wood top the "
+                "model's planar spread there hides a missing far return."
+            )
+    td = metrics.get("topdown")
+    if td:
+        notes.append(
+            f"**Top-down.** AUROC histograms {td['auroc']['histogram']:.2f}, peaks "
+            f"{td['auroc']['peaks']:.2f}, distances {td['auroc']['distances']:.2f}; the "
+            f"paper gives curves only. AIC chose {td['n_components']['histogram']} "
+            f"components (paper {paper.N_COMPONENTS['topdown']})."
+        )
+    return notes
+
+
+def report_md(metrics: dict, plots: dict[str, dict[str, str]], header: str) -> str:
+    parts = [header]
+    notes = disagreements(metrics)
+    if notes:
+        parts.append("## Where the simulation and the paper disagree, and why it may be\n")
+        parts.append(
+            "Suggested reasons, not established ones. The emulator is calibrated on real "
+            "captures of a white plane square to the sensor (never on the paper's tables); "
+            "the floors, objects and grazing views here are extrapolations of it.\n"
+        )
+        parts += [f"- {n}" for n in notes]
+        parts.append("")
+    for kind, sec in metrics.items():
+        parts.append(section_md(kind, sec, plots.get(kind, {})))
+    return "\n".join(parts).rstrip() + "\n"

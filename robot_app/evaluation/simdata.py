@@ -1,0 +1,312 @@
+"""The paper's three datasets (Sec. V), generated with the simulator's public API.
+
+Each capture is a small world (``sim.world.load_world_dict``) rendered by its own
+``TMF8820Emulator``, seeded per capture: a new seed gives the floor a new patch of the
+same material's texture, which stands in for the paper's "sensor moved between every
+capture"; the sensor's position and heading are drawn too, and the object is placed at a
+drawn distance and bearing inside the field of view. Captures are independent, so they
+render in a process pool, and the same ``seed`` gives the same frames in any order.
+
+- ``forward``: 10 cm up, pitched so the top edge of the field of view is horizontal
+  (``sim.zones.TOP_EDGE_DEG``); five surfaces; per surface 30 empty captures (15 to fit,
+  15 to test) and 10 of each of the eight objects at 10-80 cm (ground distance from the
+  point below the sensor to the object's centre), bearing within +-14 deg. Room light 1.0
+  +-15%, the wood floor 2.0 +-15% (the paper: "direct sunlight filtered through a window").
+- ``topdown``: 28 cm above solid carpet looking straight down; 30 empty, six objects x 10,
+  within 6 cm of the axis.
+- ``cliff``: the forward mount on a wooden table top 0.75 m above the floor; 15 empty to fit
+  and 15 to test (edge 3 m away), and four captures at each distance 5-75 cm (5 cm steps)
+  from the edge, facing it within +-10 deg, from lateral positions along it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.tmf8820.frame import Frame
+from robot_app.evaluation.datasets import EMPTY, label_row
+from robot_app.evaluation.pool import n_workers, process_pool
+
+KINDS = ("forward", "topdown", "cliff")
+SURFACES = ("white_paper", "patterned_carpet", "solid_carpet", "tile", "wood")
+FORWARD_OBJECTS = (
+    "bottle_cap",
+    "cable",
+    "chair",
+    "fork",
+    "glove",
+    "sd_card",
+    "tennis_ball",
+    "wall",
+)
+TOPDOWN_OBJECTS = ("bottle_cap", "cable", "fork", "glove", "sd_card", "tennis_ball")
+FORWARD_HEIGHT_M = 0.10
+TOPDOWN_HEIGHT_M = 0.28
+TABLE_DEPTH_M = 0.75
+N_EMPTY = 30
+N_PER_OBJECT = 10
+CLIFF_DISTANCES_M = tuple(round(0.05 * k, 2) for k in range(1, 16))
+CLIFF_PER_DISTANCE = 4
+CLIFF_N_EMPTY = 15  # each for fitting and for testing
+MAX_BEARING_DEG = 14.0  # inside the outer columns' 16.8 deg
+SENSOR = "s0"
+
+
+@dataclass(frozen=True)
+class Capture:
+    """One capture to render: its world, the sensor's pose, the emulator's settings, labels."""
+
+    world: dict
+    position: tuple[float, float, float]
+    yaw_rad: float
+    pitch_down_rad: float
+    ambient: float
+    seed: int
+    labels: dict
+
+
+def _forward_pitch() -> float:
+    from sim.zones import TOP_EDGE_DEG
+
+    return math.radians(TOP_EDGE_DEG)
+
+
+def _floor(material: str, x0=-3.0, y0=-3.0, x1=3.0, y1=3.0) -> list[dict]:
+    return [{"material": material, "rect": [x0, y0, x1, y1]}]
+
+
+def _world(seed: int, surface: list[dict], obstacles: list[dict], below=None) -> dict:
+    w = {"name": "capture", "seed": seed, "surface": surface, "obstacles": obstacles}
+    if below is not None:
+        w["below"] = below
+    return w
+
+
+def _object_at(kind: str, x: float, y: float, yaw_deg: float) -> dict:
+    return {"type": "object", "kind": kind, "at": [round(x, 5), round(y, 5), round(yaw_deg, 3)]}
+
+
+def forward_captures(seed: int) -> list[Capture]:
+    """The forward-facing dataset: 5 surfaces x (30 empty + 8 objects x 10) = 550."""
+    rng = np.random.default_rng([seed, 1])
+    pitch = _forward_pitch()
+    out = []
+    for surface in SURFACES:
+        light = 2.0 if surface == "wood" else 1.0
+        jobs = [(EMPTY, i) for i in range(N_EMPTY)]
+        jobs += [(k, i) for k in FORWARD_OBJECTS for i in range(N_PER_OBJECT)]
+        for obj, i in jobs:
+            x, y = rng.uniform(-1.0, 1.0, 2)
+            yaw = rng.uniform(-math.pi, math.pi)
+            ambient = light * rng.uniform(0.85, 1.15)
+            cap_seed = int(rng.integers(2**31))
+            obstacles, dist, bearing = [], None, None
+            if obj != EMPTY:
+                dist = float(rng.uniform(0.10, 0.80))
+                bearing = float(rng.uniform(-MAX_BEARING_DEG, MAX_BEARING_DEG))
+                a = yaw + math.radians(bearing)
+                oyaw = math.degrees(yaw) + rng.uniform(-10, 10) if obj == "wall" else None
+                oyaw = oyaw if oyaw is not None else rng.uniform(0, 360)
+                obstacles = [_object_at(obj, x + dist * math.cos(a), y + dist * math.sin(a), oyaw)]
+            split = ("fit" if i < N_EMPTY // 2 else "test") if obj == EMPTY else "test"
+            out.append(
+                Capture(
+                    _world(cap_seed % 100000, _floor(surface), obstacles),
+                    (float(x), float(y), FORWARD_HEIGHT_M),
+                    float(yaw),
+                    pitch,
+                    float(ambient),
+                    cap_seed,
+                    {
+                        "surface": surface,
+                        "obj": obj,
+                        "distance_m": dist,
+                        "split": split,
+                        "azimuth_deg": None if bearing is None else round(bearing, 3),
+                    },
+                )
+            )
+    return out
+
+
+def topdown_captures(seed: int) -> list[Capture]:
+    """The top-down dataset: solid carpet, 30 empty + 6 objects x 10 = 90."""
+    rng = np.random.default_rng([seed, 2])
+    out = []
+    jobs = [(EMPTY, i) for i in range(N_EMPTY)]
+    jobs += [(k, i) for k in TOPDOWN_OBJECTS for i in range(N_PER_OBJECT)]
+    for obj, i in jobs:
+        x, y = rng.uniform(-1.0, 1.0, 2)
+        yaw = rng.uniform(-math.pi, math.pi)
+        ambient = rng.uniform(0.85, 1.15)
+        cap_seed = int(rng.integers(2**31))
+        obstacles, dist = [], None
+        if obj != EMPTY:
+            r, a = 0.06 * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+            ox, oy = x + r * math.cos(a), y + r * math.sin(a)
+            obstacles = [_object_at(obj, ox, oy, rng.uniform(0, 360))]
+            dist = float(r)  # off-axis offset of the object on the floor
+        split = ("fit" if i < N_EMPTY // 2 else "test") if obj == EMPTY else "test"
+        out.append(
+            Capture(
+                _world(cap_seed % 100000, _floor("solid_carpet"), obstacles),
+                (float(x), float(y), TOPDOWN_HEIGHT_M),
+                float(yaw),
+                math.pi / 2,
+                float(ambient),
+                cap_seed,
+                {"surface": "solid_carpet", "obj": obj, "distance_m": dist, "split": split},
+            )
+        )
+    return out
+
+
+def cliff_captures(seed: int) -> list[Capture]:
+    """The cliff dataset: a wooden table top; 15 + 15 empty, 15 distances x 4 = 90."""
+    rng = np.random.default_rng([seed, 3])
+    pitch = _forward_pitch()
+    below = {"depth_m": TABLE_DEPTH_M, "material": "solid_carpet"}
+    out = []
+    jobs = [(EMPTY, None, i) for i in range(2 * CLIFF_N_EMPTY)]
+    jobs += [("cliff", d, k) for d in CLIFF_DISTANCES_M for k in range(CLIFF_PER_DISTANCE)]
+    for obj, d, i in jobs:
+        cap_seed = int(rng.integers(2**31))
+        yaw = math.radians(rng.uniform(-10, 10))
+        y = rng.uniform(-0.6, 0.6)
+        edge = 3.0 if d is None else d  # the table ends at x = edge; the sensor is at x = 0
+        # a 2 m wide table reaching 3 m behind the sensor; it ends `edge` m ahead
+        surface = _floor("wood", -3.0, y - 1.0, edge, y + 1.0)
+        split = ("fit" if i < CLIFF_N_EMPTY else "test") if obj == EMPTY else "test"
+        out.append(
+            Capture(
+                _world(cap_seed % 100000, surface, [], below=below),
+                (0.0, float(y), FORWARD_HEIGHT_M),
+                float(yaw),
+                pitch,
+                float(rng.uniform(0.85, 1.15)),
+                cap_seed,
+                {"surface": "wood_table", "obj": obj, "distance_m": d, "split": split},
+            )
+        )
+    return out
+
+
+BUILDERS: dict[str, Callable[[int], list[Capture]]] = {
+    "forward": forward_captures,
+    "topdown": topdown_captures,
+    "cliff": cliff_captures,
+}
+
+
+def render_capture(cap: Capture, rays_per_zone: int = 256) -> Frame:
+    """The frame the emulator gives for ``cap`` (deterministic)."""
+    from sim.emulator import Pose, TMF8820Emulator, rotation_ypr
+    from sim.world import load_world_dict
+
+    world = load_world_dict(cap.world, where="capture")
+    emu = TMF8820Emulator(
+        world.scene(), rays_per_zone=rays_per_zone, ambient=cap.ambient, seed=cap.seed
+    )
+    pose = Pose(
+        np.array(cap.position, dtype=np.float64), rotation_ypr(cap.yaw_rad, cap.pitch_down_rad)
+    )
+    return emu.render([pose], names=[SENSOR])[0]
+
+
+def _render_chunk(args: tuple[list[Capture], int]) -> list[Frame]:
+    caps, rays = args
+    return [render_capture(c, rays) for c in caps]
+
+
+def generate(
+    kind: str,
+    seed: int = 0,
+    *,
+    rays_per_zone: int = 256,
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[list[Frame], list[dict], dict]:
+    """Render dataset ``kind``: ``(frames, label rows, metadata)``.
+
+    ``workers``: processes (default: every core); 1 renders in this process.
+    ``progress(done, total)`` is called after each chunk of captures.
+    """
+    if kind not in BUILDERS:
+        raise ValueError(f"unknown dataset kind {kind!r}; known: {list(KINDS)}")
+    caps = BUILDERS[kind](seed)
+    n = len(caps)
+    workers = n_workers(workers)
+    chunk = 10
+    chunks = [(caps[i : i + chunk], rays_per_zone) for i in range(0, n, chunk)]
+    frames: list[Frame] = []
+    if workers <= 1 or len(chunks) <= 1:
+        for c in chunks:
+            frames.extend(_render_chunk(c))
+            if progress:
+                progress(len(frames), n)
+    else:
+        with process_pool(workers) as pool:
+            for part in pool.map(_render_chunk, chunks):
+                frames.extend(part)
+                if progress:
+                    progress(len(frames), n)
+    # frame times: one capture a second, so a log reads like a session
+    frames = [_retime(f, float(i)) for i, f in enumerate(frames)]
+    labels = []
+    for i, c in enumerate(caps):
+        lab = dict(c.labels)
+        extra = {} if lab.get("azimuth_deg") is None else {"azimuth_deg": lab["azimuth_deg"]}
+        labels.append(
+            label_row(i, lab["surface"], lab["obj"], lab["distance_m"], lab["split"], **extra)
+        )
+    meta = {
+        "kind": kind,
+        "seed": seed,
+        "rays_per_zone": rays_per_zone,
+        "roll_deg": 0.0,
+        "height_m": TOPDOWN_HEIGHT_M if kind == "topdown" else FORWARD_HEIGHT_M,
+        "pitch_down_deg": round(math.degrees(caps[0].pitch_down_rad), 4),
+        "generator": "robot_app.evaluation.simdata",
+        "emulator_commit": emulator_commit(),
+    }
+    return frames, labels, meta
+
+
+def _retime(frame: Frame, t_s: float) -> Frame:
+    import dataclasses
+
+    return dataclasses.replace(frame, t_s=t_s, systick=int(t_s * 1e6) % 2**32)
+
+
+def emulator_commit() -> str:
+    """The git commit of the simulator's code (``sim/``), or ``"unknown"``."""
+    import subprocess
+    from pathlib import Path
+
+    import sim
+
+    root = Path(sim.__file__).resolve().parent
+    try:
+        r = subprocess.run(
+            ["git", "log", "-1", "--format=%h %cI", "--", "."],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--", "."],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    if r.returncode != 0 or not r.stdout.strip():
+        return "unknown"
+    return r.stdout.strip() + (" (modified)" if dirty.stdout.strip() else "")
