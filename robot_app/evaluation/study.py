@@ -43,6 +43,7 @@ ABLATIONS = (
     ("none_of_them", {"ambient": False, "normalize": False, "components": [1]}),
 )
 SPANNING_OBJECTS = ("wall", "chair")  # wider than a column: no column to find
+UNDER_5_PERCENT = float(np.nextafter(0.05, 0.0))  # the paper's "< 5%", strictly
 DISTANCE_EDGES_M = np.round(np.arange(0.10, 0.801, 0.10), 2)
 
 
@@ -147,7 +148,7 @@ def detection_vs_distance(fitted: dict[str, Fitted], edges_m=DISTANCE_EDGES_M) -
     for m, f in fitted.items():
         dev = ~f.test.planar & np.isfinite(f.test.distance_m)
         out[m] = detection_rate_by_distance(
-            f.score[f.test.planar], f.score[dev], f.test.distance_m[dev], edges_m, 0.05
+            f.score[f.test.planar], f.score[dev], f.test.distance_m[dev], edges_m, UNDER_5_PERCENT
         )
     return out
 
@@ -283,7 +284,8 @@ def fit_samples_curve(
     surfaces = sorted(set(ds.surface[fit]))
     by_surface = [ds.histograms[fit & (ds.surface == s)] for s in surfaces]
     most = min(h.shape[0] for h in by_surface)
-    least = max(1, math.ceil(2 / len(surfaces)))
+    # at least 3 frames: with 2, MixtureDetector's out-of-fold refits get 1 frame and fail
+    least = max(1, math.ceil(3 / len(surfaces)))
     if per_surface_counts is None:
         per_surface_counts = sorted({least, 2, 3, 5, 8, 10, 12, most} & set(range(least, most + 1)))
     counts = [n for n in per_surface_counts if least <= n <= most]

@@ -1,0 +1,160 @@
+"""`robot-app dataset`, `eval` and `record` as a user runs them."""
+
+import io
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from drivers.framelog import FrameLogReader
+from drivers.tmf8820.fake import FakeTMF8820
+from robot_app.cli import main
+from robot_app.evaluation.datasets import load_dataset, plane_sweep_path
+
+
+def run(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "robot_app.cli", *args], capture_output=True, text=True, timeout=300
+    )
+
+
+def test_dataset_is_deterministic_and_eval_writes_the_cliff_report(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    r = run("dataset", "cliff", "--out", str(a), "--seed", "4", "--rays", "16")
+    assert r.returncode == 0, r.stderr
+    assert "wrote 90 frames" in r.stdout and "dataset cliff" in r.stderr  # the progress bar
+    assert main(["dataset", "cliff", "--out", str(b), "--seed", "4", "--rays", "16"]) == 0
+    for name in ("frames.tmflog", "labels.jsonl"):
+        assert (a / name).read_bytes() == (b / name).read_bytes()
+    # refuses to overwrite
+    r = run("dataset", "cliff", "--out", str(a), "--rays", "16")
+    assert r.returncode == 1 and "exists" in r.stderr
+
+    out = tmp_path / "report"
+    r = run("eval", str(a), "--out", str(out), "--repeats", "0")
+    assert r.returncode == 0, r.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    assert set(m["cliff"]["auroc"]) == {"histogram", "peaks", "distances"}
+    for c in m["cliff"]["cliff"].values():
+        assert len(c["rate"]) == 15 and 0.0 <= c["range_m"] <= 0.75
+    report = (out / "report.md").read_text()
+    assert "Every cliff detected up to" in report and "| 35 cm |" in report  # the paper
+    assert (out / "cliff_roc.png").stat().st_size > 1000
+    assert (out / "cliff_cliff.png").is_file() and "fit_samples" not in m["cliff"]
+
+
+def test_forward_dataset_and_eval_fill_tables_one_to_three(tmp_path, capsys):
+    d, out = tmp_path / "fw", tmp_path / "rep"
+    assert main(["dataset", "forward", "--out", str(d), "--rays", "16", "--workers", "2"]) == 0
+    ds = load_dataset(d)
+    assert len(ds) == 550 and set(ds.surface) == {
+        "white_paper",
+        "patterned_carpet",
+        "solid_carpet",
+        "tile",
+        "wood",
+    }
+    assert main(["eval", str(d), "--out", str(out), "--repeats", "1", "--workers", "1"]) == 0
+    m = json.loads((out / "metrics.json").read_text())["forward"]
+    assert set(m["auroc"]) == {"histogram", "peaks", "distances"}
+    assert len(m["per_object"]["histogram"]) == 8
+    assert set(m["per_surface"]) == {
+        "white_paper",
+        "patterned_carpet",
+        "solid_carpet",
+        "tile",
+        "wood",
+        "average",
+    }
+    assert len(m["ablation"]) == 6 and m["fit_samples"]["per_surface"][-1] == 15
+    assert m["detection_vs_distance"]["histogram"]["fpr"] < 0.05
+    report = (out / "report.md").read_text()
+    for needle in ("Table I", "Table II", "Table III", "Fig. 9", "(0.84)", "which column"):
+        assert needle in report
+    assert "forward: AUROC histogram" in capsys.readouterr().out
+
+
+def test_eval_on_the_lab_plane_sweep_and_bad_arguments(tmp_path):
+    out = tmp_path / "lab"
+    assert main(["eval", str(plane_sweep_path()), "--out", str(out), "--repeats", "0"]) == 0
+    m = json.loads((out / "metrics.json").read_text())["lab_plane"]
+    assert m["auroc"]["histogram"] > 0.95 and "fit_samples" not in m
+    assert main(["eval", "--out", str(out)]) == 1  # neither a dataset nor --all
+    assert main(["eval", str(tmp_path / "nothing"), "--out", str(out)]) == 1
+
+
+def test_record_captures_labelled_frames_from_the_sensor(tmp_path, monkeypatch, capsys):
+    from robot_app.evaluation.simdata import forward_captures, render_capture
+
+    caps = forward_captures(0)[:3]
+    frames = [render_capture(c, 16) for c in caps]
+    cfg = tmp_path / "robot.yaml"
+    out = tmp_path / "rec"
+    script = (
+        "\n".join(
+            [
+                "tile",
+                "none",
+                "",
+                "",
+                "",  # three bare-tile captures
+                "l",
+                "",
+                "fork",
+                "0.3",
+                "",
+                "",  # two fork captures at 0.3 m on the same tile
+                "l",
+                "wood",
+                "none",
+                "",  # one bare wood capture
+                "q",
+            ]
+        )
+        + "\n"
+    )
+    with FakeTMF8820(frames, fps=30.0, loop=True) as fake:
+        cfg.write_text(f"sensors:\n  - {{port: {fake.port}, roll_deg: 0}}\n")
+        monkeypatch.setattr(sys, "stdin", io.StringIO(script))
+        assert main(["record", "--config", str(cfg), "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "capture 6: wood / none (fit)" in text and "6 captures" in text
+    ds = load_dataset(out)
+    assert ds.object.tolist() == ["none"] * 3 + ["fork"] * 2 + ["none"]
+    assert ds.surface.tolist() == ["tile"] * 5 + ["wood"]
+    assert ds.split.tolist() == ["fit", "test", "fit", "test", "test", "fit"]
+    assert np.isnan(ds.distance_m[0]) and ds.distance_m[3] == 0.3
+    assert ds.meta["kind"] == "recorded"
+    # every captured frame is one the sensor sent
+    sent = {f.histograms.tobytes() for f in frames}
+    assert all(f.histograms.tobytes() in sent for f in FrameLogReader(out / "frames.tmflog"))
+
+    # a second session continues the dataset
+    with FakeTMF8820(frames, fps=30.0, loop=True) as fake:
+        monkeypatch.setattr(sys, "stdin", io.StringIO("wood\nnone\n\n"))  # ends at EOF
+        assert main(["record", "--port", fake.port, "--out", str(out)]) == 0
+    ds = load_dataset(out)
+    assert len(ds) == 7 and ds.split[-1] == "test"  # the second bare wood capture
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("sensors: []\n", "sensors: expected a list"),
+        ("sensors:\n  - {name: s0}\n", "sensors[0].port"),
+        ("port: [1]\n", "port: expected"),
+        (":\n  - [", "not valid YAML"),
+    ],
+)
+def test_record_config_errors_are_clear(tmp_path, capsys, text, message):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text(text)
+    assert main(["record", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 1
+    assert message in capsys.readouterr().err
+
+
+def test_record_on_a_missing_port_is_a_hardware_error(tmp_path, capsys):
+    assert main(["record", "--port", str(tmp_path / "no-such-tty"), "--out", str(tmp_path)]) == 3
+    assert "cannot open" in capsys.readouterr().err
