@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
+import logging
 import math
 import platform
 import sys
@@ -81,6 +82,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("give either a DATASET or --all")
     if args.repeats < 0:
         raise ConfigError(f"--repeats must be >= 0, got {args.repeats}")
+    if args.verbose == 0:
+        # the study fits small models on purpose (15 frames, the fitting-samples curve);
+        # their "is_deviation can never fire" warnings would bury the progress bar
+        logging.getLogger("robot_app.detection").setLevel(logging.ERROR)
     bar = ProgressBar(sys.stderr)
     if not args.all:
         ds = load_dataset(args.dataset, planar_m=args.planar_distance, band_m=args.band)
@@ -112,6 +117,9 @@ def _run_all(args: argparse.Namespace, bar: ProgressBar) -> int:
             t0 = time.perf_counter()
             ds = load_dataset(path)
             metrics[kind] = evaluate(ds, repeats=args.repeats, workers=args.workers, progress=bar)
+            metrics[kind]["source"] = (
+                f"robot-app dataset {kind} --seed {args.seed} --rays {args.rays}"
+            )
             timing[kind] = (t_data, time.perf_counter() - t0)
     fw_data, fw_eval = timing["forward"]
     total = fw_data + fw_eval

@@ -26,7 +26,7 @@ class ProgressBar:
             self._stage = stage
         fill = int(self.width * done / total) if total else self.width
         line = (
-            f"{stage:<22} [{'#' * fill}{'-' * (self.width - fill)}] {done}/{total}"
+            f"{stage:<32} [{'#' * fill}{'-' * (self.width - fill)}] {done}/{total}"
             f"  {time.monotonic() - self.t0:6.1f} s"
         )
         if self._tty:

@@ -53,11 +53,13 @@ def section_md(kind: str, sec: dict, plots: dict[str, str]) -> str:
         out.append("### By training surfaces (Table II: ours (paper))")
         out.append(_md(tables.table2(sec["per_surface"])))
     if "ablation" in sec:
-        out.append("### Ablation (Table III)")
-        out.append(_md(tables.table3(sec["ablation"])))
+        out.append("### Ablation" + (" (Table III)" if compare else ""))
+        out.append(_md(tables.table3(sec["ablation"], compare=compare)))
     if "fit_samples" in sec:
-        out.append("### AUROC against the number of fitting frames (Fig. 9)")
-        out.append(_md(tables.fit_samples_table(sec["fit_samples"])))
+        out.append(
+            "### AUROC against the number of fitting frames" + (" (Fig. 9)" if compare else "")
+        )
+        out.append(_md(tables.fit_samples_table(sec["fit_samples"], compare=compare)))
         out.append(f"![fitting samples]({plots['fit_samples']})\n")
     if "cliff" in sec:
         out.append("### Cliff range (threshold: no false positive on the held-out table top)")
@@ -71,6 +73,16 @@ def section_md(kind: str, sec: dict, plots: dict[str, str]) -> str:
         "achieves on the held-out planar frames (few frames: a coarse estimate):\n"
     )
     out.append(_md(tables.calibrated_table(sec["calibrated"])))
+    few = {c["n_calibration"] for c in sec["calibrated"].values()}
+    for n in sorted(few):
+        target = next(iter(sec["calibrated"].values()))["target_fpr"]
+        if 1.0 / (n + 1) > target:
+            out.append(
+                f"With {n} calibration frames the smallest p-value is 1/{n + 1} = "
+                f"{1 / (n + 1):.3f} > {target:g}: `is_deviation` cannot fire at all (the "
+                "robot calibrates on 30+ frames per sensor; the paper's 15 are too few for "
+                "this threshold).\n"
+            )
     if "localisation" in sec:
         out.append("### Beyond the paper: which column holds the object")
         out.append(
@@ -119,9 +131,9 @@ def disagreements(metrics: dict) -> list[str]:
         if easy:
             notes.append(
                 f"Per object, the simulation finds {', '.join(easy)} easier than the paper "
-                "did: large or tall solids return strong, clean peaks in the emulator, with "
-                "none of the real clutter or the exact-FoV uncertainty of the paper's "
-                "hand-placed captures."
+                "did: in the emulator a solid on an exactly flat floor, seen from an exactly "
+                "repeated mount, changes the returns of the rays it blocks cleanly, without "
+                "the real captures' clutter, mount jitter and placement uncertainty."
             )
         if hard:
             notes.append(
@@ -193,7 +205,8 @@ def disagreements(metrics: dict) -> list[str]:
                 "The emulated table edge is a perfect step with nothing below it within "
                 "the trimmed range (the floor, 75 cm down, returns after the 80 cm trim), "
                 "so the missing far part of the floor return is clean; the real table's "
-                "edge, its grain and the room behind it blur that."
+                "edge, its grain and the room behind it blur that. The same holds for the "
+                "baselines, which also see much further than the paper's."
             )
         elif cl["histogram"]["range_m"] < paper.CLIFF_RANGE_M["histogram"] - 0.05:
             notes.append(

@@ -64,30 +64,33 @@ def table2(per_surface: dict) -> Table:
     return header, rows
 
 
-def table3(ablation: dict) -> Table:
-    """The ablation (Table III): ours and the paper's AUROC side by side."""
-    header = ["Variant", "AUROC (ours)", "AUROC (paper)"]
+def table3(ablation: dict, compare: bool = True) -> Table:
+    """The ablation (Table III): ours and (``compare``) the paper's AUROC side by side."""
+    header = ["Variant", "AUROC (ours)", *(["AUROC (paper)"] if compare else [])]
     rows = [
-        [paper.ABLATION_NAMES.get(k, k), fmt(v["auroc"]), fmt(paper.TABLE3.get(k))]
+        [
+            paper.ABLATION_NAMES.get(k, k),
+            fmt(v["auroc"]),
+            *([fmt(paper.TABLE3.get(k))] if compare else []),
+        ]
         for k, v in ablation.items()
     ]
     return header, rows
 
 
-def fit_samples_table(curve: dict) -> Table:
-    header = ["Per surface", "Total", "Mean AUROC", "Min", "Max", "Paper (mean)"]
+def fit_samples_table(curve: dict, compare: bool = True) -> Table:
+    header = ["Per surface", "Total", "Mean AUROC", "Min", "Max"]
+    header += ["Paper (mean)"] if compare else []
     rows = []
     for i, n in enumerate(curve["per_surface"]):
-        rows.append(
-            [
-                str(n),
-                str(curve["total"][i]),
-                fmt(curve["mean"][i]),
-                fmt(curve["min"][i]),
-                fmt(curve["max"][i]),
-                fmt(paper.FIT_SAMPLES.get(n)),
-            ]
-        )
+        row = [
+            str(n),
+            str(curve["total"][i]),
+            fmt(curve["mean"][i]),
+            fmt(curve["min"][i]),
+            fmt(curve["max"][i]),
+        ]
+        rows.append(row + ([fmt(paper.FIT_SAMPLES.get(n))] if compare else []))
     return header, rows
 
 
@@ -135,10 +138,18 @@ def cliff_rate_table(cliff: dict) -> Table:
 
 
 def calibrated_table(cal: dict) -> Table:
-    header = ["Method", "Target FPR", "Achieved FPR", "Planar test frames", "Detection rate"]
+    header = [
+        "Method",
+        "Calibration frames",
+        "Target FPR",
+        "Achieved FPR",
+        "Planar test frames",
+        "Detection rate",
+    ]
     rows = [
         [
             paper.METHOD_NAMES.get(m, m),
+            str(c["n_calibration"]),
             fmt(c["target_fpr"], 3),
             fmt(c["fpr"], 3),
             str(c["n_planar"]),
