@@ -4,7 +4,9 @@ Each capture is a small world (``sim.world.load_world_dict``) rendered by its ow
 ``TMF8820Emulator``, seeded per capture: a new seed gives the floor a new patch of the
 same material's texture, which stands in for the paper's "sensor moved between every
 capture"; the sensor's position and heading are drawn too, and the object is placed at a
-drawn distance and bearing inside the field of view. Captures are independent, so they
+drawn distance and bearing. Like the paper, which checked with a depth camera that every
+object lay in the field of view, a placement the sensor cannot see (its noise-free
+histograms unchanged) is drawn again (``place``). Captures are independent, so they
 render in a process pool, and the same ``seed`` gives the same frames in any order.
 
 - ``forward``: 10 cm up, pitched so the top edge of the field of view is horizontal
@@ -21,6 +23,7 @@ render in a process pool, and the same ``seed`` gives the same frames in any ord
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -30,6 +33,8 @@ import numpy as np
 from drivers.tmf8820.frame import Frame
 from robot_app.evaluation.datasets import EMPTY, label_row
 from robot_app.evaluation.pool import n_workers, process_pool
+
+log = logging.getLogger(__name__)
 
 KINDS = ("forward", "topdown", "cliff")
 SURFACES = ("white_paper", "patterned_carpet", "solid_carpet", "tile", "wood")
@@ -54,6 +59,8 @@ CLIFF_PER_DISTANCE = 4
 CLIFF_N_EMPTY = 15  # each for fitting and for testing
 MAX_BEARING_DEG = 14.0  # inside the outer columns' 16.8 deg
 SENSOR = "s0"
+N_CANDIDATES = 20
+VISIBLE_COUNTS = 1.0  # an object is in view when it changes some bin by this much
 
 
 @dataclass(frozen=True)
@@ -67,6 +74,9 @@ class Capture:
     ambient: float
     seed: int
     labels: dict
+    # object placements to try in order; the first the sensor sees is used (the paper
+    # checked every capture with a depth camera); empty for captures without an object
+    candidates: tuple[dict, ...] = ()
 
 
 def _forward_pitch() -> float:
@@ -104,30 +114,35 @@ def forward_captures(seed: int) -> list[Capture]:
             yaw = rng.uniform(-math.pi, math.pi)
             ambient = light * rng.uniform(0.85, 1.15)
             cap_seed = int(rng.integers(2**31))
-            obstacles, dist, bearing = [], None, None
+            candidates = []
             if obj != EMPTY:
-                dist = float(rng.uniform(0.10, 0.80))
-                bearing = float(rng.uniform(-MAX_BEARING_DEG, MAX_BEARING_DEG))
-                a = yaw + math.radians(bearing)
-                oyaw = math.degrees(yaw) + rng.uniform(-10, 10) if obj == "wall" else None
-                oyaw = oyaw if oyaw is not None else rng.uniform(0, 360)
-                obstacles = [_object_at(obj, x + dist * math.cos(a), y + dist * math.sin(a), oyaw)]
+                for _ in range(N_CANDIDATES):
+                    dist = float(rng.uniform(0.10, 0.80))
+                    bearing = float(rng.uniform(-MAX_BEARING_DEG, MAX_BEARING_DEG))
+                    a = yaw + math.radians(bearing)
+                    if obj == "wall":  # facing the sensor
+                        oyaw = math.degrees(yaw) + rng.uniform(-10, 10)
+                    else:
+                        oyaw = rng.uniform(0, 360)
+                    ox, oy = x + dist * math.cos(a), y + dist * math.sin(a)
+                    candidates.append(
+                        {
+                            "obstacle": _object_at(obj, ox, oy, oyaw),
+                            "distance_m": dist,
+                            "azimuth_deg": round(bearing, 3),
+                        }
+                    )
             split = ("fit" if i < N_EMPTY // 2 else "test") if obj == EMPTY else "test"
             out.append(
                 Capture(
-                    _world(cap_seed % 100000, _floor(surface), obstacles),
+                    _world(cap_seed % 100000, _floor(surface), []),
                     (float(x), float(y), FORWARD_HEIGHT_M),
                     float(yaw),
                     pitch,
                     float(ambient),
                     cap_seed,
-                    {
-                        "surface": surface,
-                        "obj": obj,
-                        "distance_m": dist,
-                        "split": split,
-                        "azimuth_deg": None if bearing is None else round(bearing, 3),
-                    },
+                    {"surface": surface, "obj": obj, "distance_m": None, "split": split},
+                    tuple(candidates),
                 )
             )
     return out
@@ -144,22 +159,26 @@ def topdown_captures(seed: int) -> list[Capture]:
         yaw = rng.uniform(-math.pi, math.pi)
         ambient = rng.uniform(0.85, 1.15)
         cap_seed = int(rng.integers(2**31))
-        obstacles, dist = [], None
+        candidates = []
         if obj != EMPTY:
-            r, a = 0.06 * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
-            ox, oy = x + r * math.cos(a), y + r * math.sin(a)
-            obstacles = [_object_at(obj, ox, oy, rng.uniform(0, 360))]
-            dist = float(r)  # off-axis offset of the object on the floor
+            for _ in range(N_CANDIDATES):
+                r, a = 0.06 * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+                ox, oy = x + r * math.cos(a), y + r * math.sin(a)
+                # distance_m: the object's offset on the floor from the point below the sensor
+                candidates.append(
+                    {"obstacle": _object_at(obj, ox, oy, rng.uniform(0, 360)), "distance_m": r}
+                )
         split = ("fit" if i < N_EMPTY // 2 else "test") if obj == EMPTY else "test"
         out.append(
             Capture(
-                _world(cap_seed % 100000, _floor("solid_carpet"), obstacles),
+                _world(cap_seed % 100000, _floor("solid_carpet"), []),
                 (float(x), float(y), TOPDOWN_HEIGHT_M),
                 float(yaw),
                 math.pi / 2,
                 float(ambient),
                 cap_seed,
-                {"surface": "solid_carpet", "obj": obj, "distance_m": dist, "split": split},
+                {"surface": "solid_carpet", "obj": obj, "distance_m": None, "split": split},
+                tuple(candidates),
             )
         )
     return out
@@ -202,22 +221,55 @@ BUILDERS: dict[str, Callable[[int], list[Capture]]] = {
 }
 
 
-def render_capture(cap: Capture, rays_per_zone: int = 256) -> Frame:
-    """The frame the emulator gives for ``cap`` (deterministic)."""
-    from sim.emulator import Pose, TMF8820Emulator, rotation_ypr
+def _emulator(world: dict, cap: Capture, rays_per_zone: int):
+    from sim.emulator import TMF8820Emulator
     from sim.world import load_world_dict
 
-    world = load_world_dict(cap.world, where="capture")
-    emu = TMF8820Emulator(
-        world.scene(), rays_per_zone=rays_per_zone, ambient=cap.ambient, seed=cap.seed
-    )
-    pose = Pose(
-        np.array(cap.position, dtype=np.float64), rotation_ypr(cap.yaw_rad, cap.pitch_down_rad)
-    )
-    return emu.render([pose], names=[SENSOR])[0]
+    scene = load_world_dict(world, where="capture").scene()
+    return TMF8820Emulator(scene, rays_per_zone=rays_per_zone, ambient=cap.ambient, seed=cap.seed)
 
 
-def _render_chunk(args: tuple[list[Capture], int]) -> list[Frame]:
+def _pose(cap: Capture):
+    from sim.emulator import Pose, rotation_ypr
+
+    rot = rotation_ypr(cap.yaw_rad, cap.pitch_down_rad)
+    return Pose(np.array(cap.position, dtype=np.float64), rot)
+
+
+def _with(world: dict, obstacle: dict) -> dict:
+    return {**world, "obstacles": [*world["obstacles"], obstacle]}
+
+
+def place(cap: Capture, rays_per_zone: int = 256) -> tuple[dict, dict]:
+    """The world and labels of ``cap``: its first candidate placement that changes the
+    sensor's noise-free histograms by ``VISIBLE_COUNTS`` in some bin (same seed, so the
+    same rays and floor texture with and without the object)."""
+    labels = {k: v for k, v in cap.labels.items()}
+    if not cap.candidates:
+        return cap.world, labels
+    pose = [_pose(cap)]
+    bare, _ = _emulator(cap.world, cap, rays_per_zone).expected(pose)
+    chosen = cap.candidates[-1]
+    for c in cap.candidates:
+        world = _with(cap.world, c["obstacle"])
+        seen, _ = _emulator(world, cap, rays_per_zone).expected(pose)
+        if np.abs(seen - bare).max() >= VISIBLE_COUNTS:
+            chosen = c
+            break
+    else:
+        log.warning("no placement of %s in view after %d tries", labels["obj"], N_CANDIDATES)
+    labels.update({k: v for k, v in chosen.items() if k != "obstacle"})
+    return _with(cap.world, chosen["obstacle"]), labels
+
+
+def render_capture(cap: Capture, rays_per_zone: int = 256) -> tuple[Frame, dict]:
+    """The frame the emulator gives for ``cap`` and its labels (deterministic)."""
+    world, labels = place(cap, rays_per_zone)
+    frame = _emulator(world, cap, rays_per_zone).render([_pose(cap)], names=[SENSOR])[0]
+    return frame, labels
+
+
+def _render_chunk(args: tuple[list[Capture], int]) -> list[tuple[Frame, dict]]:
     caps, rays = args
     return [render_capture(c, rays) for c in caps]
 
@@ -242,23 +294,23 @@ def generate(
     workers = n_workers(workers)
     chunk = 10
     chunks = [(caps[i : i + chunk], rays_per_zone) for i in range(0, n, chunk)]
-    frames: list[Frame] = []
+    done: list[tuple[Frame, dict]] = []
     if workers <= 1 or len(chunks) <= 1:
         for c in chunks:
-            frames.extend(_render_chunk(c))
+            done.extend(_render_chunk(c))
             if progress:
-                progress(len(frames), n)
+                progress(len(done), n)
     else:
         with process_pool(workers) as pool:
             for part in pool.map(_render_chunk, chunks):
-                frames.extend(part)
+                done.extend(part)
                 if progress:
-                    progress(len(frames), n)
+                    progress(len(done), n)
+    frames = [f for f, _ in done]
     # frame times: one capture a second, so a log reads like a session
     frames = [_retime(f, float(i)) for i, f in enumerate(frames)]
     labels = []
-    for i, c in enumerate(caps):
-        lab = dict(c.labels)
+    for i, (_, lab) in enumerate(done):
         extra = {} if lab.get("azimuth_deg") is None else {"azimuth_deg": lab["azimuth_deg"]}
         labels.append(
             label_row(i, lab["surface"], lab["obj"], lab["distance_m"], lab["split"], **extra)

@@ -89,7 +89,7 @@ def test_record_captures_labelled_frames_from_the_sensor(tmp_path, monkeypatch, 
     from robot_app.evaluation.simdata import forward_captures, render_capture
 
     caps = forward_captures(0)[:3]
-    frames = [render_capture(c, 16) for c in caps]
+    frames = [render_capture(c, 16)[0] for c in caps]
     cfg = tmp_path / "robot.yaml"
     out = tmp_path / "rec"
     script = (

@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -5,8 +7,10 @@ from robot_app.evaluation.datasets import EMPTY
 from robot_app.evaluation.simdata import (
     FORWARD_OBJECTS,
     SURFACES,
+    _object_at,
     forward_captures,
     generate,
+    place,
     topdown_captures,
 )
 
@@ -21,7 +25,7 @@ def test_forward_follows_the_papers_procedure():
         for k in FORWARD_OBJECTS:
             objs = [c for c in mine if c.labels["obj"] == k]
             assert len(objs) == 10
-            d = np.array([c.labels["distance_m"] for c in objs])
+            d = np.array([p["distance_m"] for c in objs for p in c.candidates])
             assert ((d >= 0.10) & (d <= 0.80)).all()
             assert all(c.labels["split"] == "test" for c in objs)
         # the sensor moves between captures: no two poses alike
@@ -29,12 +33,29 @@ def test_forward_follows_the_papers_procedure():
     assert all(abs(c.position[2] - 0.10) < 1e-12 for c in caps)
     # the object sits where its label says, relative to the sensor
     c = next(c for c in caps if c.labels["obj"] == "tennis_ball")
-    ox, oy = c.world["obstacles"][0]["at"][:2]
+    world, labels = place(c, 16)
+    ox, oy = world["obstacles"][0]["at"][:2]
     dx, dy = ox - c.position[0], oy - c.position[1]
-    assert np.hypot(dx, dy) == pytest.approx(c.labels["distance_m"], abs=1e-4)
+    assert np.hypot(dx, dy) == pytest.approx(labels["distance_m"], abs=1e-4)
     bearing = np.degrees(np.arctan2(dy, dx) - c.yaw_rad)
     bearing = (bearing + 180) % 360 - 180
-    assert bearing == pytest.approx(c.labels["azimuth_deg"], abs=0.01)
+    assert bearing == pytest.approx(labels["azimuth_deg"], abs=0.01)
+
+
+def test_objects_out_of_view_are_placed_again():
+    # an SD card 11 cm ahead lies below the field of view (the floor is seen from ~15 cm):
+    # the next placement is used, as the paper checked every capture with a depth camera
+    c = next(c for c in forward_captures(0) if c.labels["obj"] == "sd_card")
+    x, y, _ = c.position
+
+    def at(d):
+        ox, oy = x + d * np.cos(c.yaw_rad), y + d * np.sin(c.yaw_rad)
+        return {"obstacle": _object_at("sd_card", ox, oy, 0.0), "distance_m": d, "azimuth_deg": 0.0}
+
+    hidden_first = dataclasses.replace(c, candidates=(at(0.11), at(0.40)))
+    assert place(hidden_first, 64)[1]["distance_m"] == 0.40
+    seen_first = dataclasses.replace(c, candidates=(at(0.30), at(0.40)))
+    assert place(seen_first, 64)[1]["distance_m"] == 0.30
 
 
 def test_topdown_looks_straight_down_from_28_cm():
