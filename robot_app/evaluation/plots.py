@@ -72,16 +72,19 @@ def detection_vs_distance(dvd: dict, path: Path, title: str) -> Path:
     return _save(fig, path)
 
 
-def cliff(section: dict, path: Path, title: str) -> Path:
+def cliff(section: dict, path: Path, title: str, paper_range_m: dict | None = None) -> Path:
+    """Detection rate by distance; dotted lines: the paper's ranges (``paper_range_m``)."""
     fig = Figure(figsize=(5.2, 3.6))
     ax = fig.add_subplot()
     for m, c in section.items():
         d = np.array(c["distances_m"]) * 100
         ax.plot(d, c["rate"], marker="o", ms=3, color=COLOURS.get(m), label=METHOD_NAMES.get(m, m))
+        if paper_range_m and m in paper_range_m:
+            ax.axvline(100 * paper_range_m[m], color=COLOURS.get(m), ls=":", lw=1.2)
     ax.set(
         xlabel="Distance to the edge (cm)",
         ylabel="Cliffs detected (no false positive)",
-        title=title,
+        title=title + (" (dotted: the paper's ranges)" if paper_range_m else ""),
     )
     ax.set_ylim(-0.02, 1.05)
     ax.legend(fontsize=7)
@@ -90,7 +93,7 @@ def cliff(section: dict, path: Path, title: str) -> Path:
 
 def write_plots(kind: str, section: dict, out_dir: Path) -> dict[str, str]:
     """Every plot the section allows, into ``out_dir``; returns ``{name: file name}``."""
-    from robot_app.evaluation.paper import FIT_SAMPLES
+    from robot_app.evaluation.paper import CLIFF_RANGE_M, FIT_SAMPLES
 
     out_dir.mkdir(parents=True, exist_ok=True)
     made = {}
@@ -105,5 +108,6 @@ def write_plots(kind: str, section: dict, out_dir: Path) -> dict[str, str]:
         )
         made["detection_vs_distance"] = p.name
     if "cliff" in section:
-        made["cliff"] = cliff(section["cliff"], out_dir / f"{kind}_cliff.png", kind).name
+        ref = CLIFF_RANGE_M if kind == "cliff" else None
+        made["cliff"] = cliff(section["cliff"], out_dir / f"{kind}_cliff.png", kind, ref).name
     return made
