@@ -17,6 +17,7 @@ import datetime
 import json
 import logging
 import math
+import os
 import platform
 import sys
 import tempfile
@@ -110,6 +111,7 @@ def _run_all(args: argparse.Namespace, bar: ProgressBar) -> int:
     from robot_app.commands.dataset import make
 
     metrics, timing = {}, {}
+    load = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="robot-app-eval-") as tmp:
         for kind in KINDS:
             path = Path(tmp) / kind
@@ -135,7 +137,9 @@ def _run_all(args: argparse.Namespace, bar: ProgressBar) -> int:
             f"{platform.python_implementation()} {platform.python_version()}.",
             f"Forward-facing study: dataset {fw_data:.1f} s + eval {fw_eval:.1f} s = "
             f"{total:.1f} s ({verdict} the {FORWARD_BUDGET_S:.0f} s budget), with "
-            f"{args.workers or 'every'} worker process(es) on a machine shared with other jobs.",
+            f"{args.workers or 'every'} worker process(es) on {os.cpu_count()} cores shared "
+            f"with other jobs (load average {load[0]:.1f} before, {os.getloadavg()[0]:.1f} "
+            "after).",
             "Top-down: dataset {:.1f} s + eval {:.1f} s; cliff: {:.1f} s + {:.1f} s.".format(
                 *timing["topdown"], *timing["cliff"]
             ),

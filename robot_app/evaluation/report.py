@@ -222,6 +222,14 @@ def disagreements(metrics: dict) -> list[str]:
             f"paper gives curves only. AIC chose {td['n_components']['histogram']} "
             f"components (paper {paper.N_COMPONENTS['topdown']})."
         )
+        if td["auroc"]["histogram"] > 0.92 + GAP:
+            notes.append(
+                "Top-down is easier here than the paper's text suggests (about 0.92): the "
+                "emulated sensor looks square onto an exactly flat carpet from exactly 28 "
+                "cm, so the bare-floor histograms vary only by texture and shot noise (AIC "
+                "then needs few components), while every object stands well inside the "
+                "field of view; real captures moved the sensor by hand between shots."
+            )
     return notes
 
 

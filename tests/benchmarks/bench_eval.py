@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -44,11 +45,13 @@ def main() -> None:
     logging.getLogger("robot_app.detection").setLevel(logging.ERROR)
     w = n_workers(None)
     for label, workers in ((f"{w} processes", w), ("1 process (baseline)", 1)):
+        load = os.getloadavg()[0]
         d, e, a = study(workers, args.repeats, args.rays)
         verdict = "within" if d + e < BUDGET_S else "OVER"
         print(
             f"{label:<22} dataset {d:6.1f} s  eval {e:6.1f} s  total {d + e:6.1f} s "
-            f"({verdict} {BUDGET_S:.0f} s)  AUROC {a:.3f}"
+            f"({verdict} {BUDGET_S:.0f} s)  AUROC {a:.3f}  load average {load:.1f} -> "
+            f"{os.getloadavg()[0]:.1f}"
         )
 
 
