@@ -42,23 +42,17 @@ def test_dataset_is_deterministic_and_eval_writes_the_cliff_report(tmp_path):
     report = (out / "report.md").read_text()
     assert "Every cliff detected up to" in report and "| 35 cm |" in report  # the paper
     assert (out / "cliff_roc.png").stat().st_size > 1000
-    assert (out / "cliff_cliff.png").is_file() and "fit_samples" not in m["cliff"]
+    assert "fit_samples" not in m["cliff"]
 
 
-def test_forward_dataset_and_eval_fill_tables_one_to_three(tmp_path, capsys):
-    d, out = tmp_path / "fw", tmp_path / "rep"
-    assert main(["dataset", "forward", "--out", str(d), "--rays", "16", "--workers", "2"]) == 0
-    ds = load_dataset(d)
-    assert len(ds) == 550 and set(ds.surface) == {
-        "white_paper",
-        "patterned_carpet",
-        "solid_carpet",
-        "tile",
-        "wood",
-    }
-    assert main(["eval", str(d), "--out", str(out), "--repeats", "1", "--workers", "1"]) == 0
-    m = json.loads((out / "metrics.json").read_text())["forward"]
-    assert set(m["auroc"]) == {"histogram", "peaks", "distances"}
+def test_eval_all_generates_every_dataset_and_one_report(tmp_path, capsys):
+    out = tmp_path / "rep"
+    args = ["eval", "--all", "--out", str(out), "--rays", "16", "--repeats", "0"]
+    assert main([*args, "--workers", "2"]) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert set(metrics) == {"forward", "topdown", "cliff"}
+    m = metrics["forward"]
+    assert m["n_frames"] == 550 and set(m["auroc"]) == {"histogram", "peaks", "distances"}
     assert len(m["per_object"]["histogram"]) == 8
     assert set(m["per_surface"]) == {
         "white_paper",
@@ -68,12 +62,32 @@ def test_forward_dataset_and_eval_fill_tables_one_to_three(tmp_path, capsys):
         "wood",
         "average",
     }
-    assert len(m["ablation"]) == 6 and m["fit_samples"]["per_surface"][-1] == 15
+    assert len(m["ablation"]) == 6 and "fit_samples" not in m  # --repeats 0
     assert m["detection_vs_distance"]["histogram"]["fpr"] < 0.05
+    assert m["timing_s"]["dataset"] > 0 and m["timing_s"]["eval"] > 0
+    assert len(metrics["topdown"]["per_object"]["histogram"]) == 6
+    assert "per_surface" not in metrics["topdown"] and "cliff" in metrics["cliff"]
     report = (out / "report.md").read_text()
-    for needle in ("Table I", "Table II", "Table III", "Fig. 9", "(0.84)", "which column"):
-        assert needle in report
-    assert "forward: AUROC histogram" in capsys.readouterr().out
+    for needle in (
+        "Table I",
+        "Table II",
+        "Table III",
+        "(0.84)",
+        "which column",
+        "Emulator: commit",
+        "Forward-facing study: dataset",
+        "Where the simulation and the paper disagree",
+        "Cliff range",
+    ):
+        assert needle in report, needle
+    for png in (
+        "forward_roc",
+        "forward_detection_vs_distance",
+        "topdown_roc",
+        "cliff_cliff",
+    ):
+        assert (out / f"{png}.png").stat().st_size > 1000
+    assert "forward study:" in capsys.readouterr().out
 
 
 def test_eval_on_the_lab_plane_sweep_and_bad_arguments(tmp_path):
