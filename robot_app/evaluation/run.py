@@ -30,6 +30,26 @@ def evaluate(
     seed: int = 0,
     progress: Progress | None = None,
 ) -> dict:
+    """Every experiment the dataset allows (see the module docstring).
+
+    BLAS and OpenMP are held to one thread meanwhile: the mixtures are small, and on two
+    shared cores their threads made a fit about 4x slower (1.1-1.2 s vs 0.27-0.33 s for
+    75 forward frames, measured under load). The pool's workers do the same.
+    """
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(1):
+        return _evaluate(ds, repeats=repeats, workers=workers, seed=seed, progress=progress)
+
+
+def _evaluate(
+    ds: Dataset,
+    *,
+    repeats: int,
+    workers: int | None,
+    seed: int,
+    progress: Progress | None,
+) -> dict:
     def tick(stage: str, done: int = 1, total: int = 1) -> None:
         if progress:
             progress(f"{ds.kind}: {stage}", done, total)
