@@ -29,14 +29,14 @@ from pathlib import Path
 
 import yaml
 
-from drivers.errors import ConfigError, DriverError
-from drivers.framelog import FrameLogWriter
+from drivers.errors import ConfigError, DriverError, FrameLogError
+from drivers.framelog import FrameLogReader, FrameLogWriter
 from robot_app.evaluation.datasets import (
     EMPTY,
     FRAMES_FILE,
     LABELS_FILE,
     label_row,
-    load_dataset,
+    read_labels,
 )
 
 FRESH_TIMEOUT_S = 5.0
@@ -127,6 +127,18 @@ def _labels(state: dict) -> bool:
     return True
 
 
+def _existing(out: Path) -> list[dict]:
+    """The label rows of a dataset being continued, checked against its frame log."""
+    rows = read_labels(out / LABELS_FILE)
+    frames = FrameLogReader(out / FRAMES_FILE) if (out / FRAMES_FILE).exists() else None
+    n = sum(1 for _ in frames) if frames is not None else 0
+    if n != len(rows):
+        raise FrameLogError(
+            f"{out}: {n} frames but {len(rows)} label rows; fix or move the dataset first"
+        )
+    return rows
+
+
 def _fresh_frame(sensor, timeout_s: float):
     """The first frame completed after now (the firmware streams; older ones are stale)."""
     t_req = time.monotonic()
@@ -151,11 +163,7 @@ def run(args: argparse.Namespace) -> int:
     out: Path = args.out
     rows: list[dict] = []
     if (out / LABELS_FILE).exists():
-        ds = load_dataset(out)  # checks the log and labels agree before appending
-        rows = [
-            {"surface": s, "object": o, "split": sp}
-            for s, o, sp in zip(ds.surface, ds.object, ds.split, strict=True)
-        ]
+        rows = _existing(out)
         print(f"continuing {out}: {len(rows)} captures so far")
     out.mkdir(parents=True, exist_ok=True)
     counts = Counter((r["surface"], r["object"]) for r in rows)

@@ -152,6 +152,15 @@ def test_record_captures_labelled_frames_from_the_sensor(tmp_path, monkeypatch, 
     ds = load_dataset(out)
     assert len(ds) == 7 and ds.split[-1] == "test"  # the second bare wood capture
 
+    # quitting before any capture leaves a dataset that can still be continued
+    empty = tmp_path / "empty"
+    with FakeTMF8820(frames, fps=30.0, loop=True) as fake:
+        monkeypatch.setattr(sys, "stdin", io.StringIO("tile\nnone\nq\n"))
+        assert main(["record", "--port", fake.port, "--out", str(empty)]) == 0
+        monkeypatch.setattr(sys, "stdin", io.StringIO("tile\nnone\n\nq\n"))
+        assert main(["record", "--port", fake.port, "--out", str(empty)]) == 0
+    assert len(load_dataset(empty)) == 1
+
 
 @pytest.mark.parametrize(
     ("text", "message"),
