@@ -13,7 +13,9 @@ to the object in metres, blank if unknown), then captures one frame each time yo
 Enter (``l`` + Enter: new labels; ``q`` or end of input: finish). Each capture is a frame
 that arrived after you pressed Enter. Bare-surface captures alternate between the ``fit``
 and ``test`` splits per surface (the paper fits on half); object captures are ``test``.
-Every capture is appended to ``frames.tmflog`` and ``labels.jsonl`` at once, so an
+For a cliff study label the captures at the edge ``cliff`` with their distance to the
+edge, and pass ``--kind cliff`` (or ``forward``, ``topdown``) so that ``eval`` sets the
+paper's figures beside yours. Every capture is appended to ``frames.tmflog`` and ``labels.jsonl`` at once, so an
 interrupted session loses nothing; recording into an existing dataset continues it.
 """
 
@@ -53,6 +55,12 @@ def add_parser(sub) -> None:
     src.add_argument("--config", type=Path, help="YAML with sensors[0].port (or port)")
     src.add_argument("--port", help="the sensor's serial port or pyserial URL")
     p.add_argument("--out", type=Path, required=True, help="dataset directory")
+    p.add_argument(
+        "--kind",
+        choices=("recorded", "forward", "topdown", "cliff"),
+        default="recorded",
+        help="which of the paper's studies this redoes: eval then shows the paper's figures",
+    )
     p.add_argument("--baud", type=int, default=1_000_000, help="serial baud rate (1000000)")
     p.add_argument(
         "--timeout", type=float, default=FRESH_TIMEOUT_S, help="seconds to wait for a frame"
@@ -168,7 +176,7 @@ def run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     counts = Counter((r["surface"], r["object"]) for r in rows)
     empties = Counter(r["surface"] for r in rows if r["object"] == EMPTY)
-    meta = {"kind": "recorded", "roll_deg": roll, "port": port, "generator": "robot-app record"}
+    meta = {"kind": args.kind, "roll_deg": roll, "port": port, "generator": "robot-app record"}
     try:
         sensor = TMF8820(port, baudrate=args.baud)
     except DriverError as err:
