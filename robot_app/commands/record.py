@@ -15,8 +15,9 @@ that arrived after you pressed Enter. Bare-surface captures alternate between th
 and ``test`` splits per surface (the paper fits on half); object captures are ``test``.
 For a cliff study label the captures at the edge ``cliff`` with their distance to the
 edge, and pass ``--kind cliff`` (or ``forward``, ``topdown``) so that ``eval`` sets the
-paper's figures beside yours. Every capture is appended to ``frames.tmflog`` and ``labels.jsonl`` at once, so an
-interrupted session loses nothing; recording into an existing dataset continues it.
+paper's figures beside yours. Every capture is appended to ``frames.tmflog`` and
+``labels.jsonl`` at once, so an interrupted session loses nothing; recording into an
+existing dataset continues it.
 """
 
 from __future__ import annotations
