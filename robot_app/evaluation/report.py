@@ -143,6 +143,21 @@ def disagreements(metrics: dict) -> list[str]:
                 "about 15 cm out at this mount); the paper checked every capture with a "
                 "depth camera, we place objects blind."
             )
+        dvd = fw.get("detection_vs_distance")
+        if dvd:
+            e = dvd["histogram"]["edges_m"]
+            behind = [
+                f"{100 * e[i]:.0f}-{100 * e[i + 1]:.0f} cm"
+                for i, r in enumerate(dvd["histogram"]["rate"])
+                if any(dvd[m]["rate"][i] >= r for m in ("peaks", "distances") if m in dvd)
+            ]
+            if behind:
+                notes.append(
+                    "**Fig. 8.** The paper's method leads at every distance; here a baseline "
+                    f"matches or beats it at {', '.join(behind)}: far objects fill a small "
+                    "part of a zone, and in the emulator their peak shifts the distance "
+                    "estimates as cleanly as it changes the histogram."
+                )
         ps = fw.get("per_surface", {}).get("average")
         if ps:
             r = paper.TABLE2["average"]
