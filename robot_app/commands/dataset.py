@@ -29,7 +29,12 @@ def add_parser(sub) -> None:
     p.add_argument("--out", type=Path, required=True, help="directory to write (must be new)")
     p.add_argument("--seed", type=int, default=0, help="dataset seed (0)")
     p.add_argument("--rays", type=int, default=256, help="emulator rays per zone (256)")
-    p.add_argument("--workers", type=int, default=None, help="processes (default: every core)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes (default: every core when the machine is idle, else 1)",
+    )
     p.set_defaults(run=run)
 
 

@@ -27,6 +27,7 @@ from pathlib import Path
 from drivers.errors import ConfigError
 from robot_app.evaluation.datasets import load_dataset
 from robot_app.evaluation.plots import write_plots
+from robot_app.evaluation.pool import n_workers
 from robot_app.evaluation.progress import ProgressBar
 from robot_app.evaluation.report import report_md
 from robot_app.evaluation.run import evaluate
@@ -50,7 +51,12 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--repeats", type=int, default=100, help="fitting-samples repeats (100; 0: skip)"
     )
-    p.add_argument("--workers", type=int, default=None, help="processes (default: every core)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="processes (default: every core when the machine is idle, else 1)",
+    )
     p.add_argument("--planar-distance", type=float, default=0.20, help="lab JSON: planar m")
     p.add_argument("--band", type=float, default=0.0125, help="lab JSON: planar half-width m")
     p.set_defaults(run=run)
@@ -112,6 +118,7 @@ def _run_all(args: argparse.Namespace, bar: ProgressBar) -> int:
 
     metrics, timing = {}, {}
     load = os.getloadavg()
+    args.workers = n_workers(args.workers)
     with tempfile.TemporaryDirectory(prefix="robot-app-eval-") as tmp:
         for kind in KINDS:
             path = Path(tmp) / kind
@@ -137,7 +144,7 @@ def _run_all(args: argparse.Namespace, bar: ProgressBar) -> int:
             f"{platform.python_implementation()} {platform.python_version()}.",
             f"Forward-facing study: dataset {fw_data:.1f} s + eval {fw_eval:.1f} s = "
             f"{total:.1f} s ({verdict} the {FORWARD_BUDGET_S:.0f} s budget), with "
-            f"{args.workers or 'every'} worker process(es) on {os.cpu_count()} cores shared "
+            f"{args.workers} worker process(es) on {os.cpu_count()} cores shared "
             f"with other jobs (load average {load[0]:.1f} before, {os.getloadavg()[0]:.1f} "
             "after).",
             "Top-down: dataset {:.1f} s + eval {:.1f} s; cliff: {:.1f} s + {:.1f} s.".format(

@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 from robot_app.evaluation.datasets import load_dataset, save_dataset
-from robot_app.evaluation.pool import n_workers
 from robot_app.evaluation.run import evaluate
 from robot_app.evaluation.simdata import generate
 
@@ -43,7 +42,7 @@ def main() -> None:
     p.add_argument("--rays", type=int, default=256)
     args = p.parse_args()
     logging.getLogger("robot_app.detection").setLevel(logging.ERROR)
-    w = n_workers(None)
+    w = len(os.sched_getaffinity(0))  # every core, whatever the load
     for label, workers in ((f"{w} processes", w), ("1 process (baseline)", 1)):
         load = os.getloadavg()[0]
         d, e, a = study(workers, args.repeats, args.rays)
