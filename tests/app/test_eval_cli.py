@@ -14,6 +14,10 @@ from robot_app.cli import main
 from robot_app.evaluation.datasets import load_dataset, plane_sweep_path
 
 
+# a config or data error: 1 from this branch's CLI, 2 (usage/config) from main's
+BAD_INPUT = (1, 2)
+
+
 def run(*args):
     return subprocess.run(
         [sys.executable, "-m", "robot_app.cli", *args], capture_output=True, text=True, timeout=300
@@ -30,7 +34,7 @@ def test_dataset_is_deterministic_and_eval_writes_the_cliff_report(tmp_path):
         assert (a / name).read_bytes() == (b / name).read_bytes()
     # refuses to overwrite
     r = run("dataset", "cliff", "--out", str(a), "--rays", "16")
-    assert r.returncode == 1 and "exists" in r.stderr
+    assert r.returncode in BAD_INPUT and "exists" in r.stderr
 
     out = tmp_path / "report"
     r = run("eval", str(a), "--out", str(out), "--repeats", "0")
@@ -95,8 +99,8 @@ def test_eval_on_the_lab_plane_sweep_and_bad_arguments(tmp_path):
     assert main(["eval", str(plane_sweep_path()), "--out", str(out), "--repeats", "0"]) == 0
     m = json.loads((out / "metrics.json").read_text())["lab_plane"]
     assert m["auroc"]["histogram"] > 0.95 and "fit_samples" not in m
-    assert main(["eval", "--out", str(out)]) == 1  # neither a dataset nor --all
-    assert main(["eval", str(tmp_path / "nothing"), "--out", str(out)]) == 1
+    assert main(["eval", "--out", str(out)]) in BAD_INPUT  # neither a dataset nor --all
+    assert main(["eval", str(tmp_path / "nothing"), "--out", str(out)]) in BAD_INPUT
 
 
 def test_record_captures_labelled_frames_from_the_sensor(tmp_path, monkeypatch, capsys):
@@ -174,7 +178,7 @@ def test_record_captures_labelled_frames_from_the_sensor(tmp_path, monkeypatch, 
 def test_record_config_errors_are_clear(tmp_path, capsys, text, message):
     cfg = tmp_path / "c.yaml"
     cfg.write_text(text)
-    assert main(["record", "--config", str(cfg), "--out", str(tmp_path / "o")]) == 1
+    assert main(["record", "--config", str(cfg), "--out", str(tmp_path / "o")]) in BAD_INPUT
     assert message in capsys.readouterr().err
 
 
