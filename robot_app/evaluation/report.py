@@ -138,10 +138,10 @@ def disagreements(metrics: dict) -> list[str]:
         if hard:
             notes.append(
                 f"It finds {', '.join(hard)} harder: thin, low-lying or dark objects (a 3.5 "
-                "mm rubber cable, a 2 mm SD card) change few rays' returns, and objects "
-                "drawn at 10-15 cm can lie below the field of view (the floor is seen from "
-                "about 15 cm out at this mount); the paper checked every capture with a "
-                "depth camera, we place objects blind."
+                "mm rubber cable, a 2 mm SD card) change few rays' returns, and at 60-73 "
+                "deg incidence a 2-3 mm step moves a return by a fraction of a bin; the "
+                "emulated materials may also lack the real objects' contrast in the "
+                "infrared (the rubber cable is dark, 0.08 albedo)."
             )
         dvd = fw.get("detection_vs_distance")
         if dvd:

@@ -257,13 +257,26 @@ def _pool_init(by_surface: list[np.ndarray], test_h: np.ndarray, test_planar: np
     # small fits warn that is_deviation cannot fire; that is expected here
     logging.getLogger("robot_app.detection").setLevel(logging.ERROR)
     _POOL.update(by_surface=by_surface, test_h=test_h, test_planar=test_planar)
+    _POOL["likelihood_only"] = likelihood_only_params()
+
+
+def likelihood_only_params() -> dict:
+    """Settings for a model whose log-likelihoods alone are used (the curve scores AUROC on
+    them, never ``is_deviation``): split conformal calibration where the model has it, one
+    extra selection on half the frames instead of one per fold (a forward fit of 75
+    frames: ~0.1 s more instead of ~0.3 s). The likelihoods come from the model selected
+    and fitted on all frames either way; only the cap on the component count follows the
+    calibration (half the frames instead of four fifths, which matters below 30 frames)."""
+    params = MODEL_CLASSES["histogram"]().get_params()
+    return {"conformal": "split"} if "conformal" in params else {}
 
 
 def _one_repeat(task: tuple[int, int, int]) -> float:
     n, r, seed = task
     rng = np.random.default_rng([seed, n, r])
     picks = [h[rng.choice(h.shape[0], n, replace=False)] for h in _POOL["by_surface"]]
-    model = paper_model("histogram", random_state=r).fit(np.concatenate(picks))
+    model = paper_model("histogram", random_state=r, **_POOL["likelihood_only"])
+    model.fit(np.concatenate(picks))
     score = -model.log_likelihood(_POOL["test_h"])
     planar = _POOL["test_planar"]
     return auroc(score[planar], score[~planar])
@@ -279,7 +292,8 @@ def fit_samples_curve(
 ) -> dict:
     """AUROC of the histogram method against the number of fitting frames: for each count
     per surface, ``repeats`` random draws (evenly from every surface's fit split) and EM
-    seeds, the same test split. Returns per count ``mean``, ``min``, ``max``."""
+    seeds, the same test split. Returns per count ``mean``, ``min``, ``max``, and the
+    model settings beyond the paper's (``likelihood_only_params``)."""
     fit, test = _require_split(ds)
     surfaces = sorted(set(ds.surface[fit]))
     by_surface = [ds.histograms[fit & (ds.surface == s)] for s in surfaces]
@@ -311,6 +325,7 @@ def fit_samples_curve(
         "per_surface": counts,
         "total": [n * len(surfaces) for n in counts],
         "repeats": repeats,
+        "model_params": likelihood_only_params(),
         "mean": res.mean(axis=1).tolist(),
         "min": res.min(axis=1).tolist(),
         "max": res.max(axis=1).tolist(),

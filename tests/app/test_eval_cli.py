@@ -13,7 +13,6 @@ from drivers.tmf8820.fake import FakeTMF8820
 from robot_app.cli import main
 from robot_app.evaluation.datasets import load_dataset, plane_sweep_path
 
-
 # a config or data error: 1 from this branch's CLI, 2 (usage/config) from main's
 BAD_INPUT = (1, 2)
 
