@@ -298,8 +298,9 @@ def fit_samples_curve(
     surfaces = sorted(set(ds.surface[fit]))
     by_surface = [ds.histograms[fit & (ds.surface == s)] for s in surfaces]
     most = min(h.shape[0] for h in by_surface)
-    # at least 3 frames: with 2, MixtureDetector's out-of-fold refits get 1 frame and fail
-    least = max(1, math.ceil(3 / len(surfaces)))
+    # at least 4 frames: with fewer, a calibration fold model (out-of-fold or split
+    # conformal) would be fitted on a single frame, which the detector refuses
+    least = max(1, math.ceil(4 / len(surfaces)))
     if per_surface_counts is None:
         per_surface_counts = sorted({least, 2, 3, 5, 8, 10, 12, most} & set(range(least, most + 1)))
     counts = [n for n in per_surface_counts if least <= n <= most]
