@@ -24,6 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import robot_app
 from drivers.errors import ConfigError
 from robot_app.evaluation.datasets import load_dataset
 from robot_app.evaluation.plots import write_plots
@@ -31,7 +32,7 @@ from robot_app.evaluation.pool import n_workers
 from robot_app.evaluation.progress import ProgressBar
 from robot_app.evaluation.report import report_md
 from robot_app.evaluation.run import evaluate
-from robot_app.evaluation.simdata import KINDS, emulator_commit
+from robot_app.evaluation.simdata import KINDS, emulator_commit, git_commit
 
 FORWARD_BUDGET_S = 180.0
 
@@ -139,7 +140,8 @@ def _run_all(args: argparse.Namespace, bar: ProgressBar) -> int:
             f"Regenerate: `python -m robot_app.cli eval --all --out {args.out} --seed "
             f"{args.seed} --rays {args.rays} --repeats {args.repeats}` (about "
             f"{sum(a + b for a, b in timing.values()) / 60:.0f} min on this machine).",
-            f"Emulator: commit `{emulator_commit()}` of `sim/`; generated "
+            f"Emulator: commit `{emulator_commit()}` of `sim/`; the checkout: "
+            f"`{git_commit(Path(robot_app.__file__).resolve().parent.parent)}`; generated "
             f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC on "
             f"{platform.python_implementation()} {platform.python_version()}.",
             f"Forward-facing study: dataset {fw_data:.1f} s + eval {fw_eval:.1f} s = "

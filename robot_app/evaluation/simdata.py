@@ -27,6 +27,7 @@ import logging
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -335,28 +336,23 @@ def _retime(frame: Frame, t_s: float) -> Frame:
 
 
 def emulator_commit() -> str:
-    """The git commit of the simulator's code (``sim/``), or ``"unknown"``."""
-    import subprocess
-    from pathlib import Path
-
+    """The git commit that last changed the simulator's code (``sim/``), or ``"unknown"``."""
     import sim
 
-    root = Path(sim.__file__).resolve().parent
+    return git_commit(Path(sim.__file__).resolve().parent)
+
+
+def git_commit(where: Path) -> str:
+    """``"<short hash> <date>"`` of the last commit touching ``where`` (a directory in a
+    git checkout), ``" (modified)"`` appended when it has uncommitted changes."""
+    import subprocess
+
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=where, capture_output=True, text=True, timeout=10)
+
     try:
-        r = subprocess.run(
-            ["git", "log", "-1", "--format=%h %cI", "--", "."],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--", "."],
-            cwd=root,
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
+        r = git("log", "-1", "--format=%h %cI", "--", ".")
+        dirty = git("status", "--porcelain", "--", ".")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     if r.returncode != 0 or not r.stdout.strip():
