@@ -69,8 +69,9 @@ def section_md(kind: str, sec: dict, plots: dict[str, str]) -> str:
     out.append("### Beyond the paper: the calibrated threshold")
     out.append(
         "`is_deviation` flags a frame whose conformal p-value (its log-likelihood ranked "
-        "among the calibration frames' out-of-fold ones) is at most `target_fpr`. What it "
-        "achieves on the held-out planar frames (few frames: a coarse estimate):\n"
+        "among reference scores of the calibration frames; `robot_app.detection.detector`) "
+        "is at most `target_fpr`. What it achieves on the held-out planar frames (few "
+        "frames: a coarse estimate):\n"
     )
     out.append(_md(tables.calibrated_table(sec["calibrated"])))
     few = {c["n_calibration"] for c in sec["calibrated"].values()}
@@ -220,8 +221,18 @@ def disagreements(metrics: dict) -> list[str]:
                 "The emulated table edge is a perfect step with nothing below it within "
                 "the trimmed range (the floor, 75 cm down, returns after the 80 cm trim), "
                 "so the missing far part of the floor return is clean; the real table's "
-                "edge, its grain and the room behind it blur that. The same holds for the "
-                "baselines, which also see much further than the paper's."
+                "edge, its grain and the room behind it blur that."
+            )
+        further = [
+            m
+            for m in ("peaks", "distances")
+            if m in cl and cl[m]["range_m"] > paper.CLIFF_RANGE_M[m] + 0.025
+        ]
+        if further:
+            notes.append(
+                f"The {' and '.join(further)} baseline(s) also see cliffs further than in the "
+                "paper: the emulated on-sensor peak finder and spline peaks follow the "
+                "floor's far return cleanly until it leaves the field of view."
             )
         elif cl["histogram"]["range_m"] < paper.CLIFF_RANGE_M["histogram"] - 0.05:
             notes.append(
