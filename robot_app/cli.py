@@ -28,6 +28,9 @@ COMMANDS = (
     "demo",
     "calibrate_emulator",
     "sensors",
+    "dataset",
+    "eval",
+    "record",
 )
 
 
