@@ -415,8 +415,7 @@ class MixtureDetector:
             zk, jk = self.fold_mixtures_[k].group_log_density(feats, groups)
             tk = self._frame_stat(zk, jk, self.fold_zone_center_[k], self.fold_zone_scale_[k])
             count += np.searchsorted(ref, tk, side="right")
-            for z in range(zone.shape[1]):
-                zone_count[:, z] += np.searchsorted(zone_ref[:, z], zk[:, z], side="right")
+            zone_count += _count_at_most(zone_ref, zk)
         n_ref = self.calibration_log_likelihood_.shape[0]
         p = (1.0 + count) / (n_ref + 1.0)
         zone_p = (1.0 + zone_count) / (n_ref + 1.0)
@@ -501,3 +500,15 @@ def _calibration_folds(n: int, n_folds: int, conformal: str) -> list[np.ndarray]
     if conformal == "split":
         return [np.arange(n // 2, n)]
     return np.array_split(np.arange(n), n_folds)
+
+
+def _count_at_most(ref_sorted: np.ndarray, scores: np.ndarray) -> np.ndarray:
+    """Per column, how many of ``ref_sorted (m, z)`` are <= each of ``scores (n, z)``
+    (what ``searchsorted(side="right")`` counts): one comparison for small batches (one
+    frame on the robot), a search per column for large ones."""
+    n, z = scores.shape
+    if n * ref_sorted.shape[0] * z <= 1 << 20:
+        return (ref_sorted[None, :, :] <= scores[:, None, :]).sum(axis=1)
+    return np.stack(
+        [np.searchsorted(ref_sorted[:, j], scores[:, j], side="right") for j in range(z)], axis=1
+    )

@@ -113,16 +113,33 @@ class SphericalMixture:
             raise ModelError(
                 f"expected {self.n_features} features in groups {sizes}, got shape {x.shape}"
             )
-        n = x.shape[0]
-        out_groups = np.empty((n, len(sizes)))
-        edges = np.concatenate([[0], np.cumsum(sizes)])
-        for g, (a, b) in enumerate(itertools.pairwise(edges)):
-            xg, mg = x[:, a:b], self.means[:, a:b]
-            sq = np.einsum("ns,ns->n", xg, xg)[:, None] - 2.0 * (xg @ mg.T)
-            sq += np.einsum("cs,cs->c", mg, mg)
-            comp = (b - a) * self._half_log_norm - self._half_precision * np.maximum(sq, 0.0)
-            out_groups[:, g] = _logsumexp(comp + self._log_weights, axis=1)
+        # All groups at once through the features' group indicator G (k, groups):
+        # |x_g|^2 = x^2 G, x_g.mu_g = (x * mu_c) G, |mu_g|^2 = mu^2 G (cached); the same
+        # expansion as the equal-group path, one product instead of a loop over zones.
+        ind, mm, size = self._group_indicator(sizes)
+        out_groups = np.empty((x.shape[0], len(sizes)))
+        step = max(1, _CHUNK_ELEMENTS // max(1, self.n_components * self.n_features))
+        for s in range(0, x.shape[0], step):
+            xs = x[s : s + step]
+            xm = np.matmul(xs[:, None, :] * self.means[None, :, :], ind)  # (rows, c, groups)
+            sq = ((xs * xs) @ ind)[:, None, :] - 2.0 * xm + mm[None, :, :]
+            comp = size[None, None, :] * self._half_log_norm[None, :, None] - self._half_precision[
+                None, :, None
+            ] * np.maximum(sq, 0.0)
+            out_groups[s : s + step] = _logsumexp(comp + self._log_weights[None, :, None], axis=1)
         return out_groups, self.log_density(x)
+
+    def _group_indicator(self, sizes: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(G (k, groups), |mu_g|^2 (c, groups), group sizes (groups,))`` for ``sizes``."""
+        cached = self._group_cache.get(sizes)
+        if cached is None:
+            edges = np.concatenate([[0], np.cumsum(sizes)])
+            ind = np.zeros((self.n_features, len(sizes)))
+            for g, (a, b) in enumerate(itertools.pairwise(edges)):
+                ind[a:b, g] = 1.0
+            cached = (ind, (self.means * self.means) @ ind, np.asarray(sizes, dtype=np.float64))
+            self._group_cache[sizes] = cached
+        return cached
 
     def _check(self, x: np.ndarray, n_groups: int) -> tuple[np.ndarray, int]:
         x = np.asarray(x, dtype=np.float64)
