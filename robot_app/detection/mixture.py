@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from drivers.errors import ModelError
 
@@ -211,7 +211,7 @@ def fit_spherical(
     )
     # A calibration fit is small (tens to hundreds of frames): k-means' OpenMP threads
     # cost more than they save (4x slower on two busy cores), so one thread.
-    with warnings.catch_warnings(record=True) as caught, threadpool_limits(1):
+    with warnings.catch_warnings(record=True) as caught, _threadpools().limit(limits=1):
         warnings.simplefilter("always", ConvergenceWarning)
         gm.fit(x)
     if any(issubclass(w.category, ConvergenceWarning) for w in caught):
@@ -238,3 +238,10 @@ def _logsumexp(a: np.ndarray, axis: int) -> np.ndarray:
     """``log(sum(exp(a)))`` along ``axis``, stable; cheaper per call than scipy's."""
     m = a.max(axis=axis, keepdims=True)  # finite: every term is
     return np.squeeze(m, axis=axis) + np.log(np.exp(a - m).sum(axis=axis))
+
+
+@functools.cache
+def _threadpools() -> ThreadpoolController:
+    """One controller for the process: making one scans every loaded library (about a
+    millisecond in the application), and a calibration makes hundreds of fits."""
+    return ThreadpoolController()
