@@ -62,7 +62,7 @@ def run_session(sink, world_path="configs/worlds/default.yaml", *, duration_s=40
     frames: dict[str, list] = {m.name: [] for m in world.sensors}
     seq = 0
     while min(len(f) for f in frames.values()) < calib_frames:
-        obs, term, _, info = env.step((0.05, 0.0))
+        obs, _, term, _, info = env.step((0.05, 0.0))
         sink.pose(info["t_s"], info["pose"])
         for name, fr in obs.items():
             seq += 1
@@ -93,7 +93,7 @@ def run_session(sink, world_path="configs/worlds/default.yaml", *, duration_s=40
     v, omega, turning = 0.15, 0.0, 0
     end_t = env.t_s + duration_s
     while env.t_s < end_t:
-        obs, term, _, info = env.step((v, omega))
+        obs, _, term, _, info = env.step((v, omega))
         sink.pose(info["t_s"], info["pose"])
         for name, fr in obs.items():
             seq += 1

@@ -162,7 +162,7 @@ def main() -> None:
     env = SimEnv(world, rays_per_zone=args.rays, seed=0, max_time_s=1e9)
     steps, t = 0, time.perf_counter()
     while env.t_s < 30.0:
-        _, term, _, _ = env.step((0.05, 0.3))
+        _, _, term, _, _ = env.step((0.05, 0.3))
         steps += 1
         if term:
             env.reset()

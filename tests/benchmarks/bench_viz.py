@@ -65,7 +65,7 @@ def simulate(n_drive_steps: int = 400, seed: int = 0):
     }
     drive = []  # (frame, pose)
     for k in range(n_drive_steps):
-        obs, term, _, info = env.step((0.12, 0.3 * np.sin(k / 40)))
+        obs, _reward, term, _, info = env.step((0.12, 0.3 * np.sin(k / 40)))
         drive.extend((fr, info["pose"]) for fr in obs.values())
         if term:
             break
