@@ -67,7 +67,14 @@ def bench_loop(seconds: float) -> None:
         print(
             f"{'detector':>10} {'frames':>7} {'proc med':>9} {'proc p99':>9} {'age med':>8} {'age p99':>8} {'CPU %':>6}"
         )
-        for kind in ("histogram", "peaks", "distances"):
+        # the histogram detector, each baseline, and the histogram detector with the
+        # rerun view saving to a file (issue: the view must not slow the loop)
+        for kind, view in (
+            ("histogram", False),
+            ("peaks", False),
+            ("distances", False),
+            ("histogram", True),
+        ):
             doc = {
                 "sensors": [
                     {"name": n, "port": p, "position_m": [0.15, y, 0.1], "yaw_deg": yaw}
@@ -78,7 +85,7 @@ def bench_loop(seconds: float) -> None:
                 "calibration": {"frames": 30, "time_limit_s": 60},
                 "log_dir": str(tmp / "logs"),
             }
-            cfgp = tmp / f"{kind}.yaml"
+            cfgp = tmp / f"{kind}{'-view' if view else ''}.yaml"
             cfgp.write_text(yaml.safe_dump(doc))
             cfg = load_config(cfgp)
             cal = run_robot(cfg, calibrate_only=True)
@@ -98,13 +105,19 @@ def bench_loop(seconds: float) -> None:
                 return out
 
             runner_mod.Runner.run = run
+            sinks = []
+            if view:
+                from robot_app import viz
+
+                sinks = [viz.RerunSink(viz.parse_rerun_spec(f"save={tmp / 'view.rrd'}"))]
             try:
-                s = run_robot(cfg, models=models, duration_s=seconds)
+                s = run_robot(cfg, models=models, duration_s=seconds, sinks=sinks)
             finally:
                 runner_mod.Runner.run = orig
             lat, age = captured["lat"], captured["age"]
+            label = "hist+rerun" if view else kind
             print(
-                f"{kind:>10} {sum(s['frames'].values()):7d} {np.median(lat):8.2f}ms {np.percentile(lat, 99):8.2f}ms "
+                f"{label:>10} {sum(s['frames'].values()):7d} {np.median(lat):8.2f}ms {np.percentile(lat, 99):8.2f}ms "
                 f"{np.median(age):7.2f}ms {np.percentile(age, 99):7.2f}ms {100 * captured['cpu']:6.2f}"
             )
     finally:
