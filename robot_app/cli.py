@@ -11,10 +11,13 @@ from robot_app import __version__
 
 EPILOG = """\
 examples:
-  robot-app demo                      fit on real captures at 0.20 m, score all the others
-  robot-app demo --distance 0.28      the paper's top-down height
-  robot-app demo --save-model m.npz   also save the fitted model
-  robot-app calibrate-emulator robot_app/data/tmf8820-plane-sweep.json.gz --dry-run
+  robot-app sim                               calibrate, then drive, in the simulator (60 s)
+  robot-app sim --world configs/worlds/table.yaml --duration 180 --rerun save=run.rrd
+  robot-app replay logs/<session> --check     the same decisions again, or exit 1
+  robot-app sensors                           set a robot up: ports, zones, the mounts' roll
+  robot-app calibrate-then-drive              on the robot (configs/robot.yaml)
+  robot-app dataset forward --out data/forward && robot-app eval data/forward --out report
+  robot-app demo                              the detector on real captures of a plane
 """
 
 
