@@ -81,33 +81,22 @@ def run(args: argparse.Namespace) -> int:
     sinks = common.rerun_sinks(args, headless=not (args.realtime or args.serial))
     progress = common.Progress(f"sim {Path(world).name} seed {seed}", duration)
     sinks.append(progress)
+    run = dict(
+        world_path=world,
+        seed=seed,
+        duration_s=duration,
+        log_dir=args.log_dir,
+        detector=args.detector,
+        rays_per_zone=args.rays,
+        sinks=sinks,
+        progress=progress,
+    )
     if args.serial:
         from robot_app.serial_sim import run_sim_serial
 
-        summary = run_sim_serial(
-            cfg,
-            world_path=world,
-            seed=seed,
-            duration_s=duration,
-            log_dir=args.log_dir,
-            detector=args.detector,
-            rays_per_zone=args.rays,
-            sinks=sinks,
-            progress=progress,
-        )
+        summary = run_sim_serial(cfg, **run)  # real time by nature
     else:
-        summary = run_sim(
-            cfg,
-            world_path=world,
-            seed=seed,
-            duration_s=duration,
-            log_dir=args.log_dir,
-            realtime=args.realtime,
-            detector=args.detector,
-            rays_per_zone=args.rays,
-            sinks=sinks,
-            progress=progress,
-        )
+        summary = run_sim(cfg, realtime=args.realtime, **run)
     progress.done()
     common.print_summary(summary, sys.stdout)
     return int(summary.get("exit_code", 0))
