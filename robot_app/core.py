@@ -62,7 +62,6 @@ class Core:
         self.calibrator = Calibrator(
             self.sensors, cfg.calibration.frames, cfg.calibration.time_limit_s
         )
-        self._resume = "driving"
         self.fault_reason: str | None = None
         if detectors is not None:
             self.detectors = dict(detectors)
@@ -128,9 +127,7 @@ class Core:
         return "; ".join(parts)
 
     def _hold(self, t_s: float, stale: list[str]) -> None:
-        if self.state != "stopped":
-            self._resume = self.state if self.state != "stopped" else self._resume
-            self._set_state(t_s, "stopped", self._stale_reason(stale))
+        self._set_state(t_s, "stopped", self._stale_reason(stale))
 
     def on_frame(self, frame: Frame) -> tuple[int, Command]:
         """Process one frame; returns its sequence number and the command for now."""
@@ -158,9 +155,8 @@ class Core:
         if stale:
             self._hold(t, stale)
             return seq, Command(0.0, 0.0, "stopped", self._stale_reason(stale))
-        if self.state == "stopped":
-            self._set_state(t, cmd.state, "every sensor is fresh again")
-        self._set_state(t, cmd.state, cmd.reason)
+        was_stopped = self.state == "stopped"
+        self._set_state(t, cmd.state, "every sensor is fresh again" if was_stopped else cmd.reason)
         return seq, cmd
 
     def _current_command(self, t: float) -> Command:

@@ -17,12 +17,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from drivers.base import NullBase
 from drivers.clock import ManualClock
 from drivers.errors import ConfigError, FrameLogError
 from drivers.framelog import FrameLogReader
+from drivers.schema import load_yaml
 from robot_app.config import AppConfig, config_from_dict, load_config
 from robot_app.core import Core
 from robot_app.logbook import CONFIG, DECISIONS, EVENTS, FRAMES, read_decisions, read_events
@@ -47,12 +46,7 @@ RUN_KEYS = ("sim_run", "robot_run")
 def read_session_config(logdir: Path) -> tuple[AppConfig, dict[str, Any]]:
     """The config a session used, and its run block (``sim_run`` or ``robot_run``)."""
     path = Path(logdir) / CONFIG
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise ConfigError(f"{logdir}: not a session log ({CONFIG} unreadable: {err})") from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+    data = load_yaml(path, "session config")
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping")
     run = {}

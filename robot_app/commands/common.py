@@ -3,7 +3,6 @@ on stderr, the end-of-run summary."""
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from pathlib import Path
@@ -94,9 +93,6 @@ class Progress:
                 f"state {dec.command.state}: {dec.command.reason}"
             )
 
-    def done(self) -> None:
-        pass
-
     def __getattr__(self, name: str):
         if name.startswith("_"):
             raise AttributeError(name)
@@ -142,7 +138,3 @@ def print_summary(summary: dict[str, Any], out: TextIO) -> None:
     if summary.get("log_dir"):
         lines.append(f"  log: {summary['log_dir']}")
     out.write("\n".join(lines) + "\n")
-
-
-def dump_json(obj: Any) -> str:
-    return json.dumps(obj, indent=2, default=str)

@@ -30,10 +30,9 @@ import time
 from collections import Counter
 from pathlib import Path
 
-import yaml
-
 from drivers.errors import ConfigError, DriverError, FrameLogError
 from drivers.framelog import FrameLogReader, FrameLogWriter
+from drivers.schema import load_yaml
 from robot_app.evaluation.datasets import (
     EMPTY,
     FRAMES_FILE,
@@ -71,12 +70,7 @@ def add_parser(sub) -> None:
 
 def read_config(path: Path) -> tuple[str, float]:
     """``(port, roll_deg)`` from a YAML config; a clear ``ConfigError`` otherwise."""
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise ConfigError(f"{path}: cannot read config: {err}") from err
-    except yaml.YAMLError as err:
-        raise ConfigError(f"{path}: not valid YAML: {err}") from err
+    data = load_yaml(path, "config")
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping with sensors[0].port or port")
     sensors = data.get("sensors")

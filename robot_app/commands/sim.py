@@ -97,6 +97,5 @@ def run(args: argparse.Namespace) -> int:
         summary = run_sim_serial(cfg, **run)  # real time by nature
     else:
         summary = run_sim(cfg, realtime=args.realtime, **run)
-    progress.done()
     common.print_summary(summary, sys.stdout)
     return int(summary.get("exit_code", 0))
