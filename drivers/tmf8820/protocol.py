@@ -10,7 +10,8 @@ A frame is 30 ``#Raw`` lines, sub-packets 0..29, then one ``#Obj`` line:
   pairs 18..26 the second object.
 
 A frame ends on its ``#Obj`` line and pairs it with the 30 sub-packets just before it.
-Missing, repeated, out-of-order or malformed sub-packets drop the frame (counted); the
+Missing, repeated, out-of-order or malformed sub-packets, and lines whose I2C address
+(7-bit) differs from the frame's sub-packet 0, drop the frame (counted); the
 parser then resynchronises on the next sub-packet 0. Start-up lines (``#Vers``,
 ``FW downloaded``, ``Active range``) are skipped, ``#Err`` lines counted and logged.
 Nothing here raises on bad input: every problem is counted in ``ParserStats``.
@@ -136,6 +137,7 @@ class FrameAssembler:
         self._planes = np.zeros((3, N_CHANNELS, N_BINS), dtype=np.uint32)
         self._next = 0  # next expected sub-packet; 30 = waiting for #Obj
         self._synced = True  # False after a fault, until a sub-packet 0 arrives
+        self._addr = -1  # the I2C address of the frame being assembled
 
     def reset(self) -> None:
         """Forget any partial frame (after a reconnect)."""
@@ -184,8 +186,8 @@ class FrameAssembler:
 
     def _raw(self, line: str) -> None:
         parsed = _parse_ints(line, RAW_FIELDS)
-        if parsed is None or not 0 <= parsed[1] < N_SUBPACKETS:
-            self.stats.bad_lines += 1
+        if parsed is None or not 0 <= parsed[1] < N_SUBPACKETS or not 0 <= parsed[0] <= 127:
+            self.stats.bad_lines += 1  # 7-bit I2C address, sub-packet 0..29
             self._drop("malformed #Raw")
             return
         values = parsed[2:]
@@ -193,15 +195,20 @@ class FrameAssembler:
             self.stats.bad_lines += 1
             self._drop("#Raw value out of 0..255")
             return
-        n = int(parsed[1])
+        n, addr = int(parsed[1]), int(parsed[0])
         if n == 0:
             if self._next > 0:
                 self._drop("sub-packet 0 before the frame ended")
             self._synced = True
+            self._addr = addr
         elif not self._synced:
             return  # waiting for sub-packet 0
         elif n != self._next:
             self._drop(f"sub-packet {n} where {self._next} was due")
+            return
+        elif addr != self._addr:  # two devices' lines interleaved, or a damaged field
+            self.stats.bad_lines += 1
+            self._drop(f"sub-packet {n} from address {addr}, the frame's is {self._addr}")
             return
         self._planes[n // N_CHANNELS, n % N_CHANNELS] = values
         self._next = n + 1
@@ -226,16 +233,15 @@ class FrameAssembler:
             0 <= num <= 255
             and 0 <= n_valid <= 255
             and 0 <= tick < 2**32
-            and 0 <= addr <= 255
             and -128 <= temp <= 255
             and pairs[:, 0].min() >= 0
             and pairs[:, 0].max() <= 0xFFFF
             and pairs[:, 1].min() >= 0
             and pairs[:, 1].max() <= 255
         )
-        if not ok:
+        if not ok or addr != self._addr:
             self.stats.bad_lines += 1
-            self._drop("#Obj value out of range")
+            self._drop("#Obj value out of range" if not ok else f"#Obj from address {addr}")
             return None
         p = self._planes
         counts = p[0] | (p[1] << 8) | (p[2] << 16)

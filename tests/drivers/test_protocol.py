@@ -62,6 +62,13 @@ def test_missing_repeated_and_malformed_subpackets_drop_the_frame(real_frames):
         "obj early": lines[:20] + [lines[30]] + lines[31:],
         "value too big": lines[:3] + [lines[3].rsplit(",", 1)[0] + ",256"] + lines[4:],
         "underscore": lines[:3] + [lines[3].rsplit(",", 1)[0] + ",1_0"] + lines[4:],
+        # every real capture reports address 65: another one mid-frame is another
+        # device's line or a damaged field, and an address is 7 bits
+        "other address": lines[:7] + [lines[7].replace("#Raw,65,", "#Raw,66,", 1)] + lines[8:],
+        "obj other address": lines[:30]
+        + [lines[30].replace("#Obj,65,", "#Obj,64,", 1)]
+        + lines[31:],
+        "address 8 bits": lines[:2] + [lines[2].replace("#Raw,65,", "#Raw,193,", 1)] + lines[3:],
     }
     for name, case in cases.items():
         frames, stats = parse_stream(("\n".join(case) + "\n").encode())
