@@ -27,6 +27,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from drivers.errors import FrameLogError
@@ -59,7 +60,19 @@ def new_session_dir(log_dir: str | Path, mode: str) -> Path:
     raise FrameLogError(f"{root}: cannot find a free session folder name")
 
 
+def _plain(v):
+    """``json.dumps``'s ``default``: numpy scalars and arrays as Python numbers and lists
+    (a record may carry a ``np.float32`` or ``np.int64`` from a detector or a driver)."""
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    raise TypeError(f"{type(v).__name__} is not JSON serialisable")
+
+
 def _finite(v):
+    if isinstance(v, np.generic | np.ndarray):
+        v = _plain(v)
     if isinstance(v, float) and not math.isfinite(v):
         return None
     if isinstance(v, dict):
@@ -76,9 +89,9 @@ class _Lines:
 
     def write(self, record: dict[str, Any]) -> None:
         try:
-            line = json.dumps(record, separators=(",", ":"), allow_nan=False)
+            line = json.dumps(record, separators=(",", ":"), allow_nan=False, default=_plain)
         except ValueError:  # a NaN or infinity somewhere: JSON has none, write null
-            line = json.dumps(_finite(record), separators=(",", ":"))
+            line = json.dumps(_finite(record), separators=(",", ":"), default=_plain)
         self._f.write(line + "\n")
         self._f.flush()
 

@@ -83,6 +83,11 @@ class Detection:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Detection:
+        # JSON has no NaN: the session log writes one as null, and it reads back as NaN
+        d = dict(d)
+        for k in ("probability", "log_likelihood"):
+            if d.get(k) is None:
+                d[k] = float("nan")
         return cls(**d)
 
 
@@ -105,6 +110,10 @@ class Command:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Command:
+        d = dict(d)
+        for k in ("v_mps", "omega_radps"):  # a NaN was written as null
+            if d.get(k) is None:
+                d[k] = float("nan")
         return cls(**d)
 
 
@@ -159,17 +168,22 @@ class Decision:
             other.sensor,
         ):
             return False
-        if abs(a.v_mps - b.v_mps) > tol or abs(a.omega_radps - b.omega_radps) > tol:
+        if not (_close(a.v_mps, b.v_mps, tol) and _close(a.omega_radps, b.omega_radps, tol)):
             return False
         if self.detections.keys() != other.detections.keys():
             return False
         for k, d in self.detections.items():
             e = other.detections[k]
-            if abs(d.probability - e.probability) > tol or not np.allclose(
-                d.zone_probability, e.zone_probability, atol=tol, rtol=0
+            if not _close(d.probability, e.probability, tol) or not np.allclose(
+                d.zone_probability, e.zone_probability, atol=tol, rtol=0, equal_nan=True
             ):
                 return False
         return True
+
+
+def _close(a: float, b: float, tol: float) -> bool:
+    """Within ``tol``; two NaNs are equal (a NaN the log wrote as null is the same NaN)."""
+    return abs(a - b) <= tol or (a != a and b != b)
 
 
 @dataclass(frozen=True)

@@ -3,13 +3,16 @@ neither), a torn last line is skipped, a bad line before the end is refused."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
+import numpy as np
 import pytest
 
 from drivers.errors import FrameLogError
 from robot_app.logbook import _Lines, read_jsonl
+from robot_app.records import Command, Decision, Detection
 
 
 def write(tmp_path, records):
@@ -45,3 +48,33 @@ def test_torn_last_line_is_skipped_but_a_bad_middle_line_is_refused(tmp_path):
     path.write_text("\n".join([lines[0], "garbage", lines[1]]) + "\n")
     with pytest.raises(FrameLogError, match="line 2"):
         read_jsonl(path)
+
+
+def test_numpy_scalars_and_arrays_are_written_as_plain_numbers(tmp_path):
+    recs = [
+        {
+            "f32": np.float32(0.25),
+            "i64": np.int64(7),
+            "b": np.bool_(True),
+            "a": np.array([1.5, 2.5]),
+            "nan32": np.float32("nan"),
+            "deep": [{"n": np.uint8(3), "nan": np.array([np.nan, 1.0])}],
+        }
+    ]
+    assert read_jsonl(write(tmp_path, recs)) == [
+        {"f32": 0.25, "i64": 7, "b": True, "a": [1.5, 2.5], "nan32": None,
+         "deep": [{"n": 3, "nan": [None, 1.0]}]}
+    ]  # fmt: skip
+
+
+def test_a_nan_probability_written_as_null_reads_back_as_the_same_decision(tmp_path):
+    det = Detection("centre", 1.0, 3, math.nan, False, [math.nan] + [0.1] * 8, math.nan,
+                    [0.0] * 9, "ab" * 8, 0.3)  # fmt: skip
+    dec = Decision(1.0, 3, "centre", Command(0.1, 0.0, "driving", "clear"), {"centre": det})
+    path = write(tmp_path, [dec.to_dict()])
+    (back,) = [Decision.from_dict(r) for r in read_jsonl(path)]
+    assert math.isnan(back.detections["centre"].probability)
+    assert back.same_decision(dec) and dec.same_decision(back)
+    other = Decision(1.0, 3, "centre", dec.command,
+                     {"centre": dataclasses.replace(det, probability=0.5)})  # fmt: skip
+    assert not other.same_decision(back) and not back.same_decision(other)
