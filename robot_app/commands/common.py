@@ -28,11 +28,27 @@ def resolve(path: str | Path, config_path: Path | None) -> Path:
     return r if r.exists() else p
 
 
+CHECKOUT = Path(__file__).resolve().parents[2]  # the project folder of an editable install
+
+
+def shipped(path: str | Path) -> Path:
+    """A default path such as ``configs/worlds/default.yaml``: as given if it exists here,
+    else the one in the project folder this package runs from (``robot-app sim`` run from
+    another folder), else as given (the caller's error then names it)."""
+    p = Path(path)
+    if p.is_absolute() or p.exists():
+        return p
+    q = CHECKOUT / p
+    return q if q.exists() else p
+
+
 def load_sim_config(path: Path) -> AppConfig:
     """The simulator's config; the shipped default may be missing (a bare checkout of the
     package), then the built-in defaults are used."""
-    if not Path(path).exists() and Path(path) == Path("configs/sim.yaml"):
-        return AppConfig(sim=SimConfig(), source="<built-in defaults>")
+    if Path(path) == Path("configs/sim.yaml"):
+        path = shipped(path)
+        if not path.exists():
+            return AppConfig(sim=SimConfig(), source="<built-in defaults>")
     cfg = load_config(path)
     return cfg if cfg.sim is not None else cfg.replace(sim=SimConfig())
 
@@ -52,11 +68,25 @@ def rerun_sinks(args, *, headless: bool = False) -> list[Any]:
     paced to the wall clock): the loop waits for the view rather than dropping what it
     cannot draw in time, since nothing real is waiting on the loop."""
     spec = getattr(args, "rerun", None)
-    if not spec:
+    if spec is None:  # an empty --rerun "" is refused by the parser, not ignored
         return []
     from robot_app import viz  # imported only when asked for: rerun is large
 
     return [viz.RerunSink(viz.parse_rerun_spec(spec), when_full="wait" if headless else "drop")]
+
+
+RECORDING_INCOMPLETE = 4
+
+
+def exit_code(code: int, sinks: list[Any]) -> int:
+    """A run's exit code, or ``RECORDING_INCOMPLETE`` (4) when it ended well (0) but a
+    recording asked for with ``--rerun save=`` could not be written whole (a full disk):
+    a script must not take a broken ``.rrd`` for a good one. The session log is its own
+    matter: a failure to write it is a fault of the run."""
+    gaps = [g for g in (getattr(s, "incomplete", None) for s in sinks) if isinstance(g, str)]
+    for why in gaps:
+        print(f"robot-app: error: --rerun: {why}", file=sys.stderr)
+    return RECORDING_INCOMPLETE if code == 0 and gaps else code
 
 
 class Progress:

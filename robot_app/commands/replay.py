@@ -66,6 +66,4 @@ def run(args: argparse.Namespace) -> int:
     else:  # another config shows what would have happened: a difference is no failure
         same = "the same as recorded" if summary["check"] else "not as recorded"
         print(f"  decisions: {same}: {summary['check_message']}")
-    if args.check and not summary["check"]:
-        return 1
-    return 0
+    return common.exit_code(1 if args.check and not summary["check"] else 0, sinks)

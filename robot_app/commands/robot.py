@@ -85,7 +85,7 @@ def _run(args, **kw) -> int:
     sinks.append(progress)
     summary = run_robot(cfg, log_dir=args.log_dir, sinks=sinks, progress=progress, **kw)
     common.print_summary(summary, sys.stdout)
-    return int(summary.get("exit_code", 0))
+    return common.exit_code(int(summary.get("exit_code", 0)), sinks)
 
 
 def run_drive(args: argparse.Namespace) -> int:

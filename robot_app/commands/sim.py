@@ -57,7 +57,9 @@ def add_parser(sub) -> None:
         "--detector",
         choices=("histogram", "peaks", "distances"),
         default=None,
-        help="the paper's histogram model (default) or a distance-only baseline",
+        help="histogram: the paper's model on the raw histograms (default); peaks: the "
+        "baseline on each zone's histogram peak distance; distances: the baseline on the "
+        "sensor's own reported distances",
     )
     p.add_argument(
         "--rays", type=int, default=None, help="rays per zone (a square number; default 256)"
@@ -71,9 +73,14 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = common.load_sim_config(args.config)
     sim = cfg.sim
-    world = args.world or common.resolve(
-        sim.world if sim else "configs/worlds/default.yaml", args.config
+    world = args.world or common.shipped(
+        common.resolve(sim.world if sim else "configs/worlds/default.yaml", args.config)
     )
+    if not Path(world).is_file():  # before a view opens a recording for a run that cannot start
+        raise common.UsageError(
+            f"{world}: no such world file"
+            + ("" if args.world else " (give --world, or run from the project folder)")
+        )
     seed = args.seed if args.seed is not None else (sim.seed if sim else 0)
     duration = args.duration if args.duration is not None else (sim.duration_s if sim else 60.0)
     if not duration > 0:
@@ -98,4 +105,4 @@ def run(args: argparse.Namespace) -> int:
     else:
         summary = run_sim(cfg, realtime=args.realtime, **run)
     common.print_summary(summary, sys.stdout)
-    return int(summary.get("exit_code", 0))
+    return common.exit_code(int(summary.get("exit_code", 0)), sinks)

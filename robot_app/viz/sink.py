@@ -139,6 +139,7 @@ class RerunSink:
         self.errors = 0
         self.child_cpu_s: float | None = None
         self.child_wall_s: float | None = None
+        self.incomplete: str | None = None  # after close: why a saved recording lacks things
         self._error_kinds: set[str] = set()
         self._closed = False
         self._puts = 0
@@ -480,13 +481,20 @@ class RerunSink:
         self.errors += int(r.get("errors", 0))
         self.child_cpu_s = r.get("cpu_s")
         self.child_wall_s = r.get("wall_s")
+        saving = self.spec is not None and self.spec.mode == "save"
         if r and not r.get("flushed", True):
             where = (
                 f"write everything to {self.spec.path}: the recording may be incomplete"
-                if self.spec is not None and self.spec.mode == "save"
+                if saving
                 else "deliver everything to the viewer"
             )
             log.warning("rerun view: could not %s", where)
+            if saving:
+                self.incomplete = f"could not write everything to {self.spec.path}"
+        elif saving and not r:
+            self.incomplete = f"{self.spec.path} was not closed by the view process" + (
+                " (it had stopped)" if self._out.dead else ""
+            )
         self._proc.join(max(0.0, min(2.0, deadline - time.monotonic())))
         self._kill_child()
         for c in (self._conn, self._replies):

@@ -47,9 +47,12 @@ def parse_rerun_spec(text: str) -> RerunSpec:
     if not isinstance(text, str):
         raise ConfigError(f"--rerun: expected {SPEC_HELP}, got {text!r}")
     raw = text.strip()
+    if not raw:
+        raise ConfigError(f"--rerun is empty: expected {SPEC_HELP}")
     mode, sep, value = raw.partition("=")
     mode = mode.strip().lower()
     value = value.strip()
+    _one_view(text, value)
     if mode == "spawn" and not sep:
         return RerunSpec("spawn")
     if mode == "connect":
@@ -71,6 +74,17 @@ def parse_rerun_spec(text: str) -> RerunSpec:
             raise ConfigError(f"--rerun save={value}: folder {path.parent} does not exist")
         return RerunSpec("save", path=path)
     raise ConfigError(f"--rerun {text!r}: expected {SPEC_HELP}")
+
+
+def _one_view(text: str, value: str) -> None:
+    """Refuse ``save=a.rrd,spawn`` and the like: one view per ``--rerun``, and a file
+    name or URL that ends in a second mode is a typo, not a name."""
+    for part in value.split(",")[1:]:
+        if part.strip().partition("=")[0].strip().lower() in MODES:
+            raise ConfigError(
+                f"--rerun {text}: one view at a time ({SPEC_HELP}); "
+                "'save=' and 'connect=' take one file or URL"
+            )
 
 
 def argparse_type(text: str) -> RerunSpec:

@@ -253,3 +253,20 @@ def test_replay_skips_a_last_frame_whose_decision_was_never_written(session, tmp
     # more than one frame without a decision is not an interrupted write: it must differ
     s2 = run_replay(two, log_dir=str(tmp_path / "r2"))
     assert not s2["check"], s2["check_message"]
+
+
+def test_bare_sim_works_from_any_folder_and_a_missing_world_opens_nothing(tmp_path):
+    """The shipped config and world are found from another working folder; a world that
+    is not there is refused before a recording is opened or a session folder made."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    cli = [sys.executable, "-m", "robot_app.cli", "sim", "--rays", "16"]
+    r = subprocess.run(cli + ["--duration", "2", "--log-dir", "logs"], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    (d,) = (tmp_path / "logs").glob("*-sim")
+    assert json.loads((d / "summary.json").read_text())["world"] == "default"  # its name
+    r = subprocess.run(cli + ["--world", "nope.yaml", "--rerun", f"save={tmp_path / 'v.rrd'}",
+                              "--log-dir", "more"], cwd=tmp_path, env=env, capture_output=True,
+                       text=True, timeout=120)  # fmt: skip
+    assert r.returncode == 2 and "nope.yaml: no such world file" in r.stderr, r.stderr
+    assert not (tmp_path / "v.rrd").exists() and not (tmp_path / "more").exists()

@@ -3,6 +3,7 @@ rerun's own reader), the zone geometry, and that it never holds up the caller.""
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import signal
@@ -52,12 +53,25 @@ def test_rerun_spec_values(tmp_path):
         ("save=/no/such/folder/x.rrd", "does not exist"),
         ("connect=", "URL is empty"),
         ("connect=localhost:9876", "not a URL"),
+        ("save=run.rrd,spawn", "one view at a time"),
+        ("connect=rerun+http://10.0.0.5:9876/proxy, save=a.rrd", "one view at a time"),
     ],
 )
 def test_bad_rerun_specs_are_clear_config_errors(text, words):
     with pytest.raises(ConfigError, match="--rerun") as err:
         parse_rerun_spec(text)
     assert words in str(err.value)
+
+
+def test_an_empty_rerun_flag_is_a_usage_error_not_ignored(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "robot_app.cli", "sim", "--rerun", "", "--duration", "1",
+         "--log-dir", str(tmp_path)],
+        capture_output=True, text=True, cwd=ROOT, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    assert "--rerun is empty" in r.stderr and "Traceback" not in r.stderr
+    assert not any(tmp_path.iterdir())  # refused before a session began
 
 
 def test_save_into_a_folder_is_refused(tmp_path):
@@ -548,3 +562,39 @@ def test_a_failing_draw_does_not_stop_the_view(tmp_path, caplog):
     assert sum("drawing a frame failed" in r.message for r in caplog.records) == 1
     texts = [t[0] for t in _values(_read(path), "/log", "TextLog:text")]
     assert "[info] still drawing" in texts
+
+
+FULL_DISK = """
+import json, resource, signal, sys
+from pathlib import Path
+from robot_app import viz
+from robot_app.commands import common
+from robot_app.sim_run import run_sim
+
+if __name__ == "__main__":
+    root, tmp = Path(sys.argv[1]), Path(sys.argv[2])
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails (EFBIG)
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (300_000, hard))  # the view process's files
+    sink = viz.RerunSink(viz.parse_rerun_spec(f"save={tmp / 'v.rrd'}"), when_full="wait")
+    resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))  # the session log: no limit
+    s = run_sim(common.load_sim_config(root / "configs/sim.yaml"), world_path=sys.argv[3],
+                seed=0, duration_s=40, log_dir=str(tmp), rays_per_zone=16, sinks=[sink])
+    print(json.dumps({"run": s["exit_code"], "incomplete": sink.incomplete,
+                      "exit": common.exit_code(s["exit_code"], [sink])}))
+"""
+
+
+def test_a_recording_cut_short_by_a_full_disk_makes_the_run_exit_4(tmp_path):
+    """The view process may write only 300 kB (a full disk, as far as it can tell); the
+    run itself ends well, but the command must not exit 0 with a broken recording."""
+    script = tmp_path / "full_disk.py"
+    script.write_text(FULL_DISK)
+    r = subprocess.run([sys.executable, str(script), str(ROOT), str(tmp_path), str(WORLD)],
+                       capture_output=True, text=True, cwd=ROOT, timeout=240)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["run"] == 0 and out["exit"] == 4
+    assert "could not write everything" in out["incomplete"]
+    assert "recording may be incomplete" in r.stderr
+    assert (tmp_path / "v.rrd").stat().st_size <= 300_000
