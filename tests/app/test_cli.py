@@ -74,3 +74,25 @@ def test_calibrate_emulator_dry_run_writes_nothing():
 def test_calibrate_emulator_without_the_file_is_a_clear_error(tmp_path):
     r = run("calibrate-emulator", str(tmp_path / "missing.json"))
     assert r.returncode == 2 and "no such capture file" in r.stderr
+
+
+def test_the_readme_command_table_lists_every_command_and_flag():
+    """Each subcommand has a row in the README's command table, and the row names every
+    option its --help has (the table is what a new user reads first)."""
+    import argparse
+    import re
+    from pathlib import Path
+
+    from robot_app.cli import build_parser
+
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    rows = {
+        m.group(1): m.group(0)
+        for m in re.finditer(r"^\| `robot-app ([a-z-]+)[^`]*`", readme, flags=re.MULTILINE)
+    }
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    assert set(sub.choices) == set(rows), "commands without a README row, or rows without one"
+    for name, p in sub.choices.items():
+        flags = {o for a in p._actions for o in a.option_strings if o.startswith("--")}
+        missing = sorted(f for f in flags - {"--help"} if not re.search(rf"{f}\b", rows[name]))
+        assert not missing, f"README row of {name} lacks {missing}"
