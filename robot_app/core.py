@@ -143,7 +143,9 @@ class Core:
         if self.state == "fault":
             return seq, Command(0.0, 0.0, "fault", self.fault_reason or "fault")
 
-        if self.state == "calibrating":
+        if self.state == "calibrating" or (self.state == "stopped" and not self.detectors):
+            # a stop during calibration (a stale or disconnected sensor) is still
+            # calibration: it goes on once every sensor is fresh again
             return seq, self._calibrating(frame, t)
         if self.state == "fitting":
             return seq, Command(0.0, 0.0, "fitting", "fitting the surface models")

@@ -270,3 +270,27 @@ def test_bare_sim_works_from_any_folder_and_a_missing_world_opens_nothing(tmp_pa
                        text=True, timeout=120)  # fmt: skip
     assert r.returncode == 2 and "nope.yaml: no such world file" in r.stderr, r.stderr
     assert not (tmp_path / "v.rrd").exists() and not (tmp_path / "more").exists()
+
+
+def test_a_sensor_gap_during_calibration_stops_then_calibration_goes_on(session, tmp_path):
+    """A sensor that goes quiet for longer than sensor_timeout_s while the robot calibrates
+    stops it (state 'stopped'); its next frames resume calibration, which then fits and
+    drives (this crashed with a KeyError on the first frame after the stop)."""
+    import shutil
+
+    from drivers.framelog import FrameLogReader, write_frames
+
+    src = Path(session["log_dir"])
+    d = tmp_path / "gap"
+    shutil.copytree(src, d)
+    reader = FrameLogReader(src / "frames.tmflog")
+    frames = reader.read_all()
+    t0 = frames[0].t_s
+    kept = [f for f in frames if not (f.sensor == "left" and 2.0 < f.t_s - t0 < 3.6)]
+    assert len(kept) < len(frames)
+    (d / "frames.tmflog").unlink()
+    write_frames(d / "frames.tmflog", kept, metadata=reader.metadata)
+    s = run_replay(d, log_dir=str(tmp_path / "replays"))
+    assert not s["check"]  # the gap changed what happened
+    states = [e.data.get("new") for e in read_events(Path(s["log_dir"])) if e.kind == "state"]
+    assert states[:4] == ["stopped", "calibrating", "fitting", "driving"], states
