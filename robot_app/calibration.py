@@ -141,7 +141,14 @@ def load_models(
                 f"{directory}: the model of {name!r} was fitted for range {entry['range_m']} m; "
                 f"the config asks for {ranges_m[name]} m (recalibrate, or change range_m)"
             )
-        out[name] = SensorDetector.load(name, kind, ranges_m[name], directory / f"{name}.npz")
+        det = SensorDetector.load(name, kind, ranges_m[name], directory / f"{name}.npz")
+        if entry.get("hash") and det.hash != entry["hash"]:
+            raise ModelFileError(
+                f"{directory / f'{name}.npz'}: its model (hash {det.hash}) is not the one "
+                f"{INDEX} records for {name!r} (hash {entry['hash']}): the file was replaced "
+                "or changed; recalibrate, or restore the folder as it was saved"
+            )
+        out[name] = det
     return out
 
 

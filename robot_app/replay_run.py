@@ -19,12 +19,26 @@ from typing import Any
 
 from drivers.base import NullBase
 from drivers.clock import ManualClock
-from drivers.errors import ConfigError, FrameLogError
+from drivers.errors import ConfigError, FrameLogError, ModelFileError
 from drivers.framelog import FrameLogReader
 from drivers.schema import load_yaml
+from robot_app.calibration import (
+    CALIBRATION_FRAMES,
+    fit_detectors,
+    load_calibration_frames,
+    load_models,
+)
 from robot_app.config import AppConfig, config_from_dict, load_config
 from robot_app.core import Core
-from robot_app.logbook import CONFIG, DECISIONS, EVENTS, FRAMES, read_decisions, read_events
+from robot_app.logbook import (
+    CONFIG,
+    DECISIONS,
+    EVENTS,
+    FRAMES,
+    MODELS,
+    read_decisions,
+    read_events,
+)
 from robot_app.records import Decision
 from robot_app.runner import ReplaySource, Runner, SensorNotice
 from robot_app.session import (
@@ -160,6 +174,11 @@ def run_replay(
         log.warning(
             "%s: the frame log ends in a torn record (a crash); replaying what is complete", logdir
         )
+    if not frames:
+        raise FrameLogError(
+            f"{logdir}: no frames to replay (the session never got to read one; its "
+            "summary.json and events.jsonl say why)"
+        )
     recorded = read_decisions(logdir)
     if recorded and len(frames) == recorded[-1].seq + 2:
         # the run stopped between writing its last frame and that frame's decision (an
@@ -175,7 +194,9 @@ def run_replay(
     period = 1.0 / rate if rate else cfg.policy.frame_period_s
     decel = float(run.get("decel_mps2", cfg.base.max_decel_mps2))
     policy, cruise = build_policy(cfg, mounts, frame_period_s=period, decel_mps2=decel)
-    core = Core(cfg, policy, [s.name for s in sensors], {s.name: s.range_m for s in sensors})
+    names, ranges = [s.name for s in sensors], {s.name: s.range_m for s in sensors}
+    detectors = _saved_models(logdir, cfg, names, ranges) if run.get("models") else None
+    core = Core(cfg, policy, names, ranges, detectors=detectors)
     clock = ManualClock(frames[0].t_s if frames else 0.0)
     source = _Clocked(ReplaySource(frames, notices_from_events(logdir)), clock)
     session = make_log(cfg, "replay", log_dir, extra_config={"replay_of": str(logdir)})
@@ -245,6 +266,25 @@ def run_replay(
     close_sinks(all_sinks)
     summary["_path"] = path
     return summary
+
+
+def _saved_models(logdir: Path, cfg: AppConfig, names: list[str], ranges: dict[str, float]):
+    """The models a session drove with from the start (``--models``: it has no calibration
+    drive), from its own ``models/``: as saved when the config asks for the same kind and
+    ranges, else refitted from the calibration frames saved with them."""
+    d = Path(logdir) / MODELS
+    try:
+        return load_models(d, names, kind=cfg.detector.kind, ranges_m=ranges)
+    except ModelFileError as err:
+        if not (d / CALIBRATION_FRAMES).exists():
+            raise ModelFileError(
+                f"{logdir}: the session drove with saved models and has no calibration "
+                f"frames to fit others from: {err}"
+            ) from err
+        log.info("%s; refitting from the calibration frames saved with them", err)
+    return fit_detectors(
+        load_calibration_frames(d), kind=cfg.detector.kind, cfg=cfg.detector, ranges_m=ranges
+    )
 
 
 class _Clocked(ReplaySource):

@@ -17,15 +17,17 @@ from typing import Any
 
 from drivers.base import DriveBase, NullBase
 from drivers.clock import MonotonicClock
-from drivers.errors import ConfigError
+from drivers.errors import ConfigError, DriverError, ModelError
 from robot_app.calibration import (
     CALIBRATION_FRAMES,
+    INDEX,
     load_calibration_frames,
     load_models,
     save_models,
 )
 from robot_app.config import AppConfig
 from robot_app.core import Core
+from robot_app.records import Event
 from robot_app.runner import Runner, ThreadedSource
 from robot_app.session import (
     Counter,
@@ -55,15 +57,28 @@ def open_base(cfg: AppConfig) -> DriveBase:
     )
 
 
-def open_sensors(cfg: AppConfig, stack: contextlib.ExitStack) -> list:
-    from drivers.tmf8820.device import TMF8820
-
-    out = []
+def check_ports(cfg: AppConfig) -> None:
+    """Every sensor has a port of its own (checked before any hardware is opened)."""
+    seen: dict[str, str] = {}
     for s in cfg.sensors:
         if not s.port:
             raise ConfigError(f"{cfg.source}: sensors: {s.name!r} has no port")
-        out.append(stack.enter_context(TMF8820(s.port, name=s.name)))
-    return out
+        if s.port in seen:
+            raise ConfigError(
+                f"{cfg.source}: sensors: {seen[s.port]!r} and {s.name!r} are both on port "
+                f"{s.port} (each sensor has a port of its own)"
+            )
+        seen[s.port] = s.name
+    if cfg.base.type == "create2" and cfg.base.port in seen:
+        raise ConfigError(
+            f"{cfg.source}: base.port {cfg.base.port} is also sensor {seen[cfg.base.port]!r}'s port"
+        )
+
+
+def open_sensors(cfg: AppConfig, stack: contextlib.ExitStack) -> list:
+    from drivers.tmf8820.device import TMF8820
+
+    return [stack.enter_context(TMF8820(s.port, name=s.name)) for s in cfg.sensors]
 
 
 def run_robot(
@@ -81,13 +96,26 @@ def run_robot(
     if not cfg.sensors:
         raise ConfigError(f"{cfg.source}: sensors: the robot needs at least one sensor")
     check_ranges(list(cfg.sensors))
+    check_ports(cfg)
     names = [s.name for s in cfg.sensors]
     ranges = {s.name: s.range_m for s in cfg.sensors}
     kind = cfg.detector.kind
     detectors = load_models(models, names, kind=kind, ranges_m=ranges) if models else None
     # --append DIR: earlier floors' frames (none yet: DIR starts the multi-floor model)
     extra = None
-    if append is not None and (Path(append) / CALIBRATION_FRAMES).exists():
+    if append is not None and not (Path(append) / CALIBRATION_FRAMES).exists():
+        if Path(append).exists() and not Path(append).is_dir():
+            raise ConfigError(f"--append {append}: not a folder")
+        if (Path(append) / INDEX).exists():
+            raise ConfigError(
+                f"--append {append}: has models but not their calibration frames "
+                f"({CALIBRATION_FRAMES}): cannot add a floor to them"
+            )
+        msg = f"--append {append}: no models there yet; this floor starts a multi-floor model"
+        log.warning(msg)
+        if progress:
+            progress(msg)
+    elif append is not None:
         extra = load_calibration_frames(append)
         unknown = sorted(set(extra) - set(names))
         if unknown:
@@ -122,6 +150,12 @@ def run_robot(
             }
         },
     )
+    if detectors:  # the session holds the models it drives with, so that it replays
+        try:
+            frames_used = load_calibration_frames(models)
+        except ModelError:
+            frames_used = {}
+        save_models(session.models_dir, detectors, frames_used)
     counter = Counter()
     all_sinks = [session, counter, *(sinks or [])]
 
@@ -133,8 +167,15 @@ def run_robot(
 
     with contextlib.ExitStack() as stack:
         stack.callback(close_sinks, all_sinks)  # runs last: logs close after the motors stop
-        base = stack.enter_context(open_base(cfg))
-        sensors = open_sensors(cfg, stack)
+        try:
+            base = stack.enter_context(open_base(cfg))
+            sensors = open_sensors(cfg, stack)
+        except DriverError as err:  # the folder says why the session never started
+            session.event(Event(clock.now(), "fault", f"hardware error: {err}", {}))
+            session.write_summary(
+                {"reason": "hardware error", "exit_code": 3, "faults": [str(err)], "frames": {}}
+            )
+            raise
         source = ThreadedSource(
             sensors,
             clock,

@@ -177,7 +177,11 @@ def run_sim(
         },
     )
     if hub.incident is not None and result.exit_code == 0:
+        # a collision or fall is the simulated robot's fault (a bump or wheel drop on the
+        # Create 2 is one): the run ends on it and exits 3
         summary["reason"] = hub.incident["kind"]
+        summary["exit_code"] = 3
+        summary["faults"] = [*summary["faults"], str(hub.incident.get("message", ""))]
     session.write_summary(summary)
     close_sinks(all_sinks)
     if keep_decisions:

@@ -152,16 +152,16 @@ def print_summary(summary: dict[str, Any], out: TextIO) -> None:
             f"  avoidance manoeuvres: {summary['avoidance_entries']}, "
             f"stops: {summary.get('stops', 0)}"
         )
+    told = set()
     for kind in ("collisions", "falls"):
         for inc in summary.get(kind, []):
-            lines.append(
-                f"  {kind[:-1]}: {inc.get('type')} ({inc.get('height_m')} m) "
-                f"at {inc.get('position')}: {inc.get('message')}"
-            )
+            lines.append(f"  {inc.get('message')} (a fault)")
+            told.add(inc.get("message"))
     if "collisions" in summary and not summary["collisions"] and not summary.get("falls"):
         lines.append("  incidents: none")
     for f in summary.get("faults", []):
-        lines.append(f"  fault: {f}")
+        if f not in told:
+            lines.append(f"  fault: {f}")
     if "latency_ms" in summary:
         lat = summary["latency_ms"]
         lines.append(f"  frame -> command: median {lat['median']:.2f} ms, p99 {lat['p99']:.2f} ms")

@@ -16,6 +16,7 @@ import pytest
 import yaml
 
 from drivers.create2.fake import FakeCreate2
+from drivers.errors import ModelFileError
 from drivers.tmf8820.fake import FakeTMF8820
 from robot_app.config import load_config
 from robot_app.logbook import read_events
@@ -107,10 +108,21 @@ def test_calibrate_then_drive_on_the_fakes(rig, tmp_path):
     assert rep["check"], rep["check_message"]
     assert rep["path_from"] == "odometry" and rep["distance_m"] > 0.05  # the Create 2's encoders
     # the saved models drive again without calibrating
-    s2 = run_robot(cfg, models=models, duration_s=1.0)
+    s2 = run_robot(cfg, models=models, duration_s=1.5)
     ev = read_events(Path(s2["log_dir"]))
     assert not any(e.kind == "calibration" for e in ev)
     assert rig.stopped()
+    # ... and that session holds the models it drove with, so it replays too
+    rep2 = run_replay(Path(s2["log_dir"]), log_dir=str(tmp_path / "replays"))
+    assert rep2["recorded_decisions"] > 0 and rep2["check"], rep2["check_message"]
+    # a model file swapped for another sensor's is refused (the index records each hash)
+    import shutil
+
+    swapped = tmp_path / "swapped"
+    shutil.copytree(models, swapped)
+    shutil.copy(swapped / "left.npz", swapped / "centre.npz")
+    with pytest.raises(ModelFileError, match=r"centre\.npz: its model .* is not the one"):
+        run_robot(cfg, models=swapped, duration_s=1.0)
 
 
 def test_an_unplugged_sensor_stops_the_robot(rig, tmp_path):
@@ -234,3 +246,35 @@ def test_calibrate_append_builds_one_model_over_two_floors(tmp_path):
             r.close()
         counts.append(_json.loads((models / "models.json").read_text())["centre"]["frames"])
     assert counts == [12, 24]
+
+
+def test_config_port_mistakes_are_refused_before_any_hardware_opens(tmp_path, frames):
+    """Two sensors on one port, or a sensor without one, are config errors named before
+    the base is opened (a missing Create 2 would otherwise hide them)."""
+    from drivers.errors import ConfigError
+
+    fakes = {n: type("P", (), {"port": "/dev/ttyACM0"})() for n in NAMES}
+    cfg = write_config(tmp_path, fakes, "/dev/does-not-exist")
+    with pytest.raises(ConfigError, match="are both on port /dev/ttyACM0"):
+        run_robot(cfg, duration_s=1.0)
+    assert not (tmp_path / "logs").exists()  # refused before a session folder was made
+
+
+def test_a_base_that_cannot_open_leaves_a_session_folder_that_says_why(tmp_path, frames):
+    from drivers.errors import DriverError
+
+    fakes = {n: type("P", (), {"port": f"/dev/no-such-{n}"})() for n in NAMES}
+    cfg = write_config(tmp_path, fakes, "/dev/no-such-create2")
+    with pytest.raises(DriverError):
+        run_robot(cfg, duration_s=1.0)
+    (d,) = (tmp_path / "logs").glob("*-robot")
+    summary = json.loads((d / "summary.json").read_text())
+    assert summary["exit_code"] == 3 and summary["reason"] == "hardware error"
+    assert "no-such-create2" in summary["faults"][0]
+    ev = read_events(d)
+    assert ev and ev[0].kind == "fault" and "hardware error" in ev[0].message
+    from drivers.errors import FrameLogError
+    from robot_app.replay_run import run_replay
+
+    with pytest.raises(FrameLogError, match="no frames to replay"):
+        run_replay(d, log_dir=str(tmp_path / "replays"))

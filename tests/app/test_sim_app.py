@@ -129,6 +129,7 @@ def test_a_fall_is_recorded_with_its_place(tmp_path):
     assert fall["type"] == "edge" and fall["height_m"] < -0.5
     assert 0.2 < fall["position"][0] < 0.6
     assert s["reason"] == "fall" and any("wheel_drop" in f or "cliff" in f for f in s["faults"])
+    assert s["exit_code"] == 3  # a fall is a fault, as a wheel drop is on the robot
 
 
 OPEN_FLOOR = """
