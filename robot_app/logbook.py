@@ -19,6 +19,7 @@ last complete record: ``read_jsonl`` skips a torn last line (and only a last lin
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import math
@@ -82,6 +83,18 @@ def _finite(v):
     return v
 
 
+@contextlib.contextmanager
+def _naming(path: Path):
+    """An OSError from writing the log (a full disk) names the file it could not write."""
+    try:
+        yield
+    except OSError as err:
+        if err.filename:
+            raise
+        why = f"{err.strerror or err} (writing the session log)"
+        raise OSError(err.errno, why, str(path)) from err
+
+
 class _Lines:
     def __init__(self, path: Path) -> None:
         self.path = path
@@ -92,8 +105,9 @@ class _Lines:
             line = json.dumps(record, separators=(",", ":"), allow_nan=False, default=_plain)
         except ValueError:  # a NaN or infinity somewhere: JSON has none, write null
             line = json.dumps(_finite(record), separators=(",", ":"), default=_plain)
-        self._f.write(line + "\n")
-        self._f.flush()
+        with _naming(self.path):
+            self._f.write(line + "\n")
+            self._f.flush()
 
     def close(self) -> None:
         if not self._f.closed:
@@ -124,7 +138,8 @@ class SessionLog:
         pass
 
     def frame(self, seq: int, frame) -> None:
-        self.frames.write(frame)
+        with _naming(self.frames.path):
+            self.frames.write(frame)
 
     def detection(self, det: Detection, frame, model) -> None:
         pass
@@ -144,8 +159,9 @@ class SessionLog:
     def write_summary(self, summary: dict[str, Any]) -> Path:
         path = self.dir / SUMMARY
         tmp = path.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(_finite(summary), indent=2) + "\n", encoding="utf-8")
-        os.replace(tmp, path)
+        with _naming(path):
+            tmp.write_text(json.dumps(_finite(summary), indent=2) + "\n", encoding="utf-8")
+            os.replace(tmp, path)
         return path
 
     def close(self) -> None:

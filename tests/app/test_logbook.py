@@ -4,8 +4,10 @@ neither), a torn last line is skipped, a bad line before the end is refused."""
 from __future__ import annotations
 
 import dataclasses
+import errno
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -78,3 +80,16 @@ def test_a_nan_probability_written_as_null_reads_back_as_the_same_decision(tmp_p
     other = Decision(1.0, 3, "centre", dec.command,
                      {"centre": dataclasses.replace(det, probability=0.5)})  # fmt: skip
     assert not other.same_decision(back) and not back.same_decision(other)
+
+
+def test_a_write_the_disk_refuses_names_the_file(tmp_path):
+    """A full disk (here /dev/full) while writing a session log line: the error names the
+    file (the CLI prints strerror and the file name)."""
+    lines = _Lines(tmp_path / "x.jsonl")
+    lines._f.close()
+    lines._f = open("/dev/full", "w", encoding="utf-8")  # every write: ENOSPC
+    lines.path = Path("/dev/full")
+    with pytest.raises(OSError) as err:
+        lines.write({"a": 1})
+    assert err.value.filename == "/dev/full" and err.value.errno == errno.ENOSPC
+    assert "writing the session log" in err.value.strerror
