@@ -114,7 +114,7 @@ class Counter:
         if st == "avoiding" and self._prev != "avoiding":
             self.avoid_entries += 1
         moving = abs(dec.command.v_mps) > 1e-9
-        if self._prev_v is True and not moving:
+        if self._prev_v is True and not moving and st != "fitting":  # fitting: planned
             self.stops += 1
         self._prev, self._prev_v = st, moving
 

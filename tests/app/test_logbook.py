@@ -93,3 +93,14 @@ def test_a_write_the_disk_refuses_names_the_file(tmp_path):
         lines.write({"a": 1})
     assert err.value.filename == "/dev/full" and err.value.errno == errno.ENOSPC
     assert "writing the session log" in err.value.strerror
+
+
+def test_stops_count_unplanned_stops_not_the_pause_to_fit():
+    from robot_app.session import Counter
+
+    c = Counter()
+    seq = [("calibrating", 0.05), ("fitting", 0.0), ("driving", 0.2), ("stopped", 0.0),
+           ("driving", 0.2), ("avoiding", 0.0)]  # fmt: skip
+    for i, (state, v) in enumerate(seq):
+        c.decision(Decision(float(i), i, "centre", Command(v, 0.0, state, "x"), {}))
+    assert c.stops == 2 and c.avoid_entries == 1
