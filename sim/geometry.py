@@ -78,12 +78,14 @@ class Scene:
         (a test checks), only faster. (Far solids are kept: beyond the last bin they add
         no counts, but they still reflect ambient light into the zone.)
         """
-        hits = Hits.empty(o.shape[0])
         if self.regions or self.below is not None:
-            hits.merge(*self._floor(o, d))
+            # the floor's hits as they are (what merging them into no hits would give)
+            hits = Hits(*self._floor(o, d))
             if self.regions:
                 for g in groups if groups is not None else [slice(0, o.shape[0])]:
                     self._cast_walls(o[g], d[g], hits, g)
+        else:
+            hits = Hits.empty(o.shape[0])
         for p, nrm, m in self.planes:
             hits.merge(*_plane(o, d, p, nrm, m))
         if self.meshes:
@@ -305,7 +307,7 @@ class Scene:
             cyl_half = np.stack([cyl[:, 2], cyl[:, 2]], 1)
             self._cache = {
                 "boxes": (
-                    boxes,
+                    _box_table(boxes),
                     np.stack([boxes[:, 0], boxes[:, 1], 0.5 * (boxes[:, 5] + boxes[:, 6])], 1),
                     np.sqrt(
                         boxes[:, 3] ** 2
@@ -367,23 +369,20 @@ class Scene:
 
     def _floor(self, o, d):
         """Floor hits: one plane per distinct height; a hit counts where the topmost region
-        under it (or no region, for the ``below`` plane) is at that height."""
+        under it (or no region, for the ``below`` plane) is at that height. The normal is
+        up where a ray hits and zero where none does, the material -1 there."""
         n = o.shape[0]
         best_t = np.full(n, np.inf)
         best_m = np.full(n, -1, dtype=np.int64)
         down = d[:, 2] < -_EPS
-        region_z = np.array([z for z, _, _ in self.regions] + [np.nan])
-        region_m = np.array([m for _, _, m in self.regions] + [-1], dtype=np.int64)
-        levels = sorted({z for z, _, _ in self.regions})
+        region_z, region_m, levels = self._levels()
         below = self.below
-        if below is not None:
-            levels.append(below[0])
         with np.errstate(divide="ignore", invalid="ignore"):
             for z in levels:
                 t = np.where(down, (z - o[:, 2]) / d[:, 2], np.inf)
                 valid = (t > _EPS) & (t < best_t)
                 on_below = below is not None and z == below[0]
-                if valid.sum() > n // 2:  # most rays: masks over all of them, no gathers
+                if np.count_nonzero(valid) > n // 2:  # most rays: masks over all, no gathers
                     p = o[:, :2] + np.where(valid, t, 0.0)[:, None] * d[:, :2]
                     ok, mats = _landing(self.top_region(p), z, region_z, region_m, below, on_below)
                     ok &= valid
@@ -399,8 +398,23 @@ class Scene:
                 best_t[rows] = t[rows]
                 best_m[rows] = mats[ok]
         normal = np.zeros((n, 3))
-        normal[:, 2] = 1.0
+        normal[:, 2] = best_t < np.inf
         return best_t, normal, best_m
+
+    def _levels(self) -> tuple[np.ndarray, np.ndarray, list[float]]:
+        """The regions' heights and materials (one more entry for no region: nan, -1) and
+        the floor's distinct heights, lowest first, then the ``below`` plane's (cached
+        until the regions or the ``below`` plane change)."""
+        key = (len(self.regions), self.below)
+        if getattr(self, "_levels_key", None) != key:
+            region_z = np.array([z for z, _, _ in self.regions] + [np.nan])
+            region_m = np.array([m for _, _, m in self.regions] + [-1], dtype=np.int64)
+            levels = sorted({z for z, _, _ in self.regions})
+            if self.below is not None:
+                levels.append(self.below[0])
+            self._levels_cache = (region_z, region_m, levels)
+            self._levels_key = key
+        return self._levels_cache
 
 
 def _landing(top, z, region_z, region_m, below, on_below) -> tuple[np.ndarray, np.ndarray]:
@@ -512,41 +526,55 @@ def _nearest(t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return r, j, t[r, j]
 
 
+def _box_table(b: np.ndarray) -> np.ndarray:
+    """Boxes ``(p, 8)`` (cx, cy, yaw, hx, hy, z0, z1, material) with the per-box numbers
+    ``_boxes`` uses appended: cos, sin and -sin of the yaw, the z centre, and the half
+    sizes negated (``(p, 16)``, cached with the scene's arrays)."""
+    if b.shape[1] == 16:
+        return b
+    c, s = np.cos(b[:, 2]), np.sin(b[:, 2])
+    hz = 0.5 * (b[:, 6] - b[:, 5])
+    extra = [c, s, -s, 0.5 * (b[:, 5] + b[:, 6]), hz, -b[:, 3], -b[:, 4], -hz]
+    return np.concatenate([b, np.stack(extra, 1)], axis=1)
+
+
 def _boxes(o, d, b):
-    cx, cy, yaw, hx, hy, z0, z1, mat = (b[:, i] for i in range(8))
-    c, s = np.cos(yaw), np.sin(yaw)
+    b = _box_table(b)
+    hx, hy, mat, c, s, ms, zc, hz, mhx, mhy, mhz = (b[:, i] for i in (3, 4, 7, *range(8, 16)))
     # the ray in each box's frame, (n, p); normals are built for the nearest hit only
-    ox, oy = o[:, 0:1] - cx, o[:, 1:2] - cy
-    lo = (c * ox + s * oy, -s * ox + c * oy, o[:, 2:3] - 0.5 * (z0 + z1))
-    ld = (
-        c * d[:, 0:1] + s * d[:, 1:2],
-        -s * d[:, 0:1] + c * d[:, 1:2],
-        np.broadcast_to(d[:, 2:3], ox.shape),
-    )
-    half = (hx, hy, 0.5 * (z1 - z0))
-    t_near = np.full(ox.shape, -np.inf)
-    t_far = np.full(ox.shape, np.inf)
-    axis = np.zeros(ox.shape, dtype=np.int8)
+    ox, oy = o[:, 0:1] - b[:, 0], o[:, 1:2] - b[:, 1]
+    dx, dy, dz = d[:, 0:1], d[:, 1:2], d[:, 2:3]
+    ld0, ld1 = c * dx + s * dy, ms * dx + c * dy
     with np.errstate(divide="ignore", invalid="ignore"):
-        for k in range(3):
-            # A ray parallel to a slab gets t = -inf/+inf (inside it) or +-inf of one sign
-            # (outside: no overlap), from IEEE arithmetic; only a ray exactly on a face
-            # plane gives nan, which counts as a miss.
-            inv = 1.0 / ld[k]
-            t1, t2 = (-half[k] - lo[k]) * inv, (half[k] - lo[k]) * inv
+        # A ray parallel to a slab gets t = -inf/+inf (inside it) or +-inf of one sign
+        # (outside: no overlap), from IEEE arithmetic; only a ray exactly on a face
+        # plane gives nan, which counts as a miss.
+        slabs = (
+            (c * ox + s * oy, ld0, hx, mhx),
+            (ms * ox + c * oy, ld1, hy, mhy),
+            (o[:, 2:3] - zc, dz, hz, mhz),  # the z slab: one inverse per ray
+        )
+        for k, (lo, ld, half, minus_half) in enumerate(slabs):
+            inv = 1.0 / ld
+            t1, t2 = (minus_half - lo) * inv, (half - lo) * inv
             ta, tb = np.minimum(t1, t2), np.maximum(t1, t2)
-            axis = np.where(ta > t_near, k, axis)
+            if k == 0:  # the first slab's entry is the entry so far (from -inf)
+                axis = np.zeros(ta.shape, dtype=np.int8)
+                t_near, t_far = ta, tb
+                continue
+            axis[ta > t_near] = k
             t_near = np.maximum(t_near, ta)
             t_far = np.minimum(t_far, tb)
     t = np.where((t_near <= t_far) & (t_near > _EPS), t_near, np.inf)
     r, j, tb = _nearest(t)
     ax = axis[r, j]
-    ld_hit = np.stack([ld[0][r, j], ld[1][r, j], ld[2][r, j]], 1)
+    # the entry face's normal in the box frame: -sign of the ray along that axis
+    along = np.where(ax == 0, ld0[r, j], np.where(ax == 1, ld1[r, j], dz[:, 0]))
     nl = np.zeros((r.size, 3))
-    nl[r, ax] = -np.sign(ld_hit[r, ax])
+    nl[r, ax] = -np.sign(along)
     cj, sj = c[j], s[j]
     normal = np.stack([cj * nl[:, 0] - sj * nl[:, 1], sj * nl[:, 0] + cj * nl[:, 1], nl[:, 2]], 1)
-    return tb, normal, np.where(np.isfinite(tb), mat[j].astype(np.int64), -1)
+    return tb, normal, np.where(tb < np.inf, mat[j].astype(np.int64), -1)
 
 
 def _cylinders(o, d, cyl):
@@ -577,11 +605,23 @@ def _cylinders(o, d, cyl):
     with np.errstate(invalid="ignore"):
         hx = ox[r, j] + tb * dx[:, 0]
         hy = oy[r, j] + tb * dy[:, 0]
-        side_n = np.stack([hx / rad[j], hy / rad[j], np.zeros(r.size)], 1)
-    cap_n = np.zeros((r.size, 3))
-    cap_n[:, 2] = -np.sign(dz[:, 0])
-    normal = np.where(on_cap[:, None], cap_n, np.nan_to_num(side_n))
-    return tb, normal, np.where(np.isfinite(tb), mat[j].astype(np.int64), -1)
+        rj = rad[j]
+        nx, ny = _nan_to_num(hx / rj), _nan_to_num(hy / rj)
+    # the cap's normal (0, 0, -sign dz) or the side's (x, y, 0) from the axis
+    normal = np.empty((r.size, 3))
+    normal[:, 0] = np.where(on_cap, 0.0, nx)
+    normal[:, 1] = np.where(on_cap, 0.0, ny)
+    normal[:, 2] = np.where(on_cap, -np.sign(dz[:, 0]), 0.0)
+    return tb, normal, np.where(tb < np.inf, mat[j].astype(np.int64), -1)
+
+
+_FMAX = np.finfo(np.float64).max
+
+
+def _nan_to_num(x: np.ndarray) -> np.ndarray:
+    """``np.nan_to_num(x)`` of a float64 array (nan -> 0, +-inf -> +-the largest
+    float), with less overhead."""
+    return np.where(np.isnan(x), 0.0, np.minimum(np.maximum(x, -_FMAX), _FMAX))
 
 
 def _spheres(o, d, sph):

@@ -16,6 +16,7 @@ the same weight and soft edges cost no extra ray noise. The fitted constants liv
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -47,25 +48,25 @@ def stratified_directions(
     g = round(np.sqrt(rays_per_zone))
     if g * g != rays_per_zone:
         raise ValueError(f"rays_per_zone must be a square number, got {rays_per_zone}")
-    nominal = _NOMINAL_RAD  # (9, 4)
-    cell = np.arange(g * g)
+    edge = np.broadcast_to(np.asarray(edge_deg, dtype=np.float64), (N_ZONES,))
+    plan = _plan(g, tuple(edge.tolist()))
     if rng is not None:
         ju, jv = rng.random((2, N_ZONES, g * g))
     else:
         ju = jv = np.full((N_ZONES, g * g), 0.5)
-    u, v = (cell % g + ju) / g, (cell // g + jv) / g  # (9, g*g) in [0, 1)
-    daz, delv = (nominal[:, 1] - nominal[:, 0])[:, None], (nominal[:, 3] - nominal[:, 2])[:, None]
-    sigma = np.radians(np.broadcast_to(np.asarray(edge_deg, dtype=np.float64), (N_ZONES,)))
-    az = nominal[:, 0:1] + u * daz
-    el = nominal[:, 2:3] + v * delv
-    if (sigma > 0).any():
-        soft = np.flatnonzero(sigma > 0)
-        az[soft] = _soft_quantile(u[soft], nominal[soft, 0], nominal[soft, 1], sigma[soft])
-        el[soft] = _soft_quantile(v[soft], nominal[soft, 2], nominal[soft, 3], sigma[soft])
+    u, v = (plan.col + ju) / g, (plan.row + jv) / g  # (9, g*g) in [0, 1)
+    az = plan.az_lo + u * plan.daz
+    el = plan.el_lo + v * plan.delv
+    if plan.soft.size:
+        az[plan.soft] = plan.az_quantile(u[plan.soft])
+        el[plan.soft] = plan.el_quantile(v[plan.soft])
     ce = np.cos(el)
-    dirs = np.stack([ce * np.cos(az), ce * np.sin(az), np.sin(el)], -1)
+    dirs = np.empty((N_ZONES, g * g, 3))
+    np.multiply(ce, np.cos(az), out=dirs[..., 0])
+    np.multiply(ce, np.sin(az), out=dirs[..., 1])
+    np.sin(el, out=dirs[..., 2])
     # the soft profile integrates to the nominal width, so the weights keep their sum
-    return dirs, ce * daz * delv / (g * g)
+    return dirs, ce * plan.daz * plan.delv / (g * g)
 
 
 _QUANTILE_GRID = 512
@@ -74,9 +75,116 @@ _NOMINAL_RAD = np.radians(np.array([zone_extent_deg(z) for z in range(N_ZONES)])
 _NOMINAL_RAD.setflags(write=False)
 
 
+class _Quantiles:
+    """The quantile functions of several zones' soft boxes (``_quantile_tables``),
+    evaluated for all zones in one pass: the same numbers as ``np.interp(u[z], cdf_z,
+    x_z)`` zone by zone, bit for bit (``tests/sim/test_zones_fast.py``), for ``u`` in
+    ``[0, 1]``.
+
+    ``np.interp`` binary-searches each point's interval. Here a point's bucket among
+    ``BUCKETS`` equal steps of ``u`` names its interval wherever no table point falls
+    inside the bucket (almost everywhere); only the rest are searched."""
+
+    BUCKETS = 8192  # a power of two: u * BUCKETS and b / BUCKETS are exact
+
+    def __init__(self, tables: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        k, n = len(tables), len(tables[0][0])
+        # each zone's table and one more point (its last again, above any u) so that
+        # j + 1 is in the zone's row for every j
+        self.x = np.array([np.r_[x, x[-1]] for x, _ in tables]).ravel()
+        self.cdf = np.array([np.r_[c, 2.0] for _, c in tables]).ravel()
+        self.width = n + 1
+        self._base = (self.width * np.arange(k))[:, None]
+        m = self.BUCKETS
+        edges = np.arange(m + 2) / m  # one bucket more, for u = 1
+        lo, hi = [], []
+        for _, c in tables:
+            lo.append(np.searchsorted(c, edges[:-1], side="right") - 1)  # j at the start
+            hi.append(np.searchsorted(c, edges[1:], side="left") - 1)  # j just below the end
+        base = self.width * np.arange(k)[:, None]
+        self._lo = (np.array(lo) + base).ravel()
+        self._unsure = (np.array(hi) != np.array(lo)).ravel()
+        # for the points searched: one sorted key, zone z's CDF shifted to [2z, 2z + 1];
+        # the search finds the interval up to rounding, corrected on the exact CDF
+        self._offset = 2.0 * np.arange(k)
+        self._key = (self.cdf.reshape(k, -1) + self._offset[:, None]).ravel()
+        self._m_base = ((m + 1) * np.arange(k))[:, None]
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        x, cdf = self.x, self.cdf
+        b = (u * self.BUCKETS).astype(np.int64)  # floor, for u >= 0
+        b += self._m_base
+        j = self._lo[b]
+        unsure = self._unsure[b]
+        if unsure.any():
+            rows, cols = np.nonzero(unsure)
+            uu = u[rows, cols]
+            jj = np.searchsorted(self._key, uu + self._offset[rows], side="right") - 1
+            first = self._base[rows, 0]
+            jj = np.clip(jj, first, first + self.width - 2)
+            while True:  # cdf[j] <= u < cdf[j + 1] on the unshifted CDF
+                down = (cdf[jj] > uu) & (jj > first)
+                up = cdf[jj + 1] <= uu
+                if not (down.any() or up.any()):
+                    break
+                jj = jj - down + up
+            j[rows, cols] = jj
+        c0, x0 = cdf[j], x[j]
+        # np.interp's arithmetic: slope * (u - xp[j]) + fp[j], and fp[j] where u == xp[j]
+        # (which gives the last value at u = 1)
+        with np.errstate(invalid="ignore", divide="ignore"):  # the padding's slope
+            out = (x[j + 1] - x0) / (cdf[j + 1] - c0) * (u - c0) + x0
+        return np.where(u == c0, x0, out)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What ``stratified_directions`` needs that does not change between frames."""
+
+    col: np.ndarray  # (1, g*g) float: each cell's column, row
+    row: np.ndarray
+    az_lo: np.ndarray  # (9, 1)
+    el_lo: np.ndarray
+    daz: np.ndarray  # (9, 1): the nominal widths
+    delv: np.ndarray
+    soft: np.ndarray  # the zones with soft edges
+    az_quantile: _Quantiles | None
+    el_quantile: _Quantiles | None
+
+
+@lru_cache(maxsize=16)
+def _plan(g: int, edge_deg: tuple[float, ...]) -> _Plan:
+    nominal = _NOMINAL_RAD  # (9, 4)
+    cell = np.arange(g * g)
+    sigma = np.radians(np.array(edge_deg))
+    soft = np.flatnonzero(sigma > 0)
+    quantiles = [None, None]
+    if soft.size:
+        for k, (a, b) in enumerate(((0, 1), (2, 3))):
+            quantiles[k] = _Quantiles(
+                _quantile_tables(
+                    tuple(nominal[soft, a].tolist()),
+                    tuple(nominal[soft, b].tolist()),
+                    tuple(sigma[soft].tolist()),
+                )
+            )
+    return _Plan(
+        col=(cell % g).astype(np.float64),
+        row=(cell // g).astype(np.float64),
+        az_lo=nominal[:, 0:1].copy(),
+        el_lo=nominal[:, 2:3].copy(),
+        daz=(nominal[:, 1] - nominal[:, 0])[:, None],
+        delv=(nominal[:, 3] - nominal[:, 2])[:, None],
+        soft=soft,
+        az_quantile=quantiles[0],
+        el_quantile=quantiles[1],
+    )
+
+
 def _soft_quantile(u: np.ndarray, lo: np.ndarray, hi: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     """Angles ``(z, k)`` at quantiles ``u`` of the soft box ``Phi((x - lo) / s) - Phi((x -
-    hi) / s)`` of each zone (``lo``, ``hi``, ``sigma``: ``(z,)``)."""
+    hi) / s)`` of each zone (``lo``, ``hi``, ``sigma``: ``(z,)``): the plain reference of
+    ``_Quantiles``, one ``np.interp`` per zone."""
     tables = _quantile_tables(tuple(lo.tolist()), tuple(hi.tolist()), tuple(sigma.tolist()))
     out = np.empty_like(u)
     for z, (x, cdf) in enumerate(tables):
