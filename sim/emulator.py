@@ -105,6 +105,9 @@ class TMF8820Emulator:
         self._mix = spread_matrix(op.spread)
         self._frames = 0
         self._constants: dict = {}  # per sensor count: per-ray constants, spread maps
+        # the spread's range grid: one step for all zones (a fine bin of the zone with the
+        # most bins per metre)
+        self._r_step = 1.0 / (float(np.max(self.optics.bins_per_m * self._k)) * op.pulse_steps)
 
     def retexture(self) -> None:
         """Give every material of the scene its texture (new ones since the last call)."""
@@ -143,9 +146,11 @@ class TMF8820Emulator:
         albedo = np.zeros(t.shape)
         shade = cos_i  # Lambert's cosine unless a material says otherwise (copied then)
         spec = np.zeros(t.shape)
-        # rays grouped by material (one sort instead of a mask per material)
-        by_mat = np.argsort(np.where(hit, mat, -1), kind="stable")
-        edges = np.searchsorted(np.where(hit, mat, -1)[by_mat], np.arange(len(self._textures) + 1))
+        # rays grouped by material (one sort instead of a mask per material); material m's
+        # rays are by_mat[edges[m]:edges[m + 1]] (edges[m]: the rays of lower keys)
+        key = np.where(hit, mat, -1)
+        by_mat = np.argsort(key, kind="stable")
+        edges = np.cumsum(np.bincount(key + 1, minlength=len(self._textures) + 1))
         for m, tex in enumerate(self._textures):
             sel = by_mat[edges[m] : edges[m + 1]]
             if sel.size:
@@ -157,11 +162,13 @@ class TMF8820Emulator:
                 if tex.m.specular > 0:
                     spec[sel] = tex.m.specular * cos_i[sel] ** tex.m.specular_exp
         c = self._ray_constants(n_s)
-        gain = c["gain"] * np.tile(omega.ravel(), n_s)
+        gain = c["gain"] * (omega.ravel() if n_s == 1 else np.tile(omega.ravel(), n_s))
         tz = np.where(hit, t, 1.0)
         tz2 = tz * tz
-        alpha2 = np.arccos(np.clip(dirs_s[..., 0], -1, 1)).ravel() ** 2
-        emit = np.tile(np.exp(-self._emitter * alpha2), n_s)
+        alpha2 = np.arccos(np.minimum(np.maximum(dirs_s[..., 0], -1.0), 1.0)).ravel() ** 2
+        emit = np.exp(-self._emitter * alpha2)
+        if n_s > 1:
+            emit = np.tile(emit, n_s)
         # gain * solid angle * emitter * (albedo cos + specular) / r^2 * near-field overlap
         w = gain * emit * (albedo * shade + spec) / (tz2 + c["near2"])
         # each return's peak position, in 1/PULSE_STEPS bins, shared linearly between the
@@ -197,7 +204,7 @@ class TMF8820Emulator:
         steps = op.pulse_steps
         n_fine = zones.N_BINS * steps
         n_r = n_fine
-        r_step = 1.0 / (float(np.max(op.bins_per_m * self._k)) * steps)
+        r_step = self._r_step
         rr = np.where(ok, tz / r_step, 0.0)
         r0 = np.minimum(rr.astype(np.int64), n_r - 2)
         fr = rr - r0
@@ -350,9 +357,7 @@ def onsensor_distances(counts: np.ndarray, optics: Optics | None = None):
     op = optics if optics is not None else default_optics()
     lead = counts.shape[:-1]  # (..., zones)
     h = counts.astype(np.float64).reshape(-1, counts.shape[-1])
-    zero_bin = np.broadcast_to(op.unit.zero_bin, lead).ravel()
-    bins_per_m = np.broadcast_to(op.bins_per_m, lead).ravel()
-    bias_mm = np.broadcast_to(op.unit.onsensor_bias_mm, lead).ravel()
+    n_zones = lead[-1] if lead else 1
     sig, noise = finder_signal(h)
     lo = int(np.floor(op.unit.zero_bin.min())) + 1  # the real sensor reports from ~2 cm
     inner = sig[:, lo:-1]
@@ -370,16 +375,19 @@ def onsensor_distances(counts: np.ndarray, optics: Optics | None = None):
     found2 = np.isfinite(masked[rows, second])
     near, far = np.minimum(first, second), np.maximum(first, second)
     first, second = np.where(found2, near, first), np.where(found2, far, second)
+    # the per-zone constants broadcast over (..., zones): the rows reshaped to (-1, zones)
+    zero_bin, bins_per_m = op.unit.zero_bin, op.bins_per_m
+    bias_mm = op.unit.onsensor_bias_mm
     out = []
     for k, found in ((first, found1), (second, found2)):
-        i = np.clip(k + lo, 1, h.shape[1] - 2)
+        i = np.minimum(np.maximum(k + lo, 1), h.shape[1] - 2)
         y0, y1, y2 = sig[rows, i - 1], sig[rows, i], sig[rows, i + 1]
         den = y0 - 2 * y1 + y2
         with np.errstate(divide="ignore", invalid="ignore"):
             off = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
-        r_m = (i + off - zero_bin) / bins_per_m
-        mm = np.clip(np.round(r_m * 1000 + bias_mm), 1, 65535)
-        conf = np.clip(np.round(op.onsensor_conf_per_snr * y1 / noise[:, 0]), 1, 255)
+        r_m = ((i + off).reshape(-1, n_zones) - zero_bin) / bins_per_m
+        mm = np.minimum(np.maximum(np.round(r_m * 1000 + bias_mm), 1), 65535).ravel()
+        conf = np.minimum(np.maximum(np.round(op.onsensor_conf_per_snr * y1 / noise[:, 0]), 1), 255)
         out += [np.where(found, mm, 0).astype(np.uint16), np.where(found, conf, 0).astype(np.uint8)]
     return tuple(a.reshape(lead) for a in out)
 

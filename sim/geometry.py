@@ -401,6 +401,11 @@ class Scene:
         normal[:, 2] = best_t < np.inf
         return best_t, normal, best_m
 
+    def region_heights(self) -> np.ndarray:
+        """Each region's height, and nan after the last (indexed by ``top_region``'s -1
+        for no region); cached, do not modify."""
+        return self._levels()[0]
+
     def _levels(self) -> tuple[np.ndarray, np.ndarray, list[float]]:
         """The regions' heights and materials (one more entry for no region: nan, -1) and
         the floor's distinct heights, lowest first, then the ``below`` plane's (cached
@@ -409,6 +414,8 @@ class Scene:
         if getattr(self, "_levels_key", None) != key:
             region_z = np.array([z for z, _, _ in self.regions] + [np.nan])
             region_m = np.array([m for _, _, m in self.regions] + [-1], dtype=np.int64)
+            region_z.setflags(write=False)
+            region_m.setflags(write=False)
             levels = sorted({z for z, _, _ in self.regions})
             if self.below is not None:
                 levels.append(self.below[0])

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -64,12 +65,10 @@ def to_world(x: float, y: float, yaw_rad: float, points: np.ndarray) -> np.ndarr
 def ground_incident(world, scene, x: float, y: float, yaw_rad: float) -> Incident | None:
     """The fall or step under the robot at pose ``(x, y, yaw_rad)``, or None."""
     spec = world.robot
-    names = list(spec.contact_points())
-    points = np.concatenate([np.array(list(spec.contact_points().values())), _ring(spec.radius_m)])
+    names, points = _robot_points(spec)
     xy = to_world(x, y, yaw_rad, points)
     top = scene.top_region(xy)  # one region lookup for the contacts and the outline
-    zs = np.array([z for z, _, _ in scene.regions] + [np.nan])
-    z = zs[top]
+    z = scene.region_heights()[top]
     for k, name in enumerate(names):
         pos = (float(xy[k, 0]), float(xy[k, 1]))
         if top[k] < 0:
@@ -83,6 +82,15 @@ def ground_incident(world, scene, x: float, y: float, yaw_rad: float) -> Inciden
         pos = (float(xy[k, 0]), float(xy[k, 1]))
         return Incident("collision", "step", float(z[k]), pos, f"surface[{top[k]}]", "footprint")
     return None
+
+
+@lru_cache(maxsize=16)
+def _robot_points(spec) -> tuple[list[str], np.ndarray]:
+    """The names of a ``RobotSpec``'s contact points, and those points followed by the
+    outline's, robot frame ``(n, 2)`` (cached: the same every step)."""
+    points = np.concatenate([np.array(list(spec.contact_points().values())), _ring(spec.radius_m)])
+    points.setflags(write=False)
+    return list(spec.contact_points()), points
 
 
 def _ring(radius_m: float) -> np.ndarray:

@@ -82,59 +82,50 @@ class _Quantiles:
     ``[0, 1]``.
 
     ``np.interp`` binary-searches each point's interval. Here a point's bucket among
-    ``BUCKETS`` equal steps of ``u`` names its interval wherever no table point falls
-    inside the bucket (almost everywhere); only the rest are searched."""
+    ``BUCKETS`` equal steps of ``u`` gives the interval at the bucket's start; one
+    comparison moves it past a table point inside the bucket, and only the few points
+    in buckets with more table points than one (in the tails) walk on."""
 
-    BUCKETS = 8192  # a power of two: u * BUCKETS and b / BUCKETS are exact
+    BUCKETS = 16384  # a power of two: u * BUCKETS and b / BUCKETS are exact
 
     def __init__(self, tables: list[tuple[np.ndarray, np.ndarray]]) -> None:
-        k, n = len(tables), len(tables[0][0])
-        # each zone's table and one more point (its last again, above any u) so that
-        # j + 1 is in the zone's row for every j
-        self.x = np.array([np.r_[x, x[-1]] for x, _ in tables]).ravel()
-        self.cdf = np.array([np.r_[c, 2.0] for _, c in tables]).ravel()
-        self.width = n + 1
-        self._base = (self.width * np.arange(k))[:, None]
-        m = self.BUCKETS
-        edges = np.arange(m + 2) / m  # one bucket more, for u = 1
-        lo, hi = [], []
-        for _, c in tables:
-            lo.append(np.searchsorted(c, edges[:-1], side="right") - 1)  # j at the start
-            hi.append(np.searchsorted(c, edges[1:], side="left") - 1)  # j just below the end
-        base = self.width * np.arange(k)[:, None]
-        self._lo = (np.array(lo) + base).ravel()
-        self._unsure = (np.array(hi) != np.array(lo)).ravel()
-        # for the points searched: one sorted key, zone z's CDF shifted to [2z, 2z + 1];
-        # the search finds the interval up to rounding, corrected on the exact CDF
-        self._offset = 2.0 * np.arange(k)
-        self._key = (self.cdf.reshape(k, -1) + self._offset[:, None]).ravel()
-        self._m_base = ((m + 1) * np.arange(k))[:, None]
+        k, m = len(tables), self.BUCKETS
+        # each zone's table and one more point (its last again, above any u), so that
+        # j + 1 is in the zone's row for every j; np.interp's slopes between the points
+        x = np.array([np.r_[x, x[-1]] for x, _ in tables])
+        cdf = np.array([np.r_[c, 2.0] for _, c in tables])
+        slope = np.zeros_like(x)
+        slope[:, :-1] = (x[:, 1:] - x[:, :-1]) / (cdf[:, 1:] - cdf[:, :-1])
+        self.cdf, self._x, self._slope = cdf.ravel(), x.ravel(), slope.ravel()
+        width = cdf.shape[1]
+        edges = np.arange(m + 1) / m  # bucket starts, one bucket more for u = 1
+        lo, multi = [], []
+        for z, (_, c) in enumerate(tables):
+            start = np.searchsorted(c, edges, side="right") - 1  # the interval at the start
+            end = np.searchsorted(c, edges + 1.0 / m, side="left") - 1  # just below the end
+            lo.append(start + z * width)
+            multi.append(end - start > 1)
+        self._lo = np.array(lo).ravel()
+        self._multi = np.array(multi).ravel()
+        self._bucket0 = ((m + 1) * np.arange(k))[:, None]
 
     def __call__(self, u: np.ndarray) -> np.ndarray:
-        x, cdf = self.x, self.cdf
+        cdf = self.cdf
         b = (u * self.BUCKETS).astype(np.int64)  # floor, for u >= 0
-        b += self._m_base
+        b += self._bucket0
         j = self._lo[b]
-        unsure = self._unsure[b]
-        if unsure.any():
-            rows, cols = np.nonzero(unsure)
-            uu = u[rows, cols]
-            jj = np.searchsorted(self._key, uu + self._offset[rows], side="right") - 1
-            first = self._base[rows, 0]
-            jj = np.clip(jj, first, first + self.width - 2)
-            while True:  # cdf[j] <= u < cdf[j + 1] on the unshifted CDF
-                down = (cdf[jj] > uu) & (jj > first)
-                up = cdf[jj + 1] <= uu
-                if not (down.any() or up.any()):
-                    break
-                jj = jj - down + up
+        j += cdf[j + 1] <= u
+        multi = self._multi[b]
+        if multi.any():  # walk on to the interval with cdf[j] <= u < cdf[j + 1]
+            rows, cols = np.nonzero(multi)
+            jj, uu = j[rows, cols], u[rows, cols]
+            while (step := cdf[jj + 1] <= uu).any():
+                jj += step
             j[rows, cols] = jj
-        c0, x0 = cdf[j], x[j]
+        c0, x0 = cdf[j], self._x[j]
         # np.interp's arithmetic: slope * (u - xp[j]) + fp[j], and fp[j] where u == xp[j]
         # (which gives the last value at u = 1)
-        with np.errstate(invalid="ignore", divide="ignore"):  # the padding's slope
-            out = (x[j + 1] - x0) / (cdf[j + 1] - c0) * (u - c0) + x0
-        return np.where(u == c0, x0, out)
+        return np.where(u == c0, x0, self._slope[j] * (u - c0) + x0)
 
 
 @dataclass(frozen=True)
