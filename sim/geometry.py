@@ -90,8 +90,7 @@ class Scene:
             hits.merge(*_plane(o, d, p, nrm, m))
         if self.meshes:
             self._cast_meshes(o, d, groups, hits)
-        arrays = self._arrays()
-        kinds = [(fn, *arrays[name]) for name, fn in _SOLIDS if len(arrays[name][0])]
+        kinds, centres, radii, box_lo, box_hi, edges = self._arrays()["solids"]
         if not kinds:
             return hits
         if groups is None:
@@ -99,10 +98,6 @@ class Scene:
                 hits.merge(*fn(o, d, prims))
             return hits
         # one bounding-volume test per sensor for all solids, then each kind on its rays
-        centres, radii, box_lo, box_hi = (
-            np.concatenate([k[i] for k in kinds]) for i in (2, 3, 4, 5)
-        )
-        edges = np.cumsum([0] + [len(k[1]) for k in kinds])
         index = np.arange(o.shape[0])
         for g in groups:
             origin = o[g][0]
@@ -339,6 +334,13 @@ class Scene:
                     np.maximum(caps[:, 0:3], caps[:, 3:6]) + caps[:, 6:7],
                 ),
             }
+            # the kinds present, and all their solids' bounding volumes in one array each
+            kinds = [(fn, *self._cache[name]) for name, fn in _SOLIDS if len(self._cache[name][0])]
+            self._cache["solids"] = (
+                kinds,
+                *(np.concatenate([k[i] for k in kinds]) if kinds else None for i in (2, 3, 4, 5)),
+                np.cumsum([0] + [len(k[1]) for k in kinds]),
+            )
             self._cache_key = key
         return self._cache
 

@@ -77,9 +77,16 @@ class Material:
         c = np.clip(cos_i, 0.0, 1.0)
         if self.lambertian:
             return c
-        return np.interp(
-            c, _DIFFUSE_GRID, _diffuse_table(self.roughness_rad, self.refractive_index)
-        )
+        fp, slope = _diffuse_interp(self.roughness_rad, self.refractive_index)
+        # np.interp(c, _DIFFUSE_GRID, table) without its search: the grid is j / 2048
+        # exactly, so c's interval is floor(c * 2048) (exact: a power of two); then
+        # np.interp's arithmetic, slope * (c - x_j) + fp_j, or fp_j where c == x_j
+        with np.errstate(invalid="ignore"):
+            j = (c * DIFFUSE_TABLE).astype(np.int64)
+        if j.size and j.min() < 0:  # nan: as np.interp has it
+            return np.interp(c, _DIFFUSE_GRID, fp[:-1])
+        x0 = _DIFFUSE_GRID[j]
+        return np.where(c == x0, fp[j], slope[j] * (c - x0) + fp[j])
 
 
 # Reflectance against incidence (roughness_rad = Oren-Nayar sigma, refractive_index =
@@ -246,6 +253,19 @@ def _diffuse_table(roughness_rad: float, refractive_index: float) -> np.ndarray:
     t = diffuse_backscatter(_DIFFUSE_GRID, roughness_rad, refractive_index)
     t.setflags(write=False)
     return t
+
+
+@lru_cache(maxsize=64)
+def _diffuse_interp(roughness_rad: float, refractive_index: float) -> tuple[np.ndarray, np.ndarray]:
+    """The diffuse table with its last value repeated (index ``DIFFUSE_TABLE + 1``, never
+    read) and np.interp's slopes between its points (0 after the last)."""
+    t = _diffuse_table(roughness_rad, refractive_index)
+    fp = np.r_[t, t[-1]]
+    slope = np.zeros(DIFFUSE_TABLE + 2)
+    slope[:DIFFUSE_TABLE] = (t[1:] - t[:-1]) / (_DIFFUSE_GRID[1:] - _DIFFUSE_GRID[:-1])
+    fp.setflags(write=False)
+    slope.setflags(write=False)
+    return fp, slope
 
 
 def fresnel_reflectance(cos_t: np.ndarray, n: float) -> np.ndarray:

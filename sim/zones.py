@@ -16,6 +16,7 @@ the same weight and soft edges cost no extra ray noise. The fitted constants liv
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -45,10 +46,13 @@ def stratified_directions(
     ``edge_deg``: one width or one per zone. A zone with ``edge_deg = 0`` gets a uniform
     grid over its nominal extent and the weights are the plain solid angles.
     """
-    g = round(np.sqrt(rays_per_zone))
+    g = round(math.sqrt(rays_per_zone))
     if g * g != rays_per_zone:
         raise ValueError(f"rays_per_zone must be a square number, got {rays_per_zone}")
-    edge = np.broadcast_to(np.asarray(edge_deg, dtype=np.float64), (N_ZONES,))
+    if isinstance(edge_deg, np.ndarray) and edge_deg.shape == (N_ZONES,):
+        edge = edge_deg.astype(np.float64, copy=False)
+    else:
+        edge = np.broadcast_to(np.asarray(edge_deg, dtype=np.float64), (N_ZONES,))
     plan = _plan(g, tuple(edge.tolist()))
     if rng is not None:
         ju, jv = rng.random((2, N_ZONES, g * g))
@@ -100,22 +104,26 @@ class _Quantiles:
         width = cdf.shape[1]
         edges = np.arange(m + 1) / m  # bucket starts, one bucket more for u = 1
         lo, multi = [], []
-        for z, (_, c) in enumerate(tables):
+        for _, c in tables:
             start = np.searchsorted(c, edges, side="right") - 1  # the interval at the start
             end = np.searchsorted(c, edges + 1.0 / m, side="left") - 1  # just below the end
-            lo.append(start + z * width)
+            lo.append(start)
             multi.append(end - start > 1)
-        self._lo = np.array(lo).ravel()
-        self._multi = np.array(multi).ravel()
+        # per bucket: its start's interval in the zone's row, times 2, plus 1 where the
+        # bucket holds more than one table point (int16: a small table stays in cache)
+        code = 2 * np.array(lo) + np.array(multi)
+        self._code = code.astype(np.int16).ravel()
+        self._row0 = (width * np.arange(k))[:, None]
         self._bucket0 = ((m + 1) * np.arange(k))[:, None]
 
     def __call__(self, u: np.ndarray) -> np.ndarray:
         cdf = self.cdf
         b = (u * self.BUCKETS).astype(np.int64)  # floor, for u >= 0
         b += self._bucket0
-        j = self._lo[b]
+        code = self._code[b]
+        j = (code >> 1) + self._row0
         j += cdf[j + 1] <= u
-        multi = self._multi[b]
+        multi = (code & 1).astype(bool)
         if multi.any():  # walk on to the interval with cdf[j] <= u < cdf[j + 1]
             rows, cols = np.nonzero(multi)
             jj, uu = j[rows, cols], u[rows, cols]
