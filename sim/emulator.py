@@ -181,7 +181,7 @@ class TMF8820Emulator:
         b0 = b.astype(np.int64)  # floor: b >= 0
         frac = b - b0
         w = np.where(ok, w, 0.0)
-        idx = c["row"] * steps + b0
+        idx = c["row_fine"] + b0
         size = n_s * 9 * n_fine
         imp = np.bincount(idx, w - w * frac, minlength=size)
         imp += np.bincount(idx + 1, w * frac, minlength=size)
@@ -208,7 +208,7 @@ class TMF8820Emulator:
         rr = np.where(ok, tz / r_step, 0.0)
         r0 = np.minimum(rr.astype(np.int64), n_r - 2)
         fr = rr - r0
-        ridx = c["zone_index"] * n_r + r0
+        ridx = c["row_fine"] + r0  # the range grid has as many steps as the fine bins
         size = n_s * 9 * n_r
         by_range = np.bincount(ridx, w - w * fr, minlength=size)
         by_range += np.bincount(ridx + 1, w * fr, minlength=size)
@@ -259,6 +259,8 @@ class TMF8820Emulator:
                 "bins_per_m": op.bins_per_m[zone] * self._k[zone],
                 "zone_index": sensor * 9 + zone,
                 "row": (sensor * 9 + zone) * zones.N_BINS,
+                # each ray's zone's first fine bin (and range step of the spread's grid)
+                "row_fine": (sensor * 9 + zone) * zones.N_BINS * op.pulse_steps,
                 "amb_w": np.tile(amb_w.ravel(), n_s),
             }
             self._constants[n_s] = cached

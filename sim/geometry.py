@@ -346,17 +346,20 @@ class Scene:
 
     def top_region(self, xy: np.ndarray) -> np.ndarray:
         """Index of the topmost (last listed) region containing each point, -1 if none."""
+        return self._top_region(xy[:, 0], xy[:, 1])
+
+    def _top_region(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """``top_region`` of the points ``(x, y)``, given as two arrays."""
         if getattr(self, "_rect_key", None) != len(self.regions):
             self._rects = [
                 (poly.min(axis=0), poly.max(axis=0)) if _is_rect(poly) else None
                 for _, poly, _ in self.regions
             ]
             self._rect_key = len(self.regions)
-        out = np.full(xy.shape[0], -1, dtype=np.int64)
-        x, y = xy[:, 0], xy[:, 1]
+        out = np.full(x.shape[0], -1, dtype=np.int64)
         for i, ((_, poly, _), rect) in enumerate(zip(self.regions, self._rects, strict=True)):
             if rect is None:
-                inside = point_in_polygon(xy, poly)
+                inside = _inside_polygon(x, y, poly)
             else:  # most regions: four comparisons instead of the general test
                 lo, hi = rect
                 inside = (x >= lo[0]) & (x < hi[0]) & (y >= lo[1]) & (y < hi[1])
@@ -377,28 +380,27 @@ class Scene:
         best_t = np.full(n, np.inf)
         best_m = np.full(n, -1, dtype=np.int64)
         down = d[:, 2] < -_EPS
-        region_z, region_m, levels = self._levels()
-        below = self.below
+        ox, oy, oz, dx, dy, dz = o[:, 0], o[:, 1], o[:, 2], d[:, 0], d[:, 1], d[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            for z in levels:
-                t = np.where(down, (z - o[:, 2]) / d[:, 2], np.inf)
+            for z, lands, mats in self._landings():
+                t = np.where(down, (z - oz) / dz, np.inf)
                 valid = (t > _EPS) & (t < best_t)
-                on_below = below is not None and z == below[0]
                 if np.count_nonzero(valid) > n // 2:  # most rays: masks over all, no gathers
-                    p = o[:, :2] + np.where(valid, t, 0.0)[:, None] * d[:, :2]
-                    ok, mats = _landing(self.top_region(p), z, region_z, region_m, below, on_below)
-                    ok &= valid
+                    tv = np.where(valid, t, 0.0)
+                    top = self._top_region(ox + tv * dx, oy + tv * dy)
+                    ok = lands[top] & valid
                     best_t = np.where(ok, t, best_t)
-                    best_m = np.where(ok, mats, best_m)
+                    best_m = np.where(ok, mats[top], best_m)
                     continue
                 rows = np.flatnonzero(valid)
                 if rows.size == 0:
                     continue
-                top = self.top_region(o[rows, :2] + t[rows, None] * d[rows, :2])
-                ok, mats = _landing(top, z, region_z, region_m, below, on_below)
+                tr = t[rows]
+                top = self._top_region(ox[rows] + tr * dx[rows], oy[rows] + tr * dy[rows])
+                ok = lands[top]
                 rows = rows[ok]
-                best_t[rows] = t[rows]
-                best_m[rows] = mats[ok]
+                best_t[rows] = tr[ok]
+                best_m[rows] = mats[top[ok]]
         normal = np.zeros((n, 3))
         normal[:, 2] = best_t < np.inf
         return best_t, normal, best_m
@@ -425,14 +427,24 @@ class Scene:
             self._levels_key = key
         return self._levels_cache
 
-
-def _landing(top, z, region_z, region_m, below, on_below) -> tuple[np.ndarray, np.ndarray]:
-    """Whether a hit on the plane at height ``z`` counts, given the topmost region under
-    it (``top``, -1 for none: that counts on the ``below`` plane), and its material."""
-    ok = region_z[top] == z
-    if on_below:
-        ok |= top < 0
-    return ok, np.where(top >= 0, region_m[top], below[1] if below else -1)
+    def _landings(self) -> list[tuple[float, np.ndarray, np.ndarray]]:
+        """Per floor height ``z`` (``_levels``): whether a hit on that plane counts, and
+        its material, indexed by the topmost region under the hit (``top_region``; the
+        last entry, -1, for no region: that counts on the ``below`` plane only); cached
+        with ``_levels``."""
+        region_z, region_m, levels = self._levels()
+        if getattr(self, "_landings_key", None) != self._levels_key:
+            below = self.below
+            mats = region_m.copy()
+            mats[-1] = below[1] if below is not None else -1
+            out = []
+            for z in levels:
+                lands = region_z == z
+                lands[-1] = below is not None and z == below[0]
+                out.append((z, lands, mats))
+            self._landings_cache = out
+            self._landings_key = self._levels_key
+        return self._landings_cache
 
 
 def _near(
@@ -454,8 +466,11 @@ def _near(
 
 def point_in_polygon(xy: np.ndarray, poly: np.ndarray) -> np.ndarray:
     """Crossing-number test of points ``(n, 2)`` against a polygon ``(k, 2)``."""
-    x, y = xy[:, 0], xy[:, 1]
-    inside = np.zeros(xy.shape[0], dtype=bool)
+    return _inside_polygon(xy[:, 0], xy[:, 1], poly)
+
+
+def _inside_polygon(x: np.ndarray, y: np.ndarray, poly: np.ndarray) -> np.ndarray:
+    inside = np.zeros(x.shape[0], dtype=bool)
     px, py = poly[:, 0], poly[:, 1]
     qx, qy = np.roll(px, -1), np.roll(py, -1)
     for ax, ay, bx, by in zip(px, py, qx, qy, strict=True):
