@@ -377,21 +377,22 @@ def onsensor_distances(counts: np.ndarray, optics: Optics | None = None):
     found2 = np.isfinite(masked[rows, second])
     near, far = np.minimum(first, second), np.maximum(first, second)
     first, second = np.where(found2, near, first), np.where(found2, far, second)
+    # both returns at once: (2, rows), the first then the second
+    k = np.stack([first, second])
+    found = np.stack([found1, found2])
+    i = np.minimum(np.maximum(k + lo, 1), h.shape[1] - 2)
+    y0, y1, y2 = sig[rows, i - 1], sig[rows, i], sig[rows, i + 1]
+    den = y0 - 2 * y1 + y2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        off = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
     # the per-zone constants broadcast over (..., zones): the rows reshaped to (-1, zones)
-    zero_bin, bins_per_m = op.unit.zero_bin, op.bins_per_m
-    bias_mm = op.unit.onsensor_bias_mm
-    out = []
-    for k, found in ((first, found1), (second, found2)):
-        i = np.minimum(np.maximum(k + lo, 1), h.shape[1] - 2)
-        y0, y1, y2 = sig[rows, i - 1], sig[rows, i], sig[rows, i + 1]
-        den = y0 - 2 * y1 + y2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            off = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
-        r_m = ((i + off).reshape(-1, n_zones) - zero_bin) / bins_per_m
-        mm = np.minimum(np.maximum(np.round(r_m * 1000 + bias_mm), 1), 65535).ravel()
-        conf = np.minimum(np.maximum(np.round(op.onsensor_conf_per_snr * y1 / noise[:, 0]), 1), 255)
-        out += [np.where(found, mm, 0).astype(np.uint16), np.where(found, conf, 0).astype(np.uint8)]
-    return tuple(a.reshape(lead) for a in out)
+    n = i.shape[1]
+    r_m = ((i + off).reshape(2, -1, n_zones) - op.unit.zero_bin) / op.bins_per_m
+    mm = np.round(r_m * 1000 + op.unit.onsensor_bias_mm).reshape(2, n)
+    mm = np.where(found, np.minimum(np.maximum(mm, 1), 65535), 0).astype(np.uint16)
+    conf = np.round(op.onsensor_conf_per_snr * y1 / noise[:, 0])
+    conf = np.where(found, np.minimum(np.maximum(conf, 1), 255), 0).astype(np.uint8)
+    return tuple(a.reshape(lead) for a in (mm[0], conf[0], mm[1], conf[1]))
 
 
 def plane_scene(distance_m: float, incidence_deg: float, material: str) -> Scene:
