@@ -103,6 +103,8 @@ class TMF8820Emulator:
         self._k = 1.0 / ((self._omega / centre[:, :, 0]).sum(axis=1) / wsum)
         self._emitter = np.log(2) / np.radians(zones.EMITTER_FWHM_DEG / 2) ** 2
         self._mix = spread_matrix(op.spread)
+        # cover-glass crosstalk: a return at bin 13 of every zone, the same every frame
+        self._crosstalk = op.unit.crosstalk_counts * self._pulse[13 * op.pulse_steps][None, None, :]
         self._frames = 0
         self._constants: dict = {}  # per sensor count: per-ray constants, spread maps
         # the spread's range grid: one step for all zones (a fine bin of the zone with the
@@ -122,7 +124,7 @@ class TMF8820Emulator:
         op = self.optics
         hist = imp @ self._pulse
         hist += amb[..., None]
-        hist += op.unit.crosstalk_counts * self._pulse[13 * op.pulse_steps][None, None, :]
+        hist += self._crosstalk
         if self.pileup:
             hist = pile_up(hist, op.pileup_n)
         return hist, amb

@@ -82,8 +82,10 @@ class Scene:
             # the floor's hits as they are (what merging them into no hits would give)
             hits = Hits(*self._floor(o, d))
             if self.regions:
-                for g in groups if groups is not None else [slice(0, o.shape[0])]:
-                    self._cast_walls(o[g], d[g], hits, g)
+                if groups is None:  # one slice of rays from anywhere
+                    self._cast_walls(o, d, hits, slice(0, o.shape[0]))
+                for g in groups or []:  # each from one origin (as the solids' culling has it)
+                    self._cast_walls(o[g], d[g], hits, g, one_origin=True)
         else:
             hits = Hits.empty(o.shape[0])
         for p, nrm, m in self.planes:
@@ -168,19 +170,20 @@ class Scene:
             self._wall_key = key
         return self._walls
 
-    def _cast_walls(self, o, d, hits: Hits, g: slice) -> None:
+    def _cast_walls(self, o, d, hits: Hits, g: slice, one_origin: bool = False) -> None:
         """Rays ``g`` against the floor's vertical faces, before each ray's hit so far.
 
         A face is met only from its lower side: a group of rays from one origin skips
         every face whose line has that origin on its higher side (the far side of a
-        divot's near wall, the inside of the floor's outer edge)."""
+        divot's near wall, the inside of the floor's outer edge). ``one_origin``: the
+        caller knows that the rays share one origin (else it is checked)."""
         a, b, up, one_side = self._wall_edges()
         if a.shape[0] == 0:
             return
         if o.shape[0] == 0:
             return
         keep = ~one_side
-        if (o[:, :2] == o[0, :2]).all():  # one origin (else: no culling)
+        if one_origin or (o[:, :2] == o[0, :2]).all():  # one origin (else: no culling)
             keep |= ((o[0, :2] - a) * up).sum(axis=1) < 0
         else:
             keep[:] = True
