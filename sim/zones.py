@@ -102,13 +102,16 @@ class _Quantiles:
         slope[:, :-1] = (x[:, 1:] - x[:, :-1]) / (cdf[:, 1:] - cdf[:, :-1])
         self.cdf, self._x, self._slope = cdf.ravel(), x.ravel(), slope.ravel()
         width = cdf.shape[1]
-        edges = np.arange(m + 1) / m  # bucket starts, one bucket more for u = 1
+        # per bucket b (b / m to (b + 1) / m, one more for u = 1): the interval at its
+        # start, the last point <= b / m (c * m <= b: ceil(c * m) <= b), and the last
+        # point below its end (c * m < b + 1: floor(c * m) <= b); c * m is exact
         lo, multi = [], []
         for _, c in tables:
-            start = np.searchsorted(c, edges, side="right") - 1  # the interval at the start
-            end = np.searchsorted(c, edges + 1.0 / m, side="left") - 1  # just below the end
-            lo.append(start)
-            multi.append(end - start > 1)
+            cm = c * m
+            start = np.cumsum(np.bincount(np.ceil(cm).astype(np.int64), minlength=m + 1)) - 1
+            end = np.cumsum(np.bincount(np.floor(cm).astype(np.int64), minlength=m + 1)) - 1
+            lo.append(start[: m + 1])
+            multi.append(end[: m + 1] - start[: m + 1] > 1)
         # per bucket: its start's interval in the zone's row, times 2, plus 1 where the
         # bucket holds more than one table point (int16: a small table stays in cache)
         code = 2 * np.array(lo) + np.array(multi)
