@@ -135,6 +135,14 @@ def main() -> None:
         env.emulator.render(poses, names=names)
         times.append(time.perf_counter() - t)
     render_ms = 1e3 * float(np.median(times))
+    # the loop's case: each sensor at its own phase, so one sensor per render
+    times = []
+    for k in range(args.frames):
+        i = k % len(poses)
+        t = time.perf_counter()
+        env.emulator.render([poses[i]], names=[names[i]])
+        times.append(time.perf_counter() - t)
+    render1_ms = 1e3 * float(np.median(times))
 
     # the same rays, cast both ways
     dirs, _ = zones.stratified_directions(args.rays, np.random.default_rng(0))
@@ -180,6 +188,7 @@ def main() -> None:
         f"{'  against a lean pymunk loop (2D only)':<50}{ours_cast_ms:>10.2f}{lean_cast_ms:>10.1f}{lean_cast_ms / ours_cast_ms:>7.1f}x"
     )
     print(f"{'render one frame of three sensors (ms)':<50}{render_ms:>10.2f}{'-':>10}")
+    print(f"{'render one sensor (ms), as the loop does':<50}{render1_ms:>10.2f}{'-':>10}")
     print("\n".join(mesh_rows))
     print(f"{'headless real-time factor, 30 s simulated':<50}{30.0 / wall:>9.1f}x")
 
