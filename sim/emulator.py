@@ -103,8 +103,13 @@ class TMF8820Emulator:
         self._k = 1.0 / ((self._omega / centre[:, :, 0]).sum(axis=1) / wsum)
         self._emitter = np.log(2) / np.radians(zones.EMITTER_FWHM_DEG / 2) ** 2
         self._mix = spread_matrix(op.spread)
+        # cover-glass crosstalk: a return at bin 13 of every zone, the same every frame
+        self._crosstalk = op.unit.crosstalk_counts * self._pulse[13 * op.pulse_steps][None, None, :]
         self._frames = 0
         self._constants: dict = {}  # per sensor count: per-ray constants, spread maps
+        # the spread's range grid: one step for all zones (a fine bin of the zone with the
+        # most bins per metre)
+        self._r_step = 1.0 / (float(np.max(self.optics.bins_per_m * self._k)) * op.pulse_steps)
 
     def retexture(self) -> None:
         """Give every material of the scene its texture (new ones since the last call)."""
@@ -119,7 +124,7 @@ class TMF8820Emulator:
         op = self.optics
         hist = imp @ self._pulse
         hist += amb[..., None]
-        hist += op.unit.crosstalk_counts * self._pulse[13 * op.pulse_steps][None, None, :]
+        hist += self._crosstalk
         if self.pileup:
             hist = pile_up(hist, op.pileup_n)
         return hist, amb
@@ -143,9 +148,11 @@ class TMF8820Emulator:
         albedo = np.zeros(t.shape)
         shade = cos_i  # Lambert's cosine unless a material says otherwise (copied then)
         spec = np.zeros(t.shape)
-        # rays grouped by material (one sort instead of a mask per material)
-        by_mat = np.argsort(np.where(hit, mat, -1), kind="stable")
-        edges = np.searchsorted(np.where(hit, mat, -1)[by_mat], np.arange(len(self._textures) + 1))
+        # rays grouped by material (one sort instead of a mask per material); material m's
+        # rays are by_mat[edges[m]:edges[m + 1]] (edges[m]: the rays of lower keys)
+        key = np.where(hit, mat, -1)
+        by_mat = np.argsort(key, kind="stable")
+        edges = np.cumsum(np.bincount(key + 1, minlength=len(self._textures) + 1))
         for m, tex in enumerate(self._textures):
             sel = by_mat[edges[m] : edges[m + 1]]
             if sel.size:
@@ -157,11 +164,13 @@ class TMF8820Emulator:
                 if tex.m.specular > 0:
                     spec[sel] = tex.m.specular * cos_i[sel] ** tex.m.specular_exp
         c = self._ray_constants(n_s)
-        gain = c["gain"] * np.tile(omega.ravel(), n_s)
+        gain = c["gain"] * (omega.ravel() if n_s == 1 else np.tile(omega.ravel(), n_s))
         tz = np.where(hit, t, 1.0)
         tz2 = tz * tz
-        alpha2 = np.arccos(np.clip(dirs_s[..., 0], -1, 1)).ravel() ** 2
-        emit = np.tile(np.exp(-self._emitter * alpha2), n_s)
+        alpha2 = np.arccos(np.minimum(np.maximum(dirs_s[..., 0], -1.0), 1.0)).ravel() ** 2
+        emit = np.exp(-self._emitter * alpha2)
+        if n_s > 1:
+            emit = np.tile(emit, n_s)
         # gain * solid angle * emitter * (albedo cos + specular) / r^2 * near-field overlap
         w = gain * emit * (albedo * shade + spec) / (tz2 + c["near2"])
         # each return's peak position, in 1/PULSE_STEPS bins, shared linearly between the
@@ -174,7 +183,7 @@ class TMF8820Emulator:
         b0 = b.astype(np.int64)  # floor: b >= 0
         frac = b - b0
         w = np.where(ok, w, 0.0)
-        idx = c["row"] * steps + b0
+        idx = c["row_fine"] + b0
         size = n_s * 9 * n_fine
         imp = np.bincount(idx, w - w * frac, minlength=size)
         imp += np.bincount(idx + 1, w * frac, minlength=size)
@@ -197,11 +206,11 @@ class TMF8820Emulator:
         steps = op.pulse_steps
         n_fine = zones.N_BINS * steps
         n_r = n_fine
-        r_step = 1.0 / (float(np.max(op.bins_per_m * self._k)) * steps)
+        r_step = self._r_step
         rr = np.where(ok, tz / r_step, 0.0)
         r0 = np.minimum(rr.astype(np.int64), n_r - 2)
         fr = rr - r0
-        ridx = c["zone_index"] * n_r + r0
+        ridx = c["row_fine"] + r0  # the range grid has as many steps as the fine bins
         size = n_s * 9 * n_r
         by_range = np.bincount(ridx, w - w * fr, minlength=size)
         by_range += np.bincount(ridx + 1, w * fr, minlength=size)
@@ -252,6 +261,8 @@ class TMF8820Emulator:
                 "bins_per_m": op.bins_per_m[zone] * self._k[zone],
                 "zone_index": sensor * 9 + zone,
                 "row": (sensor * 9 + zone) * zones.N_BINS,
+                # each ray's zone's first fine bin (and range step of the spread's grid)
+                "row_fine": (sensor * 9 + zone) * zones.N_BINS * op.pulse_steps,
                 "amb_w": np.tile(amb_w.ravel(), n_s),
             }
             self._constants[n_s] = cached
@@ -350,9 +361,7 @@ def onsensor_distances(counts: np.ndarray, optics: Optics | None = None):
     op = optics if optics is not None else default_optics()
     lead = counts.shape[:-1]  # (..., zones)
     h = counts.astype(np.float64).reshape(-1, counts.shape[-1])
-    zero_bin = np.broadcast_to(op.unit.zero_bin, lead).ravel()
-    bins_per_m = np.broadcast_to(op.bins_per_m, lead).ravel()
-    bias_mm = np.broadcast_to(op.unit.onsensor_bias_mm, lead).ravel()
+    n_zones = lead[-1] if lead else 1
     sig, noise = finder_signal(h)
     lo = int(np.floor(op.unit.zero_bin.min())) + 1  # the real sensor reports from ~2 cm
     inner = sig[:, lo:-1]
@@ -370,18 +379,22 @@ def onsensor_distances(counts: np.ndarray, optics: Optics | None = None):
     found2 = np.isfinite(masked[rows, second])
     near, far = np.minimum(first, second), np.maximum(first, second)
     first, second = np.where(found2, near, first), np.where(found2, far, second)
-    out = []
-    for k, found in ((first, found1), (second, found2)):
-        i = np.clip(k + lo, 1, h.shape[1] - 2)
-        y0, y1, y2 = sig[rows, i - 1], sig[rows, i], sig[rows, i + 1]
-        den = y0 - 2 * y1 + y2
-        with np.errstate(divide="ignore", invalid="ignore"):
-            off = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
-        r_m = (i + off - zero_bin) / bins_per_m
-        mm = np.clip(np.round(r_m * 1000 + bias_mm), 1, 65535)
-        conf = np.clip(np.round(op.onsensor_conf_per_snr * y1 / noise[:, 0]), 1, 255)
-        out += [np.where(found, mm, 0).astype(np.uint16), np.where(found, conf, 0).astype(np.uint8)]
-    return tuple(a.reshape(lead) for a in out)
+    # both returns at once: (2, rows), the first then the second
+    k = np.stack([first, second])
+    found = np.stack([found1, found2])
+    i = np.minimum(np.maximum(k + lo, 1), h.shape[1] - 2)
+    y0, y1, y2 = sig[rows, i - 1], sig[rows, i], sig[rows, i + 1]
+    den = y0 - 2 * y1 + y2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        off = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
+    # the per-zone constants broadcast over (..., zones): the rows reshaped to (-1, zones)
+    n = i.shape[1]
+    r_m = ((i + off).reshape(2, -1, n_zones) - op.unit.zero_bin) / op.bins_per_m
+    mm = np.round(r_m * 1000 + op.unit.onsensor_bias_mm).reshape(2, n)
+    mm = np.where(found, np.minimum(np.maximum(mm, 1), 65535), 0).astype(np.uint16)
+    conf = np.round(op.onsensor_conf_per_snr * y1 / noise[:, 0])
+    conf = np.where(found, np.minimum(np.maximum(conf, 1), 255), 0).astype(np.uint8)
+    return tuple(a.reshape(lead) for a in (mm[0], conf[0], mm[1], conf[1]))
 
 
 def plane_scene(distance_m: float, incidence_deg: float, material: str) -> Scene:

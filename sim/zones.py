@@ -16,6 +16,8 @@ the same weight and soft edges cost no extra ray noise. The fitted constants liv
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -44,28 +46,31 @@ def stratified_directions(
     ``edge_deg``: one width or one per zone. A zone with ``edge_deg = 0`` gets a uniform
     grid over its nominal extent and the weights are the plain solid angles.
     """
-    g = round(np.sqrt(rays_per_zone))
+    g = round(math.sqrt(rays_per_zone))
     if g * g != rays_per_zone:
         raise ValueError(f"rays_per_zone must be a square number, got {rays_per_zone}")
-    nominal = _NOMINAL_RAD  # (9, 4)
-    cell = np.arange(g * g)
+    if isinstance(edge_deg, np.ndarray) and edge_deg.shape == (N_ZONES,):
+        edge = edge_deg.astype(np.float64, copy=False)
+    else:
+        edge = np.broadcast_to(np.asarray(edge_deg, dtype=np.float64), (N_ZONES,))
+    plan = _plan(g, tuple(edge.tolist()))
     if rng is not None:
         ju, jv = rng.random((2, N_ZONES, g * g))
     else:
         ju = jv = np.full((N_ZONES, g * g), 0.5)
-    u, v = (cell % g + ju) / g, (cell // g + jv) / g  # (9, g*g) in [0, 1)
-    daz, delv = (nominal[:, 1] - nominal[:, 0])[:, None], (nominal[:, 3] - nominal[:, 2])[:, None]
-    sigma = np.radians(np.broadcast_to(np.asarray(edge_deg, dtype=np.float64), (N_ZONES,)))
-    az = nominal[:, 0:1] + u * daz
-    el = nominal[:, 2:3] + v * delv
-    if (sigma > 0).any():
-        soft = np.flatnonzero(sigma > 0)
-        az[soft] = _soft_quantile(u[soft], nominal[soft, 0], nominal[soft, 1], sigma[soft])
-        el[soft] = _soft_quantile(v[soft], nominal[soft, 2], nominal[soft, 3], sigma[soft])
+    u, v = (plan.col + ju) / g, (plan.row + jv) / g  # (9, g*g) in [0, 1)
+    az = plan.az_lo + u * plan.daz
+    el = plan.el_lo + v * plan.delv
+    if plan.soft.size:
+        az[plan.soft] = plan.az_quantile(u[plan.soft])
+        el[plan.soft] = plan.el_quantile(v[plan.soft])
     ce = np.cos(el)
-    dirs = np.stack([ce * np.cos(az), ce * np.sin(az), np.sin(el)], -1)
+    dirs = np.empty((N_ZONES, g * g, 3))
+    np.multiply(ce, np.cos(az), out=dirs[..., 0])
+    np.multiply(ce, np.sin(az), out=dirs[..., 1])
+    np.sin(el, out=dirs[..., 2])
     # the soft profile integrates to the nominal width, so the weights keep their sum
-    return dirs, ce * daz * delv / (g * g)
+    return dirs, ce * plan.daz * plan.delv / (g * g)
 
 
 _QUANTILE_GRID = 512
@@ -74,9 +79,114 @@ _NOMINAL_RAD = np.radians(np.array([zone_extent_deg(z) for z in range(N_ZONES)])
 _NOMINAL_RAD.setflags(write=False)
 
 
+class _Quantiles:
+    """The quantile functions of several zones' soft boxes (``_quantile_tables``),
+    evaluated for all zones in one pass: the same numbers as ``np.interp(u[z], cdf_z,
+    x_z)`` zone by zone, bit for bit (``tests/sim/test_zones_fast.py``), for ``u`` in
+    ``[0, 1]``.
+
+    ``np.interp`` binary-searches each point's interval. Here a point's bucket among
+    ``BUCKETS`` equal steps of ``u`` gives the interval at the bucket's start; one
+    comparison moves it past a table point inside the bucket, and only the few points
+    in buckets with more table points than one (in the tails) walk on."""
+
+    BUCKETS = 16384  # a power of two: u * BUCKETS and b / BUCKETS are exact
+
+    def __init__(self, tables: list[tuple[np.ndarray, np.ndarray]]) -> None:
+        k, m = len(tables), self.BUCKETS
+        # each zone's table and one more point (its last again, above any u), so that
+        # j + 1 is in the zone's row for every j; np.interp's slopes between the points
+        x = np.array([np.r_[x, x[-1]] for x, _ in tables])
+        cdf = np.array([np.r_[c, 2.0] for _, c in tables])
+        slope = np.zeros_like(x)
+        slope[:, :-1] = (x[:, 1:] - x[:, :-1]) / (cdf[:, 1:] - cdf[:, :-1])
+        self.cdf, self._x, self._slope = cdf.ravel(), x.ravel(), slope.ravel()
+        width = cdf.shape[1]
+        # per bucket b (b / m to (b + 1) / m, one more for u = 1): the interval at its
+        # start, the last point <= b / m (c * m <= b: ceil(c * m) <= b), and the last
+        # point below its end (c * m < b + 1: floor(c * m) <= b); c * m is exact
+        lo, multi = [], []
+        for _, c in tables:
+            cm = c * m
+            start = np.cumsum(np.bincount(np.ceil(cm).astype(np.int64), minlength=m + 1)) - 1
+            end = np.cumsum(np.bincount(np.floor(cm).astype(np.int64), minlength=m + 1)) - 1
+            lo.append(start[: m + 1])
+            multi.append(end[: m + 1] - start[: m + 1] > 1)
+        # per bucket: its start's interval in the zone's row, times 2, plus 1 where the
+        # bucket holds more than one table point (int16: a small table stays in cache)
+        code = 2 * np.array(lo) + np.array(multi)
+        self._code = code.astype(np.int16).ravel()
+        self._row0 = (width * np.arange(k))[:, None]
+        self._bucket0 = ((m + 1) * np.arange(k))[:, None]
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        cdf = self.cdf
+        b = (u * self.BUCKETS).astype(np.int64)  # floor, for u >= 0
+        b += self._bucket0
+        code = self._code[b]
+        j = (code >> 1) + self._row0
+        j += cdf[j + 1] <= u
+        multi = (code & 1).astype(bool)
+        if multi.any():  # walk on to the interval with cdf[j] <= u < cdf[j + 1]
+            rows, cols = np.nonzero(multi)
+            jj, uu = j[rows, cols], u[rows, cols]
+            while (step := cdf[jj + 1] <= uu).any():
+                jj += step
+            j[rows, cols] = jj
+        c0, x0 = cdf[j], self._x[j]
+        # np.interp's arithmetic: slope * (u - xp[j]) + fp[j], and fp[j] where u == xp[j]
+        # (which gives the last value at u = 1)
+        return np.where(u == c0, x0, self._slope[j] * (u - c0) + x0)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What ``stratified_directions`` needs that does not change between frames."""
+
+    col: np.ndarray  # (1, g*g) float: each cell's column, row
+    row: np.ndarray
+    az_lo: np.ndarray  # (9, 1)
+    el_lo: np.ndarray
+    daz: np.ndarray  # (9, 1): the nominal widths
+    delv: np.ndarray
+    soft: np.ndarray  # the zones with soft edges
+    az_quantile: _Quantiles | None
+    el_quantile: _Quantiles | None
+
+
+@lru_cache(maxsize=16)
+def _plan(g: int, edge_deg: tuple[float, ...]) -> _Plan:
+    nominal = _NOMINAL_RAD  # (9, 4)
+    cell = np.arange(g * g)
+    sigma = np.radians(np.array(edge_deg))
+    soft = np.flatnonzero(sigma > 0)
+    quantiles = [None, None]
+    if soft.size:
+        for k, (a, b) in enumerate(((0, 1), (2, 3))):
+            quantiles[k] = _Quantiles(
+                _quantile_tables(
+                    tuple(nominal[soft, a].tolist()),
+                    tuple(nominal[soft, b].tolist()),
+                    tuple(sigma[soft].tolist()),
+                )
+            )
+    return _Plan(
+        col=(cell % g).astype(np.float64),
+        row=(cell // g).astype(np.float64),
+        az_lo=nominal[:, 0:1].copy(),
+        el_lo=nominal[:, 2:3].copy(),
+        daz=(nominal[:, 1] - nominal[:, 0])[:, None],
+        delv=(nominal[:, 3] - nominal[:, 2])[:, None],
+        soft=soft,
+        az_quantile=quantiles[0],
+        el_quantile=quantiles[1],
+    )
+
+
 def _soft_quantile(u: np.ndarray, lo: np.ndarray, hi: np.ndarray, sigma: np.ndarray) -> np.ndarray:
     """Angles ``(z, k)`` at quantiles ``u`` of the soft box ``Phi((x - lo) / s) - Phi((x -
-    hi) / s)`` of each zone (``lo``, ``hi``, ``sigma``: ``(z,)``)."""
+    hi) / s)`` of each zone (``lo``, ``hi``, ``sigma``: ``(z,)``): the plain reference of
+    ``_Quantiles``, one ``np.interp`` per zone."""
     tables = _quantile_tables(tuple(lo.tolist()), tuple(hi.tolist()), tuple(sigma.tolist()))
     out = np.empty_like(u)
     for z, (x, cdf) in enumerate(tables):
