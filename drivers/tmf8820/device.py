@@ -19,10 +19,18 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import math
+import os
+import select
 import time
 from collections import deque
 
 import serial
+
+try:
+    from serial.serialposix import Serial as _PosixSerial
+except ImportError:  # not a POSIX host: every transport takes the generic path
+    _PosixSerial = None
 
 from drivers.clock import Clock, MonotonicClock
 from drivers.errors import SensorDisconnected, SensorTimeout
@@ -32,9 +40,13 @@ from drivers.tmf8820.protocol import FrameAssembler, LineSplitter, ParserStats
 
 log = logging.getLogger(__name__)
 
-# Serial read timeout: the granularity of read_frame's own timeout (it may return up to
-# this much later). An idle reader wakes once per poll: three readers at 4 Hz measured
+# Serial read timeout of a transport without a file descriptor (``loop://``, sockets,
+# injected objects): the granularity of read_frame's own timeout there (it may return up
+# to this much later). An idle reader wakes once per poll: three readers at 4 Hz measured
 # 2.65% of a core at 0.02 s and 1.45% at 0.1 s (A/B, four rounds each, pty fakes).
+# A POSIX port (a real one, a pty) is instead waited on with poll() until the data comes
+# or read_frame's deadline passes: one wakeup per chunk the OS delivers, none while idle,
+# and whatever has arrived is taken in one read (see _read_posix).
 _POLL_S = 0.1
 _READ_CHUNK = 16384
 
@@ -61,7 +73,18 @@ class TMF8820(RangeSensor):
         self._ready: deque[Frame] = deque()
         self._bytes = 0
         self._reconnects = 0
-        self._serial = transport if transport is not None else self._open()
+        self._serial: serial.SerialBase | None = None
+        self._poller: select.poll | None = None
+        self._set_transport(transport if transport is not None else self._open())
+
+    def _set_transport(self, ser: serial.SerialBase) -> None:
+        """Use ``ser``; a POSIX port with a descriptor is waited on with ``poll``."""
+        self._serial = ser
+        self._poller = None
+        fd = getattr(ser, "fd", None)
+        if _PosixSerial is not None and isinstance(ser, _PosixSerial) and isinstance(fd, int):
+            self._poller = select.poll()
+            self._poller.register(fd, select.POLLIN | select.POLLPRI)
 
     def _open(self) -> serial.SerialBase:
         try:
@@ -74,13 +97,36 @@ class TMF8820(RangeSensor):
         parsed = dataclasses.asdict(self._parser_stats)
         return SensorStats(**parsed, bytes_read=self._bytes, reconnects=self._reconnects)
 
+    def _read_posix(self, deadline: float) -> bytes:
+        """What has arrived on the port's descriptor, waiting for it until ``deadline``
+        (b"" when it passed). pyserial's own ``read`` would wake every ``_POLL_S`` while
+        idle, and after idle take one byte first and the rest in a second read; this is
+        what its read does inside (the same readiness-but-no-data disconnect check),
+        without either."""
+        left_ms = math.ceil(max(0.0, deadline - time.monotonic()) * 1e3)
+        if not self._poller.poll(left_ms):
+            return b""
+        try:
+            data = os.read(self._serial.fd, _READ_CHUNK)
+        except BlockingIOError:  # readiness without data (EAGAIN): wait again
+            return b""
+        if not data:  # a vanished device reads as ready and empty (pyserial's check)
+            raise serial.SerialException(
+                "device reports readiness to read but returned no data "
+                "(device disconnected or multiple access on port?)"
+            )
+        return data
+
     def _read_frame(self, timeout_s: float) -> Frame:
         deadline = time.monotonic() + timeout_s
         while not self._ready:
             if self._serial is None:
                 raise SensorDisconnected(f"{self.name}: {self.port} is disconnected")
             try:
-                data = self._serial.read(max(1, min(self._serial.in_waiting, _READ_CHUNK)))
+                if self._poller is not None:
+                    data = self._read_posix(deadline)
+                else:
+                    data = self._serial.read(max(1, min(self._serial.in_waiting, _READ_CHUNK)))
             except (serial.SerialException, OSError, TypeError, AttributeError) as err:
                 # TypeError/AttributeError: pyserial's internals after the fd vanished.
                 self._lost(err)
@@ -109,6 +155,7 @@ class TMF8820(RangeSensor):
             except (serial.SerialException, OSError):
                 pass
         self._serial = None
+        self._poller = None
 
     def _reconnect(self) -> None:
         """Close the port and open it again; raises ``SensorDisconnected`` if it is gone."""
@@ -116,7 +163,7 @@ class TMF8820(RangeSensor):
         self._splitter.reset()
         self._assembler.reset()
         self._ready.clear()
-        self._serial = self._open()
+        self._set_transport(self._open())
         self._reconnects += 1
         log.info("%s: reconnected to %s", self.name, self.port)
 

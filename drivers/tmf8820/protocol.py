@@ -155,6 +155,8 @@ class FrameAssembler:
 
     def feed(self, raw: bytes | str, t_s: float) -> Frame | None:
         if isinstance(raw, bytes):
+            if raw.startswith(b"#Raw,") and self._raw_fast(raw):
+                return None
             try:
                 line = raw.decode("ascii")
             except UnicodeDecodeError:
@@ -184,6 +186,21 @@ class FrameAssembler:
         self._drop("unknown line")
         return None
 
+    def _raw_fast(self, raw: bytes) -> bool:
+        """A well-formed ``#Raw`` line as bytes, taken without decoding: True if taken.
+
+        Accepts a subset of what ``_raw`` accepts (only unsigned fields, every check
+        passed) with the same result; anything else returns False untouched, for the
+        general path to parse and count. Saves about a third of a line's parse.
+        """
+        if _RAW_FAST.fullmatch(raw) is None:
+            return False
+        parsed = np.fromstring(raw[5:].rstrip(b"\r"), dtype=np.int64, sep=",")
+        if not (parsed[1] < N_SUBPACKETS and parsed[0] <= 127 and parsed[2:].max() <= 255):
+            return False
+        self._subpacket(int(parsed[1]), int(parsed[0]), parsed[2:])
+        return True
+
     def _raw(self, line: str) -> None:
         parsed = _parse_ints(line, RAW_FIELDS)
         if parsed is None or not 0 <= parsed[1] < N_SUBPACKETS or not 0 <= parsed[0] <= 127:
@@ -195,7 +212,10 @@ class FrameAssembler:
             self.stats.bad_lines += 1
             self._drop("#Raw value out of 0..255")
             return
-        n, addr = int(parsed[1]), int(parsed[0])
+        self._subpacket(int(parsed[1]), int(parsed[0]), values)
+
+    def _subpacket(self, n: int, addr: int, values: np.ndarray) -> None:
+        """A valid sub-packet ``n`` from ``addr``: place it, or drop the frame it breaks."""
         if n == 0:
             if self._next > 0:
                 self._drop("sub-packet 0 before the frame ended")
@@ -268,6 +288,11 @@ class FrameAssembler:
 # line. One compiled pattern per field count checks the whole line in one call (the
 # per-field Python loop it replaces cost ~0.5 ms of CPU per frame in each reader thread).
 _FIELD = r"(?:-[0-9]{1,11}|[0-9]{1,12})"
+
+
+# The fast path's #Raw line (bytes): unsigned fields only, the same field count and
+# digit limit, the same tolerated trailing \r (the general path strips them all).
+_RAW_FAST = re.compile(rb"#Raw(?:,[0-9]{1,12}+){%d}\r*" % (RAW_FIELDS - 1))
 
 
 @functools.cache

@@ -83,7 +83,38 @@ def rss_mb() -> float:
     return float("nan")
 
 
-def bench_loop(seconds: float) -> None:
+def thread_cpu_s() -> dict[str, float]:
+    """CPU seconds (utime + stime) of each of this process's threads so far, from
+    /proc/self/task/<tid>/stat, grouped: ``main``, ``readers`` (the sensors' reader
+    threads), ``other`` (any other thread: a view's, the interpreter's helpers)."""
+    import os
+    import threading
+
+    names = {t.native_id: t.name for t in threading.enumerate()}
+    main_id = threading.main_thread().native_id
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {"main": 0.0, "readers": 0.0, "other": 0.0}
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as f:
+                fields = f.read().rpartition(")")[2].split()
+        except OSError:  # the thread ended meanwhile
+            continue
+        cpu = (int(fields[11]) + int(fields[12])) / tick  # utime, stime (fields 14, 15)
+        t = int(tid)
+        group = (
+            "main"
+            if t == main_id
+            else "readers"
+            if names.get(t, "").startswith("reader-")
+            else "other"
+        )
+        out[group] += cpu
+    return out
+
+
+def bench_loop(seconds: float, kinds=None) -> None:
+    """``kinds``: the rows to run (default: all four, see below)."""
     import yaml
 
     from robot_app.config import load_config
@@ -98,17 +129,19 @@ def bench_loop(seconds: float) -> None:
         print(f"loop: 3 fake sensors at 4 Hz on ptys, real drivers, null base, {seconds:g} s each")
         print(
             f"{'detector':>10} {'frames':>7} {'proc med':>9} {'proc p99':>9} {'thread CPU p99':>15}"
-            f" {'age med':>8} {'age p99':>8} {'CPU %':>6} | {'probe med':>9} {'probe p99':>9}"
+            f" {'age med':>8} {'age p99':>8} {'CPU %':>6} {'main %':>6} {'readers %':>9}"
+            f" {'other %':>7} | {'probe med':>9} {'probe p99':>9}"
             f" {'probe CPU p99':>13}"
         )
         # the histogram detector, each baseline, and the histogram detector with the
         # rerun view saving to a file (issue: the view must not slow the loop)
-        for kind, view in (
+        rows = (
             ("histogram", False),
             ("peaks", False),
             ("distances", False),
             ("histogram", True),
-        ):
+        )
+        for kind, view in rows if kinds is None else [r for r in rows if r in kinds]:
             doc = {
                 "sensors": [
                     {"name": n, "port": p, "position_m": [0.15, y, 0.1], "yaw_deg": yaw}
@@ -131,9 +164,13 @@ def bench_loop(seconds: float) -> None:
 
             def run(self, _orig=orig, captured=captured):
                 c0 = time.process_time()
+                th0 = thread_cpu_s()
                 w0 = time.monotonic()
                 out = _orig(self)
-                captured["cpu"] = (time.process_time() - c0) / (time.monotonic() - w0)
+                wall = time.monotonic() - w0
+                captured["cpu"] = (time.process_time() - c0) / wall
+                th1 = thread_cpu_s()
+                captured["threads"] = {k: (th1[k] - th0[k]) / wall for k in th1}
                 captured["lat"] = np.array(self.latency_s) * 1e3
                 captured["age"] = np.array(self.age_s) * 1e3
                 return out
@@ -167,12 +204,13 @@ def bench_loop(seconds: float) -> None:
                 pp.send("stop")
                 pwall, pcpu = (np.array(v) for v in pp.recv())
                 probe.join(5)
-            lat, age = captured["lat"], captured["age"]
+            lat, age, th = captured["lat"], captured["age"], captured["threads"]
             label = "hist+rerun" if view else kind
             print(
                 f"{label:>10} {sum(s['frames'].values()):7d} {np.median(lat):8.2f}ms {np.percentile(lat, 99):8.2f}ms "
                 f"{np.percentile(thread_cpu, 99):13.2f}ms "
-                f"{np.median(age):7.2f}ms {np.percentile(age, 99):7.2f}ms {100 * captured['cpu']:6.2f} | "
+                f"{np.median(age):7.2f}ms {np.percentile(age, 99):7.2f}ms {100 * captured['cpu']:6.2f} "
+                f"{100 * th['main']:6.2f} {100 * th['readers']:9.2f} {100 * th['other']:7.2f} | "
                 f"{np.median(pwall):7.2f}ms {np.percentile(pwall, 99):7.2f}ms {np.percentile(pcpu, 99):11.2f}ms",
                 flush=True,
             )

@@ -142,3 +142,43 @@ def test_close_is_idempotent(real_frames):
         dev.close()
         with pytest.raises(SensorDisconnected, match="closed"):
             dev.read_frame()
+
+
+class _CountingPoll:
+    def __init__(self, poller):
+        self.poller, self.calls = poller, 0
+
+    def poll(self, timeout_ms):
+        self.calls += 1
+        return self.poller.poll(timeout_ms)
+
+
+def test_an_idle_port_is_waited_on_not_polled_and_the_timeout_is_honoured(real_frames):
+    with FakeTMF8820(real_frames, fps=20, loop=True) as fake, TMF8820(fake.port) as dev:
+        dev.read_frame(timeout_s=2.0)
+        assert dev._poller is not None  # a pty is a POSIX port: waited on with poll()
+        fake.stall(5.0)
+        time.sleep(0.2)  # let the frame in flight arrive
+        while True:
+            try:
+                dev.read_frame(timeout_s=0.05)
+            except SensorTimeout:
+                break
+        counting = dev._poller = _CountingPoll(dev._poller)
+        t = time.monotonic()
+        with pytest.raises(SensorTimeout):
+            dev.read_frame(timeout_s=0.4)
+        assert time.monotonic() - t >= 0.4
+        assert counting.calls <= 2  # one wait for the whole timeout (not one per 0.1 s)
+
+
+def test_a_frame_in_many_small_chunks_is_taken_chunk_by_chunk_with_its_arrival_time(
+    real_frames,
+):
+    with FakeTMF8820(real_frames[:3], fps=None, baud=1_000_000) as fake, TMF8820(fake.port) as dev:
+        counting = dev._poller = _CountingPoll(dev._poller)
+        got = [dev.read_frame(timeout_s=2.0) for _ in range(3)]
+        done = time.monotonic()
+    assert all(a.same_measurement(b) for a, b in zip(real_frames[:3], got, strict=True))
+    assert counting.calls >= 3 * 10  # ~10 kB a frame in 512-byte writes
+    assert 0 <= done - got[-1].t_s < 0.5
