@@ -16,6 +16,7 @@ drives straight at the calibration speed and stops to fit.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 
 from drivers.errors import ModelError
@@ -113,6 +114,22 @@ class Core:
             self._hold(now_s, stale)
             return Command(0.0, 0.0, "stopped", self._stale_reason(stale))
         return None
+
+    def next_tick_s(self) -> float | None:
+        """The earliest time at which ``tick`` could stop the robot if no frame comes
+        first (the first sensor to go stale; ``-inf`` when one is reported down and the
+        robot is not stopped yet), or None when no tick can change anything: before the
+        first frame, while fitting, in fault, or already stopped. The runner waits for a
+        frame until then instead of polling. ``tick`` judges staleness strictly after the
+        limit, so the waiter adds a little slack."""
+        if self.state in ("fault", "fitting", "stopped") or self.t0_s is None or not self.sensors:
+            return None
+        if any(s in self.down for s in self.sensors):
+            return -math.inf
+        base = self.t0_s
+        return min(self.last_frame_t.get(s, base) for s in self.sensors) + (
+            self.cfg.timeouts.sensor_timeout_s
+        )
 
     def _stale_reason(self, stale: list[str]) -> str:
         down = [s for s in stale if s in self.down]

@@ -30,6 +30,9 @@ from robot_app.records import Command, Decision, Event
 log = logging.getLogger(__name__)
 
 LATENCY_WINDOW = 20_000  # frames kept for the latency figures (~30 min at 12 frames/s)
+# How far past the first staleness deadline the runner wakes to tick (Core.tick judges
+# staleness strictly after the limit, and a wakeup right at it would find nothing yet).
+TICK_SLACK_S = 0.002
 
 
 class Shutdown(BaseException):
@@ -207,6 +210,12 @@ class Runner:
     base's integrated pose; ``on_fitted(detectors)`` is called after the models are fitted
     (the session saves them); ``realtime`` paces a simulated clock to the wall clock;
     ``keep_decisions`` keeps them in memory (tests, replay's comparison).
+
+    Waiting for a frame: until the first sensor could go stale (``Core.next_tick_s``,
+    plus ``TICK_SLACK_S``), the end of ``duration_s``, or at most ``poll_s``, whichever
+    comes first; the core is ticked when the wait ends without a frame. A fixed short
+    poll woke the robot's main thread about 16 times a second for nothing (each wakeup
+    of a timed wait costs ~0.1-0.2 ms of CPU on the 2-core VM).
     """
 
     def __init__(
@@ -223,7 +232,7 @@ class Runner:
         progress: Callable[[str], None] | None = None,
         realtime: bool = False,
         keep_decisions: bool = False,
-        poll_s: float = 0.05,
+        poll_s: float = 0.5,
     ) -> None:
         self.core, self.source, self.base, self.clock = core, source, base, clock
         self.sinks = sinks
@@ -324,14 +333,25 @@ class Runner:
         except Exception as err:
             log.error("could not stop the motors: %s", err)
 
+    def _wait_s(self, now: float, t0: float) -> float:
+        """How long to wait for the next frame (see the class docstring)."""
+        wait = self.poll_s
+        if self.duration_s is not None:
+            wait = min(wait, t0 + self.duration_s - now)
+        due = self.core.next_tick_s()
+        if due is not None:
+            wait = min(wait, due - now + TICK_SLACK_S)
+        return max(wait, 0.0)
+
     def _loop(self, result: RunResult, t0: float, wall0: float) -> RunResult:
         core = self.core
         while True:
-            if self.duration_s is not None and self.clock.now() - t0 >= self.duration_s:
+            now = self.clock.now()
+            if self.duration_s is not None and now - t0 >= self.duration_s:
                 result.reason = "duration"
                 return result
             try:
-                item = self.source.next(self.poll_s)
+                item = self.source.next(self._wait_s(now, t0))
             except EndOfStream:
                 result.reason = "end of stream"
                 return result
