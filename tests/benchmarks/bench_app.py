@@ -13,7 +13,10 @@ headless simulator's speed, and a one-hour simulated soak.
    threads (the machine's own tail for the same work). ``thread CPU p99`` is the loop's
    own CPU time inside processing: on this VM a descheduled vCPU shows up there too (a
    2 us numpy call has been seen to cost 136 ms of thread CPU), so a tail the probe
-   shares is the machine's, not the loop's.
+   shares is the machine's, not the loop's. ``main %``, ``readers %`` and ``other %``
+   split the process's CPU by thread (utime + stime from /proc/self/task, over the same
+   run): the loop's main thread (detection, policy, logging), the three sensor reader
+   threads together (reading and parsing), and anything else (a view's threads).
 3. Soak: one simulated hour (sessions back to back when one ends in an incident), RSS
    sampled every simulated five minutes.
 
