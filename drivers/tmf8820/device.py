@@ -46,7 +46,9 @@ log = logging.getLogger(__name__)
 # 2.65% of a core at 0.02 s and 1.45% at 0.1 s (A/B, four rounds each, pty fakes).
 # A POSIX port (a real one, a pty) is instead waited on with poll() until the data comes
 # or read_frame's deadline passes: one wakeup per chunk the OS delivers, none while idle,
-# and whatever has arrived is taken in one read (see _read_posix).
+# and whatever has arrived is taken in one read (see _read_posix). Three readers at 4 Hz
+# on the pty fakes: 1.9% -> 0.85% of a core (medians of six interleaved rounds, with
+# the #Raw fast path); at 1 Mbaud pacing 3.4% -> 2.4% (two rounds, read path alone).
 _POLL_S = 0.1
 _READ_CHUNK = 16384
 
