@@ -245,6 +245,7 @@ class Runner:
         self.poll_s = poll_s
         self.frames: dict[str, int] = {}
         self.last_command = Command(0.0, 0.0, core.state, "start")
+        self._t0_s: float | None = None  # the run's start on its clock (for progress lines)
         # the latest frames' timings, bounded so that a long run does not grow
         self.latency_s: deque[float] = deque(maxlen=LATENCY_WINDOW)  # frame in -> command sent
         self.age_s: deque[float] = deque(maxlen=LATENCY_WINDOW)  # frame's age at its command
@@ -281,7 +282,10 @@ class Runner:
                 "disconnect",
                 "reconnect",
             ):
-                self.progress(f"[{ev.t_s:8.2f} s] {ev.message}")
+                # run time, as the progress lines count it (the robot's clock is the
+                # host's monotonic one, whose zero means nothing to a user)
+                t = ev.t_s - self._t0_s if self._t0_s is not None else ev.t_s
+                self.progress(f"[{t:8.2f} s] {ev.message}")
 
     def _send(self, cmd: Command) -> None:
         self.base.drive(cmd.v_mps, cmd.omega_radps)
@@ -297,6 +301,7 @@ class Runner:
 
             prev_term = signal.signal(signal.SIGTERM, _term)
         t0 = self.clock.now()
+        self._t0_s = t0
         wall0 = time.monotonic()
         try:
             result = self._loop(result, t0, wall0)

@@ -94,8 +94,12 @@ def moved(rig):
 
 def test_calibrate_then_drive_on_the_fakes(rig, tmp_path):
     cfg = write_config(tmp_path, rig.sensors, rig.base.port)
-    s = run_robot(cfg, duration_s=3.0)
+    said: list[str] = []
+    s = run_robot(cfg, duration_s=3.0, progress=said.append)
     assert s["exit_code"] == 0 and s["reason"] == "duration", s
+    # event lines carry run time, not the host's monotonic clock
+    times = [float(x.split("]")[0].strip("[ s")) for x in said if x.startswith("[")]
+    assert times and all(0.0 <= t < 60.0 for t in times), said
     assert all(v >= 12 for v in s["frames"].values())
     assert moved(rig)  # it drove (calibration speed at least)
     assert rig.base.wait_for(lambda st: st.mode == "off", 2.0) and rig.stopped()
