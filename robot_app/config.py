@@ -314,12 +314,20 @@ def _timeouts(r: Reader | None) -> TimeoutConfig:
     return t
 
 
+def rays_problem(rays: int) -> str | None:
+    """What is wrong with ``rays`` as the emulator's rays per zone, or None (the one rule
+    for ``sim.rays_per_zone`` and the commands' ``--rays``)."""
+    if not (0 < rays <= 4096 and math.isqrt(rays) ** 2 == rays):
+        return "must be a square number from 1 to 4096"
+    return None
+
+
 def _sim(r: Reader | None) -> SimConfig | None:
     if r is None:
         return None
-    rays = r.integer("rays_per_zone", 256, min=1)
-    if math.isqrt(rays) ** 2 != rays or rays > 4096:
-        raise r.fail("rays_per_zone", f"must be a square number up to 4096, got {rays}")
+    rays = r.integer("rays_per_zone", 256)
+    if (why := rays_problem(rays)) is not None:
+        raise r.fail("rays_per_zone", f"{why}, got {rays}")
     s = SimConfig(
         world=r.string("world", "configs/worlds/default.yaml"),
         seed=r.integer("seed", 0, min=0),

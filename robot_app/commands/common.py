@@ -16,6 +16,23 @@ class UsageError(ConfigError):
     """A command-line value is wrong (exit code 2)."""
 
 
+def check_min(flag: str, value: float | None, low: float, *, strict: bool = False) -> None:
+    """A numeric flag's value: refused (``UsageError``, exit 2) below ``low`` (or at it,
+    ``strict``); None (not given) passes."""
+    if value is None:
+        return
+    if not (value > low if strict else value >= low):  # also refuses NaN
+        raise UsageError(f"{flag} {value:g}: must be {'>' if strict else '>='} {low:g}")
+
+
+def check_rays(flag: str, value: int | None) -> None:
+    """``--rays``: the rule of a config's ``sim.rays_per_zone``."""
+    from robot_app.config import rays_problem
+
+    if value is not None and (why := rays_problem(value)) is not None:
+        raise UsageError(f"{flag} {value}: {why}")
+
+
 def resolve(path: str | Path, config_path: Path | None) -> Path:
     """A path from a config file: as given if it exists, else relative to the config."""
     p = Path(path)

@@ -13,6 +13,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+from robot_app.commands import common
 from robot_app.evaluation.datasets import save_dataset
 from robot_app.evaluation.progress import ProgressBar
 from robot_app.evaluation.simdata import KINDS, generate
@@ -53,7 +54,15 @@ def make(kind: str, out: Path, seed: int, rays: int, workers: int | None) -> tup
     return len(frames), time.perf_counter() - t0
 
 
+def check_flags(args: argparse.Namespace) -> None:
+    """The numeric flags ``dataset`` and ``eval --all`` share (``UsageError``, exit 2)."""
+    common.check_min("--seed", args.seed, 0)
+    common.check_rays("--rays", args.rays)
+    common.check_min("--workers", args.workers, 1)
+
+
 def run(args: argparse.Namespace) -> int:
+    check_flags(args)
     n, dt = make(args.kind, args.out, args.seed, args.rays, args.workers)
     from robot_app.evaluation.datasets import load_dataset
 

@@ -26,6 +26,8 @@ from pathlib import Path
 
 import robot_app
 from drivers.errors import ConfigError
+from robot_app.commands import common
+from robot_app.commands.dataset import check_flags
 from robot_app.evaluation.datasets import load_dataset
 from robot_app.evaluation.plots import write_plots
 from robot_app.evaluation.pool import n_workers
@@ -88,8 +90,8 @@ def _header(title: str, lines: list[str]) -> str:
 def run(args: argparse.Namespace) -> int:
     if args.all == (args.dataset is not None):
         raise ConfigError("give either a DATASET or --all")
-    if args.repeats < 0:
-        raise ConfigError(f"--repeats must be >= 0, got {args.repeats}")
+    check_flags(args)
+    common.check_min("--repeats", args.repeats, 0)
     if args.verbose == 0:
         # the study fits small models on purpose (15 frames, the fitting-samples curve);
         # their "is_deviation can never fire" warnings would bury the progress bar

@@ -158,7 +158,10 @@ def _fresh_frame(sensor, timeout_s: float):
 
 def run(args: argparse.Namespace) -> int:
     from drivers.tmf8820.device import TMF8820
+    from robot_app.commands import common
 
+    common.check_min("--baud", args.baud, 0, strict=True)
+    common.check_min("--timeout", args.timeout, 0, strict=True)
     if args.config is not None:
         port, roll = read_config(args.config)
     else:

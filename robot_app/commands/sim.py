@@ -81,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
             f"{world}: no such world file"
             + ("" if args.world else " (give --world, or run from the project folder)")
         )
+    common.check_min("--seed", args.seed, 0)
+    common.check_rays("--rays", args.rays)
     seed = args.seed if args.seed is not None else (sim.seed if sim else 0)
     duration = args.duration if args.duration is not None else (sim.duration_s if sim else 60.0)
     if not duration > 0:
