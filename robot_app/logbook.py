@@ -182,8 +182,25 @@ def read_jsonl(path: Path) -> list[dict[str, Any]]:
 
 
 def read_decisions(session: Path) -> list[Decision]:
-    return [Decision.from_dict(d) for d in read_jsonl(Path(session) / DECISIONS)]
+    """The session's decisions; a line with a missing key or a wrong type is a
+    ``FrameLogError`` naming the file, the line and the key."""
+    path = Path(session) / DECISIONS
+    out = []
+    for i, d in enumerate(read_jsonl(path)):  # record i is line i + 1 (no line is skipped
+        try:  # but a torn last one)
+            out.append(Decision.from_dict(d))
+        except FrameLogError as err:
+            raise FrameLogError(f"{path}: line {i + 1}: {err}") from err
+    return out
 
 
 def read_events(session: Path) -> list[Event]:
-    return [Event.from_dict(d) for d in read_jsonl(Path(session) / EVENTS)]
+    """The session's events; errors as ``read_decisions``'s."""
+    path = Path(session) / EVENTS
+    out = []
+    for i, d in enumerate(read_jsonl(path)):
+        try:
+            out.append(Event.from_dict(d))
+        except FrameLogError as err:
+            raise FrameLogError(f"{path}: line {i + 1}: {err}") from err
+    return out

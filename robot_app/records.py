@@ -17,6 +17,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from drivers.errors import FrameLogError
+
 STATES = ("calibrating", "fitting", "driving", "avoiding", "stopped", "fault")
 
 
@@ -24,6 +26,46 @@ def _ro(a, dtype=np.float64) -> np.ndarray:
     arr = np.array(a, dtype=dtype)
     arr.setflags(write=False)
     return arr
+
+
+_KINDS = {  # what a record's JSON form may hold in a field (``from_dict`` checks it)
+    "number": lambda v: isinstance(v, int | float) and not isinstance(v, bool),
+    "integer": lambda v: isinstance(v, int) and not isinstance(v, bool),
+    "string": lambda v: isinstance(v, str),
+    "boolean": lambda v: isinstance(v, bool),
+    "object": lambda v: isinstance(v, dict),
+    "list of numbers": lambda v: (
+        isinstance(v, list) and all(x is None or _KINDS["number"](x) for x in v)
+    ),
+}
+
+
+def _checked(d: Any, fields: dict[str, str], *, exact: bool = False) -> dict[str, Any]:
+    """``d``, a record's JSON form, with each of ``fields`` (key -> kind, ``"?"`` after
+    it: may be null, ``"-"`` before the kind: may be absent) present and of its kind;
+    ``exact``: no other keys. Else a ``FrameLogError`` naming the key and what it holds."""
+    if not isinstance(d, dict):
+        raise FrameLogError(f"expected a JSON object, got {_brief(d)}")
+    for key, kind in fields.items():
+        optional, nullable, kind = kind.startswith("-"), kind.endswith("?"), kind.strip("-?")
+        if key not in d:
+            if optional:
+                continue
+            raise FrameLogError(f"missing key {key!r}")
+        v = d[key]
+        if not ((nullable and v is None) or _KINDS[kind](v)):
+            a = "an" if kind[0] in "aeiou" else "a"
+            raise FrameLogError(
+                f"{key}: expected {'null or ' * nullable}{a} {kind}, got {_brief(v)}"
+            )
+    if exact and (extra := sorted(set(d) - set(fields))):
+        raise FrameLogError(f"unknown key {extra[0]!r}")
+    return d
+
+
+def _brief(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 @dataclass(frozen=True, eq=False)
@@ -84,7 +126,24 @@ class Detection:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Detection:
         # JSON has no NaN: the session log writes one as null, and it reads back as NaN
-        d = dict(d)
+        d = dict(
+            _checked(
+                d,
+                {
+                    "sensor": "string",
+                    "t_s": "number",
+                    "seq": "integer",
+                    "probability": "number?",
+                    "is_deviation": "boolean",
+                    "zone_probability": "list of numbers",
+                    "log_likelihood": "number?",
+                    "zone_log_likelihood": "list of numbers",
+                    "model_hash": "string",
+                    "range_m": "number",
+                },
+                exact=True,
+            )
+        )
         for k in ("probability", "log_likelihood"):
             if d.get(k) is None:
                 d[k] = float("nan")
@@ -110,7 +169,15 @@ class Command:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Command:
-        d = dict(d)
+        fields = {
+            "v_mps": "number?",
+            "omega_radps": "number?",
+            "state": "string",
+            "reason": "string",
+        }
+        d = dict(_checked(d, fields, exact=True))
+        if d["state"] not in STATES:
+            raise FrameLogError(f"state: expected one of {', '.join(STATES)}, got {d['state']!r}")
         for k in ("v_mps", "omega_radps"):  # a NaN was written as null
             if d.get(k) is None:
                 d[k] = float("nan")
@@ -148,12 +215,33 @@ class Decision:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Decision:
+        """The JSON form back; a ``FrameLogError`` names a missing key or a wrong type."""
+        fields = {"t_s": "number", "seq": "integer", "sensor": "string", "command": "object"}
+        fields |= {
+            "sensors": "object",
+            "pose": "-list of numbers?",
+            "odometry": "-list of numbers?",
+        }
+        _checked(d, fields)
+        for key in ("pose", "odometry"):
+            if d.get(key) is not None and len(d[key]) != 3:
+                raise FrameLogError(f"{key}: expected [x_m, y_m, yaw_rad], got {_brief(d[key])}")
+        try:
+            command = Command.from_dict(d["command"])
+        except FrameLogError as err:
+            raise FrameLogError(f"command: {err}") from err
+        detections = {}
+        for k, v in d["sensors"].items():
+            try:
+                detections[k] = Detection.from_dict(v)
+            except FrameLogError as err:
+                raise FrameLogError(f"sensors.{k}: {err}") from err
         return cls(
             t_s=d["t_s"],
             seq=d["seq"],
             sensor=d["sensor"],
-            command=Command.from_dict(d["command"]),
-            detections={k: Detection.from_dict(v) for k, v in d["sensors"].items()},
+            command=command,
+            detections=detections,
             pose=None if d.get("pose") is None else tuple(d["pose"]),
             odometry=None if d.get("odometry") is None else tuple(d["odometry"]),
         )
@@ -204,6 +292,8 @@ class Event:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Event:
+        fields = {"t_s": "number", "kind": "string", "message": "string", "data": "-object?"}
+        _checked(d, fields)
         return cls(d["t_s"], d["kind"], d["message"], dict(d.get("data") or {}))
 
 

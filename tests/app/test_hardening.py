@@ -75,3 +75,87 @@ def test_the_rays_rule_is_the_configs_rule(tmp_path, capsys):
     assert main(["sim", "--config", str(cfg), "--log-dir", str(tmp_path)]) == 2
     from_file = capsys.readouterr().err
     assert "sim.rays_per_zone: must be a square number from 1 to 4096, got 10" in from_file
+
+
+# -- a short simulated session, shared -----------------------------------------------------
+@pytest.fixture(scope="module")
+def session(tmp_path_factory) -> Path:
+    from robot_app.commands.common import load_sim_config
+    from robot_app.sim_run import run_sim
+
+    s = run_sim(
+        load_sim_config(ROOT / "configs/sim.yaml"),
+        world_path=ROOT / "configs/worlds/default.yaml",
+        seed=0,
+        duration_s=12.0,
+        log_dir=str(tmp_path_factory.mktemp("logs")),
+        rays_per_zone=16,
+    )
+    return Path(s["log_dir"])
+
+
+def _copy(session: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(session, dst)
+    return dst
+
+
+# -- 2. a damaged decisions.jsonl / events.jsonl -------------------------------------------
+def _tamper(path: Path, n: int, change) -> None:
+    import json
+
+    lines = path.read_text().splitlines()
+    d = json.loads(lines[n - 1])
+    change(d)
+    lines[n - 1] = json.dumps(d)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _driving_line(path: Path) -> int:
+    """The number of the first line whose decision carries detections."""
+    import json
+
+    for i, line in enumerate(path.read_text().splitlines()):
+        if json.loads(line)["sensors"]:
+            return i + 1
+    raise AssertionError("no decision with detections")
+
+
+@pytest.mark.parametrize(
+    "what, change, expect",
+    [
+        ("command", lambda d: d.update(command="fast"), "command: expected an object, got 'fast'"),
+        ("seq", lambda d: d.pop("seq"), "missing key 'seq'"),
+        ("t_s", lambda d: d.update(t_s="soon"), "t_s: expected a number, got 'soon'"),
+        ("state", lambda d: d["command"].update(state="flying"), "command: state: expected one"),
+        ("v", lambda d: d["command"].pop("v_mps"), "command: missing key 'v_mps'"),
+        ("pose", lambda d: d.update(pose=[1, 2]), "pose: expected [x_m, y_m, yaw_rad]"),
+        (
+            "zones",
+            lambda d: next(iter(d["sensors"].values())).update(zone_probability="high"),
+            ": zone_probability: expected a list of numbers, got 'high'",
+        ),
+        ("line", lambda d: d.clear() or d.update(x=1), "missing key 't_s'"),
+    ],
+)
+def test_a_bad_field_in_decisions_is_a_clear_error(session, tmp_path, capsys, what, change, expect):
+    d = _copy(session, tmp_path / "s")
+    n = _driving_line(d / "decisions.jsonl")
+    _tamper(d / "decisions.jsonl", n, change)
+    assert main(["replay", str(d), "--check", "--log-dir", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert f"decisions.jsonl: line {n}: " in err and expect in err, err
+    assert "internal error" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_bad_field_in_events_is_a_clear_error(session, tmp_path, capsys):
+    d = _copy(session, tmp_path / "s")
+    _tamper(d / "events.jsonl", 2, lambda e: e.pop("kind"))
+    assert main(["replay", str(d), "--log-dir", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "events.jsonl: line 2: missing key 'kind'" in err, err
+    _tamper(d / "events.jsonl", 2, lambda e: e.update(kind="state", data=[1]))
+    assert main(["replay", str(d), "--log-dir", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "events.jsonl: line 2: data: expected null or an object, got [1]" in err, err
