@@ -228,8 +228,19 @@ def run(
     ask: Callable[[str], str] = input,
 ) -> int:
     """The command; ``load_config``, ``open_sensor`` and ``ask`` are seams for tests."""
+
+    def answer(prompt: str) -> str:
+        try:
+            return ask(prompt)
+        except EOFError:  # stdin at its end: no one to answer (a pipe, </dev/null, cron)
+            print()  # end the prompt's line
+            raise ConfigError(
+                "the roll check needs answers on a terminal (stdin ended); use --no-check "
+                "to only list the sensors and show their live zones"
+            ) from None
+
     try:
-        return _run(args, load_config, open_sensor, ask)
+        return _run(args, load_config, open_sensor, answer)
     except ConfigError as err:
         print(f"robot-app: error: {err}", file=sys.stderr)
         return 2

@@ -159,3 +159,29 @@ def test_a_bad_field_in_events_is_a_clear_error(session, tmp_path, capsys):
     assert main(["replay", str(d), "--log-dir", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err
     assert "events.jsonl: line 2: data: expected null or an object, got [1]" in err, err
+
+
+# -- 3. sensors without a terminal ---------------------------------------------------------
+def test_the_roll_check_with_stdin_at_its_end_is_a_clear_error(tmp_path):
+    import numpy as np
+
+    from drivers.tmf8820.fake import FakeTMF8820
+    from drivers.tmf8820.frame import Frame
+
+    rng = np.random.default_rng(0)
+
+    def frame(i):
+        h = rng.poisson(200.0, size=(9, 128)).astype(np.uint32)
+        d = np.full(9, 300, np.uint16)
+        return Frame("s", 0.0, h, np.zeros(128, np.uint32), d, np.full(9, 200, np.uint8))
+
+    with FakeTMF8820(frame, fps=40.0) as fake:
+        cfg = tmp_path / "robot.yaml"
+        cfg.write_text(f"sensors:\n  - {{name: front, port: {fake.port}}}\n")
+        r = cli("sensors", "--config", str(cfg), "--settle", "0", stdin=subprocess.DEVNULL)
+    assert r.returncode == 2, r.stderr
+    assert "live zones" in r.stdout  # it got as far as asking
+    assert r.stderr.strip() == (
+        "robot-app: error: the roll check needs answers on a terminal (stdin ended); use "
+        "--no-check to only list the sensors and show their live zones"
+    )
