@@ -18,7 +18,7 @@ Format (lengths in metres, angles in degrees, times in seconds)::
                                    # line of sight; sets the bin trim (norm_range="trim")
     range_m: 0.5                   # default for sensors that give none
     base: {type: create2, port: /dev/ttyUSB0, wheel_base_m: 0.235, deadline_s: 0.3,
-           max_decel_mps2: 0.5}    # type: create2 | null
+           max_decel_mps2: 0.5}    # type: create2 | null (quoted or not)
     detector: {kind: histogram, target_fpr: 0.05, components: [1, 15], sigma: 5.0,
                random_state: 0}    # kind: histogram | peaks | distances
     calibration: {frames: 30, speed_mps: 0.05, time_limit_s: 30}
@@ -222,7 +222,8 @@ def _roll(r: Reader) -> float:
 def _base(r: Reader | None) -> BaseConfig:
     if r is None:
         return BaseConfig()
-    kind = r.string("type", "null", choices=BASES)
+    # YAML reads an unquoted ``type: null`` as None: that is the null base too
+    kind = "null" if r.raw("type", None) is None else r.string("type", choices=BASES)
     port = r.raw("port", None)
     b = BaseConfig(
         type=kind,

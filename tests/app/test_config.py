@@ -73,3 +73,14 @@ def test_defaults_are_frozen():
     cfg = AppConfig()
     with pytest.raises(AttributeError):
         cfg.log_dir = "x"  # type: ignore[misc]
+
+
+def test_an_unquoted_null_base_type_is_the_null_base(tmp_path):
+    """README's ``base: {type: null}``: YAML reads the unquoted null as None."""
+    for text in ("base: {type: null}\n", "base: {type: 'null'}\n", "base: {type: ~}\n"):
+        path = tmp_path / "c.yaml"
+        path.write_text(text)
+        assert load_config(path).base.type == "null", text
+    path.write_text("base: {type: 3}\n")
+    with pytest.raises(ConfigError, match=r"base.type: expected a string, got 3"):
+        load_config(path)
