@@ -41,10 +41,12 @@ from robot_app.session import (
 log = logging.getLogger(__name__)
 
 RUN_KEYS = ("sim_run", "robot_run")
+REPLAY_KEY = "replay_of"  # a replay's own session config: the session it replayed
 
 
 def read_session_config(logdir: Path) -> tuple[AppConfig, dict[str, Any]]:
-    """The config a session used, and its run block (``sim_run`` or ``robot_run``)."""
+    """The config a session used, and its run block (``sim_run`` or ``robot_run``; a
+    replay's session carries its original's, and ``replay_of``)."""
     path = Path(logdir) / CONFIG
     data = load_yaml(path, "session config")
     if not isinstance(data, dict):
@@ -52,7 +54,11 @@ def read_session_config(logdir: Path) -> tuple[AppConfig, dict[str, Any]]:
     run = {}
     for k in RUN_KEYS:
         if k in data:
-            run = dict(data.pop(k) or {}, mode=k.split("_")[0])
+            block = data.pop(k) or {}
+            if not isinstance(block, dict):
+                raise ConfigError(f"{path}: {k}: expected a mapping, got {block!r}")
+            run = dict(block, mode=k.split("_")[0])
+    data.pop(REPLAY_KEY, None)
     return config_from_dict(data, where=str(path)), run
 
 
@@ -178,7 +184,10 @@ def run_replay(
     core = Core(cfg, policy, [s.name for s in sensors], {s.name: s.range_m for s in sensors})
     clock = ManualClock(frames[0].t_s if frames else 0.0)
     source = _Clocked(ReplaySource(frames, notices_from_events(logdir)), clock)
-    session = make_log(cfg, "replay", log_dir, extra_config={"replay_of": str(logdir)})
+    extra = {REPLAY_KEY: str(logdir)}
+    if run:  # the recording's facts (sensor rate, deceleration): a replay replays the same
+        extra[f"{run['mode']}_run"] = {k: v for k, v in run.items() if k != "mode"}
+    session = make_log(cfg, "replay", log_dir, extra_config=extra)
     counter = Counter()
     all_sinks = [session, counter, *(sinks or [])]
     w = None

@@ -185,3 +185,20 @@ def test_the_roll_check_with_stdin_at_its_end_is_a_clear_error(tmp_path):
         "robot-app: error: the roll check needs answers on a terminal (stdin ended); use "
         "--no-check to only list the sensors and show their live zones"
     )
+
+
+# -- 5. a replay's session replays ---------------------------------------------------------
+def test_a_replay_of_a_replay_checks(session, tmp_path, capsys):
+    first = tmp_path / "first"
+    assert main(["replay", str(session), "--check", "--log-dir", str(first)]) == 0
+    (replay,) = first.glob("*-replay")
+    capsys.readouterr()
+    assert main(["replay", str(replay), "--check", "--log-dir", str(tmp_path / "second")]) == 0
+    out = capsys.readouterr()
+    assert "check: PASS: all" in out.out, out.err
+    (again,) = (tmp_path / "second").glob("*-replay")
+    from drivers.schema import load_yaml
+
+    cfg = load_yaml(again / "config.yaml", "session config")
+    assert cfg["replay_of"] == str(replay)
+    assert cfg["sim_run"] == load_yaml(session / "config.yaml", "session config")["sim_run"]
