@@ -202,3 +202,36 @@ def test_a_replay_of_a_replay_checks(session, tmp_path, capsys):
     cfg = load_yaml(again / "config.yaml", "session config")
     assert cfg["replay_of"] == str(replay)
     assert cfg["sim_run"] == load_yaml(session / "config.yaml", "session config")["sim_run"]
+
+
+# -- 6. what a replay difference names -----------------------------------------------------
+@pytest.mark.parametrize(
+    "change, expect",
+    [
+        (
+            lambda d: d["sensors"][sorted(d["sensors"])[0]].update(probability=0.5),
+            r"(\w+)'s probability: recorded 0.5, replayed \S+ \(by \S+\); the command is the same",
+        ),
+        (
+            lambda d: d["sensors"][sorted(d["sensors"])[-1]]["zone_probability"].__setitem__(
+                4, 0.25
+            ),
+            r"(\w+)'s zone probabilities, zone\(s\) 4: zone 4 recorded 0.25, replayed \S+ \(by",
+        ),
+        (
+            lambda d: d["command"].update(v_mps=d["command"]["v_mps"] + 0.001),
+            r"the command \(\w+\): recorded v=\S+ w=\S+, replayed v=",
+        ),
+        (lambda d: d["command"].update(reason="because"), r"recorded \w+ v=\S+ w=\S+ \(because\)"),
+        (lambda d: d.update(seq=d["seq"] + 1000), r"recorded the frame seq \d+ of \w+, replayed"),
+    ],
+)
+def test_a_replay_difference_names_what_differs(session, tmp_path, capsys, change, expect):
+    import re
+
+    d = _copy(session, tmp_path / "s")
+    n = _driving_line(d / "decisions.jsonl")
+    _tamper(d / "decisions.jsonl", n, change)
+    assert main(["replay", str(d), "--check", "--log-dir", str(tmp_path / "r")]) == 1
+    (line,) = [x for x in capsys.readouterr().out.splitlines() if "check: DIFFERENT" in x]
+    assert f"decision {n - 1} " in line and re.search(expect, line), line
