@@ -73,9 +73,16 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = common.load_sim_config(args.config)
     sim = cfg.sim
-    world = args.world or common.shipped(
-        common.resolve(sim.world if sim else "configs/worlds/default.yaml", args.config)
-    )
+    if args.world is not None:  # configs/worlds/... from another folder: the project's
+        world = common.shipped(args.world)
+        if world != args.world:
+            print(f"sim: --world {args.world}: not here; using {world}", file=sys.stderr)
+    else:
+        world = common.shipped(
+            common.resolve(sim.world if sim else "configs/worlds/default.yaml", args.config)
+        )
+    if Path(world).is_dir():
+        raise common.UsageError(f"{world}: is a directory, not a world file")
     if not Path(world).is_file():  # before a view opens a recording for a run that cannot start
         raise common.UsageError(
             f"{world}: no such world file"

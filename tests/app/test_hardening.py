@@ -235,3 +235,21 @@ def test_a_replay_difference_names_what_differs(session, tmp_path, capsys, chang
     assert main(["replay", str(d), "--check", "--log-dir", str(tmp_path / "r")]) == 1
     (line,) = [x for x in capsys.readouterr().out.splitlines() if "check: DIFFERENT" in x]
     assert f"decision {n - 1} " in line and re.search(expect, line), line
+
+
+# -- 7. sim --world ------------------------------------------------------------------------
+def test_sim_world_a_directory_and_the_help_example_from_another_folder(tmp_path):
+    r = cli("sim", "--world", str(tmp_path), "--log-dir", str(tmp_path / "logs"))
+    assert r.returncode == 2
+    assert r.stderr.strip() == f"robot-app: error: {tmp_path}: is a directory, not a world file"
+    # the help's example, run from another folder: the project's world is used, and said
+    world = "configs/worlds/table.yaml"
+    r = cli("sim", "--world", world, "--duration", "1", "--rays", "16", "--log-dir", "logs",
+            cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert f"sim: --world {world}: not here; using {ROOT / world}" in r.stderr
+    assert "world table" in r.stdout
+    # given as it is found: nothing said
+    r = cli("sim", "--world", world, "--duration", "1", "--rays", "16", "--log-dir",
+            str(tmp_path / "logs"), cwd=ROOT)  # fmt: skip
+    assert r.returncode == 0 and "not here" not in r.stderr, r.stderr
