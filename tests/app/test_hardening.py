@@ -253,3 +253,40 @@ def test_sim_world_a_directory_and_the_help_example_from_another_folder(tmp_path
     r = cli("sim", "--world", world, "--duration", "1", "--rays", "16", "--log-dir",
             str(tmp_path / "logs"), cwd=ROOT)  # fmt: skip
     assert r.returncode == 0 and "not here" not in r.stderr, r.stderr
+
+
+# -- 8. config sensors in simulation and replay --------------------------------------------
+def test_config_sensors_that_are_not_the_worlds_are_refused(session, tmp_path, capsys):
+    cfg = tmp_path / "foo.yaml"
+    cfg.write_text("sensors: [{name: foo, range_m: 0.4}, {name: centre, range_m: 0.4}]\n")
+    logs = tmp_path / "logs"
+    assert main(["sim", "--config", str(cfg), "--rays", "16", "--log-dir", str(logs)]) == 2
+    err = capsys.readouterr().err
+    assert f"{cfg}: sensors: foo is not a sensor of the world " in err, err
+    assert "(its sensors: right, centre, left)" in err and not logs.exists()
+    assert main(["replay", str(session), "--config", str(cfg), "--log-dir", str(logs)]) == 2
+    err = capsys.readouterr().err
+    assert f"{cfg}: sensors: foo is not a sensor of the recording {session}" in err, err
+
+
+def test_config_sensor_fields_other_than_range_are_said_to_be_ignored(
+    session, tmp_path, capsys, caplog
+):
+    cfg = tmp_path / "robot.yaml"
+    cfg.write_text(
+        "sensors:\n"
+        "  - {name: centre, port: /dev/ttyACM1, roll_deg: 90, range_m: 0.45}\n"
+        "  - {name: left, range_m: 0.45}\n"
+    )
+    logs = str(tmp_path / "logs")
+    with caplog.at_level("WARNING", logger="robot_app.sim_run"):
+        assert main(["replay", str(session), "--config", str(cfg), "--log-dir", logs]) == 0
+    (msg,) = [r.getMessage() for r in caplog.records if "only range_m" in r.getMessage()]
+    assert msg.startswith(f"{cfg}: in a replay only range_m of each config sensor is used")
+    assert msg.endswith("ignored: centre.port, centre.roll_deg"), msg
+    caplog.clear()
+    cfg.write_text("sensors: [{name: centre, range_m: 0.45}]\n")  # range only: nothing said
+    with caplog.at_level("WARNING", logger="robot_app.sim_run"):
+        rc = main(["sim", "--config", str(cfg), "--rays", "16", "--duration", "1",
+                   "--log-dir", logs])  # fmt: skip
+    assert rc == 0 and not [r for r in caplog.records if "only range_m" in r.getMessage()]
