@@ -5,7 +5,10 @@ Two layers, used by the simulator's world files and the application's configs al
 - ``load_yaml(path, what="world file")``: the file's text through ``yaml.safe_load``
   (never code from data), refusing what YAML would otherwise accept quietly: duplicate
   keys (YAML keeps the last), files that are not UTF-8 text (binary), files larger than
-  ``max_bytes`` (1 MB by default). Every failure is a ``ConfigError`` naming the file.
+  ``max_bytes`` (1 MB by default), aliases that expand the document to more than
+  ``MAX_YAML_NODES`` nodes (or than it has characters, if more; a "billion laughs" is a
+  few hundred bytes) or refer to themselves. Every
+  failure is a ``ConfigError`` naming the file.
 - ``Reader(data, where, path)``: reads one mapping key by key with types and ranges;
   ``done()`` refuses keys nobody asked for. The messages explain YAML 1.1's surprises:
   ``3e-2`` (no dot) is text, ``yes``/``no``/``on``/``off`` are booleans.
@@ -23,6 +26,9 @@ import yaml
 from drivers.errors import ConfigError
 
 MAX_YAML_BYTES = 1_000_000
+# after expanding aliases; the largest shipped file has ~200. A text of more characters
+# may have as many nodes (a node takes at least one): one without aliases always passes
+MAX_YAML_NODES = 100_000
 
 # YAML 1.1 (PyYAML) needs a dot in a float: "3e-2" and "1E5" are read as strings
 _NUMBER_TEXT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
@@ -92,13 +98,66 @@ def parse_yaml(text: str, where: str = "<text>", what: str = "world file"):
     try:
         loader = _StrictLoader(text)  # a SafeLoader subclass: no Python objects from data
         try:
-            return loader.get_single_data()
+            node = loader.get_single_node()
+            if node is None:
+                return None
+            limit = max(MAX_YAML_NODES, len(text))
+            if (why := _expansion_problem(node, limit)) is not None:
+                raise ConfigError(f"{where}: {what} refused: {why}")
+            return loader.construct_document(node)
         finally:
             loader.dispose()
     except yaml.YAMLError as err:
         raise ConfigError(f"{where}: {what} is not valid YAML: {_yaml_message(err)}") from err
     except RecursionError as err:
         raise ConfigError(f"{where}: {what} is nested too deeply") from err
+
+
+def _expansion_problem(root: yaml.Node, limit: int) -> str | None:
+    """Why the document under ``root`` is refused before it is built, or None: its
+    aliases expand it to more than ``limit`` nodes, or one is inside what it names. The
+    walk visits each node once (sizes are remembered), so it costs what the text holds."""
+    sizes: dict[int, int] = {}
+    open_: set[int] = set()
+
+    def size(node: yaml.Node) -> int:
+        key = id(node)
+        if key in sizes:
+            return sizes[key]
+        if key in open_:
+            raise _Recursive(node)
+        open_.add(key)
+        n = 1
+        if isinstance(node, yaml.SequenceNode):
+            children = node.value
+        elif isinstance(node, yaml.MappingNode):
+            children = [x for pair in node.value for x in pair]
+        else:
+            children = []
+        for child in children:
+            n += size(child)
+            if n > limit:
+                break  # the whole is too large already; no need to count on
+        open_.discard(key)
+        sizes[key] = n
+        return n
+
+    try:
+        n = size(root)
+    except _Recursive as rec:
+        line = rec.node.start_mark.line + 1
+        return f"the node on line {line} contains an alias (*name) to itself"
+    if n > limit:
+        return (
+            f"its aliases (*name) expand it to more than {limit} nodes "
+            "(a YAML alias bomb?); write the values out"
+        )
+    return None
+
+
+class _Recursive(Exception):
+    def __init__(self, node: yaml.Node) -> None:
+        self.node = node
 
 
 def _yaml_message(err: yaml.YAMLError) -> str:
