@@ -29,6 +29,8 @@ exit codes: 0 done; 1 replay --check found a different decision (or an internal 
 # One module per subcommand in robot_app/commands/, each with ``add_parser(sub)`` that sets
 # ``run(args) -> int``. Imported lazily so that a command's heavy imports cost nothing to
 # the others.
+DRIVING = ("sim", "calibrate-then-drive", "calibrate")  # the commands with motors to stop
+
 COMMANDS = (
     "sim",
     "replay",
@@ -64,6 +66,16 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def internal_error(command: str, err: BaseException) -> str:
+    """The one line for an error nobody raised on purpose; the motors are named only for
+    the commands that have them (``DRIVING``)."""
+    stopped = "the motors were stopped; " if command in DRIVING else ""
+    return (
+        f"robot-app: internal error: {type(err).__name__}: {err} "
+        f"({stopped}run with -v for the traceback)"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -86,7 +98,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"robot-app: error: {err}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("robot-app: interrupted (motors stopped)", file=sys.stderr)
+        stopped = " (motors stopped)" if args.command in DRIVING else ""
+        print(f"robot-app: interrupted{stopped}", file=sys.stderr)
         return 130
     except OSError as err:
         where = f" ({err.filename})" if getattr(err, "filename", None) else ""
@@ -95,11 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as err:
         if args.verbose:
             raise
-        print(
-            f"robot-app: internal error: {type(err).__name__}: {err} "
-            "(the motors were stopped; run with -v for the traceback)",
-            file=sys.stderr,
-        )
+        print(internal_error(args.command, err), file=sys.stderr)
         return 1
 
 

@@ -247,7 +247,8 @@ def _detector(r: Reader | None) -> DetectorConfig:
     ):
         raise r.fail(
             "components",
-            f"expected [min, max] whole numbers with 1 <= min <= max <= 64, got {comps}",
+            "expected [min, max] whole numbers with 1 <= min <= max <= 64, got "
+            f"{r.raw('components', [1, 15])}",  # as written: [5, 1], not [5.0, 1.0]
         )
     d = DetectorConfig(
         kind=r.string("kind", "histogram", choices=DETECTORS),

@@ -290,3 +290,26 @@ def test_config_sensor_fields_other_than_range_are_said_to_be_ignored(
         rc = main(["sim", "--config", str(cfg), "--rays", "16", "--duration", "1",
                    "--log-dir", logs])  # fmt: skip
     assert rc == 0 and not [r for r in caplog.records if "only range_m" in r.getMessage()]
+
+
+# -- 10. cosmetic --------------------------------------------------------------------------
+def test_motors_are_named_only_for_the_commands_that_drive():
+    from robot_app.cli import DRIVING, build_parser, internal_error
+
+    commands = set(build_parser()._subparsers._group_actions[0].choices)
+    assert set(DRIVING) <= commands  # the names are the parser's
+    err = RuntimeError("boom")
+    for cmd in ("sim", "calibrate-then-drive", "calibrate"):
+        assert "(the motors were stopped; run with -v" in internal_error(cmd, err)
+    for cmd in ("sensors", "replay", "demo", "eval", "dataset", "record"):
+        line = internal_error(cmd, err)
+        assert (
+            line == "robot-app: internal error: RuntimeError: boom (run with -v for the traceback)"
+        )
+
+
+def test_components_are_echoed_as_written(tmp_path, capsys):
+    cfg = tmp_path / "c.yaml"
+    cfg.write_text("detector: {components: [5, 1]}\n")
+    assert main(["sim", "--config", str(cfg), "--log-dir", str(tmp_path / "logs")]) == 2
+    assert capsys.readouterr().err.rstrip().endswith("<= 64, got [5, 1]")
