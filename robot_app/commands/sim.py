@@ -92,8 +92,10 @@ def run(args: argparse.Namespace) -> int:
     common.check_rays("--rays", args.rays)
     seed = args.seed if args.seed is not None else (sim.seed if sim else 0)
     duration = args.duration if args.duration is not None else (sim.duration_s if sim else 60.0)
-    if not duration > 0:
-        raise common.UsageError("--duration must be > 0 simulated seconds")
+    if not 0 < duration <= 86400:  # the config's sim.duration_s bounds; NaN and inf too
+        raise common.UsageError(
+            f"--duration {duration:g}: must be > 0 and <= 86400 simulated seconds"
+        )
     sinks = common.rerun_sinks(args, headless=not (args.realtime or args.serial))
     progress = common.Progress(f"sim {Path(world).name} seed {seed}", duration)
     sinks.append(progress)

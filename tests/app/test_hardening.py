@@ -56,6 +56,8 @@ def test_bad_sim_flags_are_usage_errors_naming_the_flag(tmp_path):
         (["record", "--port", "loop://", "--timeout", "-1"], "--timeout -1"),
         (["record", "--port", "loop://", "--timeout", "nan"], "--timeout nan"),
         (["calibrate-then-drive", "--duration", "0"], "--duration"),
+        (["sim", "--duration", "inf"], "--duration inf: must be > 0 and <= 86400"),  # was: forever
+        (["sim", "--duration", "nan"], "--duration nan"),
     ],
 )
 def test_bad_numeric_flags_are_usage_errors(argv, flag, tmp_path, capsys):
