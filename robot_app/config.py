@@ -18,7 +18,7 @@ Format (lengths in metres, angles in degrees, times in seconds)::
                                    # line of sight; sets the bin trim (norm_range="trim")
     range_m: 0.5                   # default for sensors that give none
     base: {type: create2, port: /dev/ttyUSB0, wheel_base_m: 0.235, deadline_s: 0.3,
-           max_decel_mps2: 0.5}    # type: create2 | null
+           max_decel_mps2: 0.5}    # type: create2 | null (quoted or not)
     detector: {kind: histogram, target_fpr: 0.05, components: [1, 15], sigma: 5.0,
                random_state: 0}    # kind: histogram | peaks | distances
     calibration: {frames: 30, speed_mps: 0.05, time_limit_s: 30}
@@ -222,7 +222,8 @@ def _roll(r: Reader) -> float:
 def _base(r: Reader | None) -> BaseConfig:
     if r is None:
         return BaseConfig()
-    kind = r.string("type", "null", choices=BASES)
+    # YAML reads an unquoted ``type: null`` as None: that is the null base too
+    kind = "null" if r.raw("type", None) is None else r.string("type", choices=BASES)
     port = r.raw("port", None)
     b = BaseConfig(
         type=kind,
@@ -246,7 +247,8 @@ def _detector(r: Reader | None) -> DetectorConfig:
     ):
         raise r.fail(
             "components",
-            f"expected [min, max] whole numbers with 1 <= min <= max <= 64, got {comps}",
+            "expected [min, max] whole numbers with 1 <= min <= max <= 64, got "
+            f"{r.raw('components', [1, 15])}",  # as written: [5, 1], not [5.0, 1.0]
         )
     d = DetectorConfig(
         kind=r.string("kind", "histogram", choices=DETECTORS),
@@ -314,12 +316,20 @@ def _timeouts(r: Reader | None) -> TimeoutConfig:
     return t
 
 
+def rays_problem(rays: int) -> str | None:
+    """What is wrong with ``rays`` as the emulator's rays per zone, or None (the one rule
+    for ``sim.rays_per_zone`` and the commands' ``--rays``)."""
+    if not (0 < rays <= 4096 and math.isqrt(rays) ** 2 == rays):
+        return "must be a square number from 1 to 4096"
+    return None
+
+
 def _sim(r: Reader | None) -> SimConfig | None:
     if r is None:
         return None
-    rays = r.integer("rays_per_zone", 256, min=1)
-    if math.isqrt(rays) ** 2 != rays or rays > 4096:
-        raise r.fail("rays_per_zone", f"must be a square number up to 4096, got {rays}")
+    rays = r.integer("rays_per_zone", 256)
+    if (why := rays_problem(rays)) is not None:
+        raise r.fail("rays_per_zone", f"{why}, got {rays}")
     s = SimConfig(
         world=r.string("world", "configs/worlds/default.yaml"),
         seed=r.integer("seed", 0, min=0),

@@ -73,18 +73,29 @@ def run(args: argparse.Namespace) -> int:
 
     cfg = common.load_sim_config(args.config)
     sim = cfg.sim
-    world = args.world or common.shipped(
-        common.resolve(sim.world if sim else "configs/worlds/default.yaml", args.config)
-    )
+    if args.world is not None:  # configs/worlds/... from another folder: the project's
+        world = common.shipped(args.world)
+        if world != args.world:
+            print(f"sim: --world {args.world}: not here; using {world}", file=sys.stderr)
+    else:
+        world = common.shipped(
+            common.resolve(sim.world if sim else "configs/worlds/default.yaml", args.config)
+        )
+    if Path(world).is_dir():
+        raise common.UsageError(f"{world}: is a directory, not a world file")
     if not Path(world).is_file():  # before a view opens a recording for a run that cannot start
         raise common.UsageError(
             f"{world}: no such world file"
             + ("" if args.world else " (give --world, or run from the project folder)")
         )
+    common.check_min("--seed", args.seed, 0)
+    common.check_rays("--rays", args.rays)
     seed = args.seed if args.seed is not None else (sim.seed if sim else 0)
     duration = args.duration if args.duration is not None else (sim.duration_s if sim else 60.0)
-    if not duration > 0:
-        raise common.UsageError("--duration must be > 0 simulated seconds")
+    if not 0 < duration <= 86400:  # the config's sim.duration_s bounds; NaN and inf too
+        raise common.UsageError(
+            f"--duration {duration:g}: must be > 0 and <= 86400 simulated seconds"
+        )
     sinks = common.rerun_sinks(args, headless=not (args.realtime or args.serial))
     progress = common.Progress(f"sim {Path(world).name} seed {seed}", duration)
     sinks.append(progress)
