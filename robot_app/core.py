@@ -90,7 +90,9 @@ class Core:
     # -- inputs ------------------------------------------------------------------------
     def sensor_down(self, name: str, t_s: float, why: str) -> None:
         self.down.add(name)
-        self._event(t_s, "disconnect", f"{name}: {why}", sensor=name)
+        # a driver's message names its sensor already ("left: /dev/ttyACM1 disconnected")
+        msg = why if why.startswith(f"{name}: ") else f"{name}: {why}"
+        self._event(t_s, "disconnect", msg, sensor=name)
 
     def sensor_up(self, name: str, t_s: float) -> None:
         self.down.discard(name)

@@ -136,6 +136,7 @@ def test_an_unplugged_sensor_stops_the_robot(rig, tmp_path):
     ev = read_events(Path(s["log_dir"]))
     down = [e for e in ev if e.kind == "disconnect"]
     assert down and down[0].data["sensor"] == "left"
+    assert down[0].message.startswith("left: ") and not down[0].message.startswith("left: left")
     # the decisions that follow the disconnect, until the sensor is back, are stops
     decisions = [
         json.loads(x) for x in (Path(s["log_dir"]) / "decisions.jsonl").read_text().splitlines()
