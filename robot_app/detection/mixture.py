@@ -23,6 +23,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+import sklearn
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 from threadpoolctl import ThreadpoolController
@@ -209,9 +210,18 @@ def fit_spherical(
         n_init=n_init,
         max_iter=max_iter,
     )
+    if not np.isfinite(x).all():  # checked here: scikit-learn is told not to look
+        raise ModelError(f"fit_spherical: the features hold {int((~np.isfinite(x)).sum())} "
+                         "non-finite values")  # fmt: skip
     # A calibration fit is small (tens to hundreds of frames): k-means' OpenMP threads
-    # cost more than they save (4x slower on two busy cores), so one thread.
-    with warnings.catch_warnings(record=True) as caught, _threadpools().limit(limits=1):
+    # cost more than they save (4x slower on two busy cores), so one thread. Its input
+    # and parameters are checked above and by the caller: scikit-learn's own checks of
+    # them were ~9% of a calibration's fitting time (the same fits, bit for bit).
+    with (
+        warnings.catch_warnings(record=True) as caught,
+        _threadpools().limit(limits=1),
+        sklearn.config_context(assume_finite=True, skip_parameter_validation=True),
+    ):
         warnings.simplefilter("always", ConvergenceWarning)
         gm.fit(x)
     if any(issubclass(w.category, ConvergenceWarning) for w in caught):
