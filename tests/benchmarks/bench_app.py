@@ -17,6 +17,8 @@ headless simulator's speed, and a one-hour simulated soak.
    split the process's CPU by thread (utime + stime from /proc/self/task, over the same
    run): the loop's main thread (detection, policy, logging), the three sensor reader
    threads together (reading and parsing), and anything else (a view's threads).
+0. The machine's own tail: the loop's scoring work alone in one thread, sleeping or
+   busy-waiting between frames (no threads, no I/O, no other process of ours).
 3. Soak: one simulated hour (sessions back to back when one ends in an incident), RSS
    sampled every simulated five minutes.
 
@@ -324,6 +326,44 @@ def bench_soak(total_s: float) -> None:
     )
 
 
+def bench_machine_tail(seconds: float) -> None:
+    """The machine's own tail for the loop's scoring work: the same fitted models score
+    frames at 12 Hz in this one thread, waiting between frames by sleeping (as the loop
+    does) and by busy-waiting (the CPU never idles), with no other thread or process of
+    ours running. What exceeds 5 ms here is the machine's, not the loop's."""
+    from robot_app.calibration import fit_detectors
+    from robot_app.config import DetectorConfig
+    from tests.app.test_robot_faults import sim_frames
+
+    frames = sim_frames(30, seed=3)
+    dets = fit_detectors(frames, kind="histogram", cfg=DetectorConfig(),
+                         ranges_m=dict.fromkeys(frames, 0.4))  # fmt: skip
+    work = [(dets[n], frames[n][-1]) for n in NAMES]
+    print(f"machine tail: the loop's scoring alone at 12 Hz, {seconds:g} s per round")
+    for mode in ("sleep", "busy-wait", "sleep", "busy-wait"):
+        out, k = [], 0
+        nxt = time.monotonic()
+        end = nxt + seconds
+        while nxt < end:
+            if mode == "sleep":
+                time.sleep(max(0.0, nxt - time.monotonic()))
+            else:
+                while time.monotonic() < nxt:
+                    pass
+            det, fr = work[k % len(work)]
+            k += 1
+            t0 = time.perf_counter()
+            det.detect(fr, k)
+            out.append(1e3 * (time.perf_counter() - t0))
+            nxt += 1.0 / 12.0
+        a = np.array(out)
+        print(
+            f"  {mode:>9}: {len(a)} frames, median {np.median(a):.2f} ms, p99 "
+            f"{np.percentile(a, 99):.2f} ms, over 5 ms: {100 * np.mean(a > 5):.1f}%",
+            flush=True,
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -337,6 +377,7 @@ def main() -> None:
     ap.add_argument("--soak-s", type=float, default=3600.0, help="simulated seconds of soak")
     ap.add_argument("--skip-soak", action="store_true")
     args = ap.parse_args()
+    bench_machine_tail(args.seconds)
     bench_loop(args.seconds)
     bench_sim(args.sim_s)
     if not args.skip_soak:
