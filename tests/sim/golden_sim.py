@@ -102,6 +102,23 @@ FULL = (("default", 0), ("table", 0))
 LARGE = ("histograms", "reference")
 
 
+# worlds with triangle meshes: Embree (embreex, optional) and the numpy path hit a mesh at
+# ranges that differ in the last bits, so each has its own reference
+MESH_WORLDS = ("pyramid",)
+
+
+def mesh_backend() -> str:
+    """``"embree"`` when the optional embreex is installed, else ``"numpy"``."""
+    from sim.geometry import _embree
+
+    return "numpy" if _embree(np.eye(3)[None]) is None else "embree"
+
+
+def prefix(world: str) -> str:
+    """The reference's key prefix of ``world`` for the mesh backend in use."""
+    return f"{world}@{mesh_backend()}" if world in MESH_WORLDS else world
+
+
 def reference_arrays() -> dict[str, np.ndarray]:
     out = {}
     for world in WORLDS:
@@ -113,13 +130,20 @@ def reference_arrays() -> dict[str, np.ndarray]:
                 if (world, seed) in FULL:
                     rec[key] = value
             for key, value in rec.items():
-                out[f"{world}/{seed}/{key}"] = value
+                out[f"{prefix(world)}/{seed}/{key}"] = value
     return out
 
 
 def main() -> None:
+    """Rewrite the references of the mesh backend in use (keeping the other's): run it
+    once with embreex installed and once without."""
     DATA.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(DATA, **reference_arrays())
+    keep = {}
+    if DATA.exists():
+        with np.load(DATA) as z:
+            other = "numpy" if mesh_backend() == "embree" else "embree"
+            keep = {k: z[k] for k in z.files if k.split("/", 1)[0].endswith(f"@{other}")}
+    np.savez_compressed(DATA, **keep, **reference_arrays())
     print(f"wrote {DATA} ({DATA.stat().st_size / 1024:.0f} KB)")
 
 

@@ -1,7 +1,9 @@
 """The simulator gives the same results as the reference: bit for bit, for the same seed.
 
 ``tests/sim/data/sim_golden.npz`` was written by ``python -m tests.sim.golden_sim`` on
-commit 2875316 (before the emulator and ray caster were sped up, branch ``simspeed``).
+commit 2875316 (before the emulator and ray caster were sped up, branch ``simspeed``):
+with embreex installed, and for the mesh world (pyramid) once more without it (the numpy
+mesh path; ``trimesh.ray.ray_pyembree`` blocked), since the two differ in the last bits.
 The eval report's numbers depend on these streams: a change of any frame, pose or the
 random generator's final state is a change of results, not noise. Regenerate the file
 only for a change that is meant to change results, and say so in its commit.
@@ -12,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.sim.golden_sim import DATA, FULL, LARGE, SEEDS, WORLDS, _digest, record
+from tests.sim.golden_sim import DATA, FULL, LARGE, SEEDS, WORLDS, _digest, prefix, record
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +27,9 @@ def reference():
 @pytest.mark.parametrize("seed", SEEDS)
 def test_the_simulator_reproduces_the_reference(reference, world, seed):
     rec = record(world, seed)
-    ref = {k.split("/", 2)[2]: v for k, v in reference.items() if k.startswith(f"{world}/{seed}/")}
+    head = f"{prefix(world)}/{seed}/"  # a mesh world: the reference of the backend in use
+    ref = {k.split("/", 2)[2]: v for k, v in reference.items() if k.startswith(head)}
+    assert ref, f"no reference for {head}"
     full = (world, seed) in FULL
     for key, value in rec.items():
         if key in LARGE:
