@@ -79,8 +79,21 @@ def fit_detectors(
 def save_models(
     directory: Path, detectors: dict[str, SensorDetector], frames: dict[str, list[Frame]]
 ) -> None:
-    """Write every model, the calibration frames and the index into ``directory``."""
+    """Write every model, the calibration frames and the index into ``directory``. A
+    write the disk refuses (a full disk) names the folder."""
     directory = Path(directory)
+    try:
+        _save_models(directory, detectors, frames)
+    except OSError as err:
+        if err.filename:
+            raise
+        why = f"{err.strerror or err} (saving the models)"
+        raise OSError(err.errno, why, str(directory)) from err
+
+
+def _save_models(
+    directory: Path, detectors: dict[str, SensorDetector], frames: dict[str, list[Frame]]
+) -> None:
     directory.mkdir(parents=True, exist_ok=True)
     index = {}
     for name, d in detectors.items():

@@ -19,7 +19,8 @@ examples:
   robot-app dataset forward --out data/forward && robot-app eval data/forward --out report
   robot-app demo                              the detector on real captures of a plane
 
-exit codes: 0 done; 1 replay --check found a different decision (or an internal error);
+exit codes: 0 done; 1 replay --check found a different decision, the session log could
+  not be written (a full disk), or an internal error;
   2 usage or config error; 3 hardware error or a fault; 4 the run ended well but its
   --rerun save= recording could not be written whole; 130 after Ctrl-C, 143 after
   SIGTERM. The motors are always stopped first.

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from drivers.errors import ConfigError
 from drivers.schema import Reader, load_yaml
 
 DETECTORS = ("histogram", "peaks", "distances")
@@ -181,7 +182,23 @@ def config_from_dict(data: Any, where: str = "<dict>") -> AppConfig:
         source=where,
     )
     r.done()
+    _check_can_detect(cfg)
     return cfg
+
+
+def _check_can_detect(cfg: AppConfig) -> None:
+    """A frame is a deviation when its p-value is at most ``target_fpr``; with ``n``
+    calibration frames the smallest p-value is ``1 / (n + 1)``. Fewer frames than that
+    allows would make a robot that never sees anything: refused."""
+    n, fpr = cfg.calibration.frames, cfg.detector.target_fpr
+    if (n + 1) * fpr < 1.0 - 1e-12:
+        need = math.ceil(1.0 / fpr - 1e-9) - 1
+        raise ConfigError(
+            f"{cfg.source}: calibration.frames {n} with detector.target_fpr {fpr:g}: the "
+            f"smallest p-value, 1/{n + 1} = {1.0 / (n + 1):.3f}, is above target_fpr, so "
+            f"nothing could ever be called a deviation (a blind robot); use frames >= {need} "
+            f"or target_fpr >= {1.0 / (n + 1):.3f}"
+        )
 
 
 def _sensor(r: Reader, default_range: float) -> SensorConfig:

@@ -115,7 +115,13 @@ class _Lines:
 
 
 class SessionLog:
-    """A ``SessionSink`` that writes the session folder."""
+    """A ``SessionSink`` that writes the session folder.
+
+    ``critical``: a write it cannot make (a full disk) ends the run, motors stopped
+    first, with an error naming the file: a robot that drives on without its log loses
+    what it did, and its replay."""
+
+    critical = True
 
     def __init__(self, directory: Path, config: dict[str, Any], *, fsync: bool = False) -> None:
         self.dir = Path(directory)

@@ -343,7 +343,9 @@ def _saved_models(logdir: Path, cfg: AppConfig, names: list[str], ranges: dict[s
                 f"{logdir}: the session drove with saved models and has no calibration "
                 f"frames to fit others from: {err}"
             ) from err
-        log.info("%s; refitting from the calibration frames saved with them", err)
+        log.warning(
+            "%s: %s; refitting from the calibration frames saved with them", logdir.name, err
+        )
     return fit_detectors(
         load_calibration_frames(d), kind=cfg.detector.kind, cfg=cfg.detector, ranges_m=ranges
     )

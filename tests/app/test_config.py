@@ -84,3 +84,16 @@ def test_an_unquoted_null_base_type_is_the_null_base(tmp_path):
     path.write_text("base: {type: 3}\n")
     with pytest.raises(ConfigError, match=r"base.type: expected a string, got 3"):
         load_config(path)
+
+
+@pytest.mark.parametrize(("frames", "fpr", "ok"), [(18, 0.05, False), (19, 0.05, True),
+                                                   (30, 0.01, False), (99, 0.01, True)])  # fmt: skip
+def test_a_config_that_could_never_call_anything_a_deviation_is_refused(frames, fpr, ok):
+    """With n calibration frames the smallest p-value is 1/(n+1): a target_fpr below it
+    would make a blind robot (an adversarial review drove one into a bottle cap)."""
+    doc = {"calibration": {"frames": frames}, "detector": {"target_fpr": fpr}}
+    if ok:
+        config_from_dict(doc, where="robot.yaml")
+    else:
+        with pytest.raises(ConfigError, match=r"robot.yaml: calibration.frames .* blind robot"):
+            config_from_dict(doc, where="robot.yaml")

@@ -295,3 +295,21 @@ def test_a_sensor_gap_during_calibration_stops_then_calibration_goes_on(session,
     assert not s["check"]  # the gap changed what happened
     states = [e.data.get("new") for e in read_events(Path(s["log_dir"])) if e.kind == "state"]
     assert states[:4] == ["stopped", "calibrating", "fitting", "driving"], states
+
+
+def test_a_session_log_the_disk_refuses_ends_the_run_naming_the_file(tmp_path):
+    """A full disk under the session log (here: a 400 kB file-size limit) ends the run
+    (motors stopped first) with one line naming the file, not a traceback per frame."""
+    code = (
+        "import resource, signal, sys\n"
+        "signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+        "resource.setrlimit(resource.RLIMIT_FSIZE, (400_000, resource.RLIM_INFINITY))\n"
+        "from robot_app.cli import main\n"
+        f"sys.exit(main(['sim', '--rays', '16', '--duration', '120', '--log-dir', {str(tmp_path)!r}]))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       timeout=300, env=dict(os.environ, PYTHONPATH=str(ROOT)))  # fmt: skip
+    assert r.returncode == 1, (r.returncode, r.stderr[-2000:])
+    assert "Traceback" not in r.stderr
+    (line,) = [x for x in r.stderr.splitlines() if x.startswith("robot-app: error:")]
+    assert str(tmp_path) in line and "File too large" in line, line
