@@ -247,7 +247,8 @@ class Decision:
         )
 
     def same_decision(self, other: Decision, tol: float = 1e-9) -> bool:
-        """Equal command, state and probabilities (what ``replay --check`` compares)."""
+        """Equal command, state, probabilities and deviation flags (what ``replay --check``
+        compares)."""
         a, b = self.command, other.command
         if (a.state, a.reason, self.seq, self.sensor) != (
             b.state,
@@ -265,6 +266,8 @@ class Decision:
             if not _close(d.probability, e.probability, tol) or not np.allclose(
                 d.zone_probability, e.zone_probability, atol=tol, rtol=0, equal_nan=True
             ):
+                return False
+            if bool(d.is_deviation) != bool(e.is_deviation):
                 return False
         return True
 

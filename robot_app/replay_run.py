@@ -30,7 +30,7 @@ from robot_app.calibration import (
     load_calibration_frames,
     load_models,
 )
-from robot_app.config import AppConfig, config_from_dict, load_config
+from robot_app.config import AppConfig, config_from_dict
 from robot_app.core import Core
 from robot_app.logbook import (
     CONFIG,
@@ -63,8 +63,15 @@ REPLAY_KEY = "replay_of"  # a replay's own session config: the session it replay
 def read_session_config(logdir: Path) -> tuple[AppConfig, dict[str, Any]]:
     """The config a session used, and its run block (``sim_run`` or ``robot_run``; a
     replay's session carries its original's, and ``replay_of``)."""
-    path = Path(logdir) / CONFIG
-    data = load_yaml(path, "session config")
+    return _read_config(Path(logdir) / CONFIG, "session config")
+
+
+def _read_config(path: Path, what: str = "config file") -> tuple[AppConfig, dict[str, Any]]:
+    """A config file, or a session's ``config.yaml`` (a copy of one, edited, may be given
+    to ``replay --config``): its run block and ``replay_of`` are the session's own
+    bookkeeping, not settings."""
+    data = load_yaml(path, what)
+    data = {} if data is None else data
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping")
     run = {}
@@ -154,6 +161,11 @@ def difference(a: Decision, b: Decision, tol: float = 1e-9) -> str:
                 f"recorded {za[z]:.9g}, replayed {zb[z]:.9g} (by {gap[z]:.3g}); "
                 f"the command is the same, {cmd(a)}"
             )
+        if bool(d.is_deviation) != bool(e.is_deviation):
+            return (
+                f"{name}'s is_deviation: recorded {bool(d.is_deviation)}, replayed "
+                f"{bool(e.is_deviation)}; the command is the same, {cmd(a)}"
+            )
     return f"recorded {cmd(a)}, replayed {cmd(b)}"
 
 
@@ -209,7 +221,7 @@ def run_replay(
         if not (logdir / need).exists():
             raise FrameLogError(f"{logdir}: not a session log (no {need})")
     rec_cfg, run = read_session_config(logdir)
-    cfg = load_config(config) if config is not None else rec_cfg
+    cfg = _read_config(Path(config))[0] if config is not None else rec_cfg
     if config is not None and not cfg.sensors:
         # the mounts are physical facts of the recording; the new config's range applies
         cfg = cfg.replace(

@@ -226,6 +226,12 @@ def test_a_replay_of_a_replay_checks(session, tmp_path, capsys):
         ),
         (lambda d: d["command"].update(reason="because"), r"recorded \w+ v=\S+ w=\S+ \(because\)"),
         (lambda d: d.update(seq=d["seq"] + 1000), r"recorded the frame seq \d+ of \w+, replayed"),
+        (
+            lambda d: d["sensors"][d["sensor"]].update(
+                is_deviation=not d["sensors"][d["sensor"]]["is_deviation"]
+            ),
+            r"(\w+)'s is_deviation: recorded (True|False), replayed (True|False); the command",
+        ),
     ],
 )
 def test_a_replay_difference_names_what_differs(session, tmp_path, capsys, change, expect):

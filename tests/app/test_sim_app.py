@@ -95,6 +95,16 @@ def test_replay_with_another_range_differs(session, tmp_path):
     assert not s["check"]  # other models, other decisions
 
 
+def test_replay_takes_an_edited_copy_of_the_sessions_own_config(session, tmp_path):
+    """A session's config.yaml (with its run block) may be given back to replay --config;
+    unchanged, it replays the same decisions."""
+    own = (Path(session["log_dir"]) / "config.yaml").read_text()
+    assert "sim_run:" in own
+    same = tmp_path / "same.yaml"
+    same.write_text(own)
+    assert run_replay(Path(session["log_dir"]), config=same, log_dir=str(tmp_path))["check"]
+
+
 @pytest.mark.parametrize("seed", [1, 2])
 def test_a_simulated_run_is_deterministic(tmp_path, seed):
     a = _run(tmp_path / "a", seed=seed, duration=12.0)
