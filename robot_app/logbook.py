@@ -206,23 +206,19 @@ def read_jsonl(path: Path) -> list[dict[str, Any]]:
 def read_decisions(session: Path) -> list[Decision]:
     """The session's decisions; a line with a missing key or a wrong type is a
     ``FrameLogError`` naming the file, the line and the key."""
-    path = Path(session) / DECISIONS
-    out = []
-    for i, d in enumerate(read_jsonl(path)):  # record i is line i + 1 (no line is skipped
-        try:  # but a torn last one)
-            out.append(Decision.from_dict(d))
-        except FrameLogError as err:
-            raise FrameLogError(f"{path}: line {i + 1}: {err}") from err
-    return out
+    return _records(Path(session) / DECISIONS, Decision.from_dict)
 
 
 def read_events(session: Path) -> list[Event]:
     """The session's events; errors as ``read_decisions``'s."""
-    path = Path(session) / EVENTS
+    return _records(Path(session) / EVENTS, Event.from_dict)
+
+
+def _records(path: Path, from_dict):
     out = []
-    for i, d in enumerate(read_jsonl(path)):
-        try:
-            out.append(Event.from_dict(d))
+    for i, d in enumerate(read_jsonl(path)):  # record i is line i + 1 (no line is skipped
+        try:  # but a torn last one)
+            out.append(from_dict(d))
         except FrameLogError as err:
             raise FrameLogError(f"{path}: line {i + 1}: {err}") from err
     return out

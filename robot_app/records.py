@@ -63,6 +63,11 @@ def _checked(d: Any, fields: dict[str, str], *, exact: bool = False) -> dict[str
     return d
 
 
+def _nan_for_null(d: dict[str, Any], keys: tuple[str, ...]) -> dict[str, Any]:
+    """JSON has no NaN: the session log writes one as null, and it reads back as NaN."""
+    return {**d, **{k: float("nan") for k in keys if d.get(k) is None}}
+
+
 def _brief(v: Any) -> str:
     text = repr(v)
     return text if len(text) <= 60 else text[:57] + "..."
@@ -125,7 +130,6 @@ class Detection:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Detection:
-        # JSON has no NaN: the session log writes one as null, and it reads back as NaN
         d = dict(
             _checked(
                 d,
@@ -144,10 +148,7 @@ class Detection:
                 exact=True,
             )
         )
-        for k in ("probability", "log_likelihood"):
-            if d.get(k) is None:
-                d[k] = float("nan")
-        return cls(**d)
+        return cls(**_nan_for_null(d, ("probability", "log_likelihood")))
 
 
 @dataclass(frozen=True)
@@ -178,10 +179,7 @@ class Command:
         d = dict(_checked(d, fields, exact=True))
         if d["state"] not in STATES:
             raise FrameLogError(f"state: expected one of {', '.join(STATES)}, got {d['state']!r}")
-        for k in ("v_mps", "omega_radps"):  # a NaN was written as null
-            if d.get(k) is None:
-                d[k] = float("nan")
-        return cls(**d)
+        return cls(**_nan_for_null(d, ("v_mps", "omega_radps")))
 
 
 @dataclass(frozen=True)
@@ -249,27 +247,62 @@ class Decision:
     def same_decision(self, other: Decision, tol: float = 1e-9) -> bool:
         """Equal command, state, probabilities and deviation flags (what ``replay --check``
         compares)."""
-        a, b = self.command, other.command
-        if (a.state, a.reason, self.seq, self.sensor) != (
-            b.state,
-            b.reason,
-            other.seq,
-            other.sensor,
-        ):
-            return False
-        if not (_close(a.v_mps, b.v_mps, tol) and _close(a.omega_radps, b.omega_radps, tol)):
-            return False
-        if self.detections.keys() != other.detections.keys():
-            return False
-        for k, d in self.detections.items():
-            e = other.detections[k]
-            if not _close(d.probability, e.probability, tol) or not np.allclose(
-                d.zone_probability, e.zone_probability, atol=tol, rtol=0, equal_nan=True
-            ):
-                return False
+        return self.difference(other, tol) is None
+
+    def difference(self, other: Decision, tol: float = 1e-9) -> str | None:
+        """What differs between this decision (as recorded) and ``other`` (as replayed),
+        the first thing in the order frame, command, sensors, probabilities, deviation
+        flags; None when nothing does."""
+        a, b = self, other
+
+        def cmd(d: Decision) -> str:
+            c = d.command
+            return f"{c.state} v={c.v_mps:.3f} w={c.omega_radps:.3f} ({c.reason})"
+
+        if (a.seq, a.sensor) != (b.seq, b.sensor):
+            return (
+                f"recorded the frame seq {a.seq} of {a.sensor}, replayed seq {b.seq} of {b.sensor}"
+            )
+        ca, cb = a.command, b.command
+        if ca.state != cb.state or ca.reason != cb.reason:
+            return f"recorded {cmd(a)}, replayed {cmd(b)}"
+        if not (_close(ca.v_mps, cb.v_mps, tol) and _close(ca.omega_radps, cb.omega_radps, tol)):
+            return (
+                f"the command ({ca.state}): recorded v={ca.v_mps:.6g} w={ca.omega_radps:.6g}, "
+                f"replayed v={cb.v_mps:.6g} w={cb.omega_radps:.6g}"
+            )
+        if a.detections.keys() != b.detections.keys():
+            return (
+                f"the sensors with detections: recorded {sorted(a.detections)}, "
+                f"replayed {sorted(b.detections)}"
+            )
+        for name, d in a.detections.items():
+            e = b.detections[name]
+            if not _close(d.probability, e.probability, tol):
+                return (
+                    f"{name}'s probability: recorded {d.probability:.9g}, replayed "
+                    f"{e.probability:.9g} (by {abs(d.probability - e.probability):.3g}); "
+                    f"the command is the same, {cmd(a)}"
+                )
+            za, zb = d.zone_probability, e.zone_probability
+            if za.shape != zb.shape:
+                return f"{name}'s zone probabilities: recorded {za.size}, replayed {zb.size}"
+            gap = np.where(np.isnan(za) & np.isnan(zb), 0.0, np.abs(za - zb))
+            gap = np.where(np.isnan(gap), np.inf, gap)  # one NaN, the other not
+            if (gap > tol).any():
+                zones = np.flatnonzero(gap > tol)
+                z = int(np.argmax(gap))
+                return (
+                    f"{name}'s zone probabilities, zone(s) {', '.join(map(str, zones))}: zone "
+                    f"{z} recorded {za[z]:.9g}, replayed {zb[z]:.9g} (by {gap[z]:.3g}); "
+                    f"the command is the same, {cmd(a)}"
+                )
             if bool(d.is_deviation) != bool(e.is_deviation):
-                return False
-        return True
+                return (
+                    f"{name}'s is_deviation: recorded {bool(d.is_deviation)}, replayed "
+                    f"{bool(e.is_deviation)}; the command is the same, {cmd(a)}"
+                )
+        return None
 
 
 def _close(a: float, b: float, tol: float) -> bool:

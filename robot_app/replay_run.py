@@ -17,8 +17,6 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from drivers.base import NullBase
 from drivers.clock import ManualClock
 from drivers.errors import ConfigError, FrameLogError, ModelFileError
@@ -104,69 +102,13 @@ def notices_from_events(logdir: Path) -> list[SensorNotice]:
 def compare(recorded: list[Decision], replayed: list[Decision]) -> tuple[bool, str]:
     """Whether every decision equals the recorded one; the first difference if not."""
     for i, (a, b) in enumerate(zip(recorded, replayed, strict=False)):
-        if not a.same_decision(b):
+        if (why := a.difference(b)) is not None:
             return False, (
-                f"decision {i} (seq {a.seq}, t {a.t_s:.3f} s, sensor {a.sensor}) differs: "
-                + difference(a, b)
+                f"decision {i} (seq {a.seq}, t {a.t_s:.3f} s, sensor {a.sensor}) differs: {why}"
             )
     if len(recorded) != len(replayed):
         return False, f"recorded {len(recorded)} decisions, replayed {len(replayed)}"
     return True, f"all {len(recorded)} decisions identical"
-
-
-def difference(a: Decision, b: Decision, tol: float = 1e-9) -> str:
-    """What differs between a recorded decision ``a`` and a replayed ``b``, in the order
-    ``Decision.same_decision`` compares: frame, command, which sensors, probabilities."""
-
-    def cmd(d: Decision) -> str:
-        c = d.command
-        return f"{c.state} v={c.v_mps:.3f} w={c.omega_radps:.3f} ({c.reason})"
-
-    def near(x: float, y: float) -> bool:
-        return abs(x - y) <= tol or (x != x and y != y)
-
-    if (a.seq, a.sensor) != (b.seq, b.sensor):
-        return f"recorded the frame seq {a.seq} of {a.sensor}, replayed seq {b.seq} of {b.sensor}"
-    ca, cb = a.command, b.command
-    if ca.state != cb.state or ca.reason != cb.reason:
-        return f"recorded {cmd(a)}, replayed {cmd(b)}"
-    if not (near(ca.v_mps, cb.v_mps) and near(ca.omega_radps, cb.omega_radps)):
-        return (
-            f"the command ({ca.state}): recorded v={ca.v_mps:.6g} w={ca.omega_radps:.6g}, "
-            f"replayed v={cb.v_mps:.6g} w={cb.omega_radps:.6g}"
-        )
-    if a.detections.keys() != b.detections.keys():
-        return (
-            f"the sensors with detections: recorded {sorted(a.detections)}, "
-            f"replayed {sorted(b.detections)}"
-        )
-    for name, d in a.detections.items():
-        e = b.detections[name]
-        if not near(d.probability, e.probability):
-            return (
-                f"{name}'s probability: recorded {d.probability:.9g}, replayed "
-                f"{e.probability:.9g} (by {abs(d.probability - e.probability):.3g}); "
-                f"the command is the same, {cmd(a)}"
-            )
-        za, zb = np.asarray(d.zone_probability), np.asarray(e.zone_probability)
-        if za.shape != zb.shape:
-            return f"{name}'s zone probabilities: recorded {za.size}, replayed {zb.size}"
-        gap = np.where(np.isnan(za) & np.isnan(zb), 0.0, np.abs(za - zb))
-        gap = np.where(np.isnan(gap), np.inf, gap)  # one NaN, the other not
-        if (gap > tol).any():
-            zones = np.flatnonzero(gap > tol)
-            z = int(np.argmax(gap))
-            return (
-                f"{name}'s zone probabilities, zone(s) {', '.join(map(str, zones))}: zone {z} "
-                f"recorded {za[z]:.9g}, replayed {zb[z]:.9g} (by {gap[z]:.3g}); "
-                f"the command is the same, {cmd(a)}"
-            )
-        if bool(d.is_deviation) != bool(e.is_deviation):
-            return (
-                f"{name}'s is_deviation: recorded {bool(d.is_deviation)}, replayed "
-                f"{bool(e.is_deviation)}; the command is the same, {cmd(a)}"
-            )
-    return f"recorded {cmd(a)}, replayed {cmd(b)}"
 
 
 def integrate_commands(
