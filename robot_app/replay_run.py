@@ -44,6 +44,7 @@ from robot_app.runner import ReplaySource, Runner, SensorNotice
 from robot_app.session import (
     Counter,
     build_policy,
+    check_config_sensors,
     close_sinks,
     distance_of,
     make_log,
@@ -171,8 +172,6 @@ def run_replay(
         )
     elif config is not None and rec_cfg.sensors:
         # the mounts are physical facts of the recording; a config changes only ranges
-        from robot_app.sim_run import check_config_sensors
-
         check_config_sensors(cfg, list(rec_cfg.sensors), f"the recording {logdir}", "in a replay")
         by_name = {s.name: s for s in cfg.sensors}
         cfg = cfg.replace(

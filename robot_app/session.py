@@ -8,6 +8,7 @@ a simulated, Create 2 or null base for commands. Each writes a session log
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from collections.abc import Callable
@@ -174,9 +175,46 @@ def check_ranges(sensors: list[SensorConfig]) -> None:
             )
 
 
+def check_config_sensors(
+    cfg: AppConfig, mounts: list[SensorConfig], owner: str, where: str = "in simulation"
+) -> None:
+    """A config's ``sensors`` in a run whose mounts are given (the world's, the
+    recording's): only each one's ``range_m`` is used, by name. A name that is not a
+    mount's is a ``ConfigError`` naming the file and both lists; a field set (not its
+    default) to other than the mount's is ignored, and a warning says which."""
+    names = [m.name for m in mounts]
+    unknown = [s.name for s in cfg.sensors if s.name not in names]
+    if unknown:
+        raise ConfigError(
+            f"{cfg.source}: sensors: {', '.join(unknown)} "
+            f"{'is not a sensor' if len(unknown) == 1 else 'are not sensors'} of {owner} "
+            f"(its sensors: {', '.join(names)}); {where} a config sensor only sets the "
+            "range_m of the sensor of its name"
+        )
+    default, by_name = SensorConfig(""), {m.name: m for m in mounts}
+    ignored = [
+        f"{s.name}.{f.name}"
+        for s in cfg.sensors
+        for f in dataclasses.fields(SensorConfig)
+        if f.name not in ("name", "range_m")
+        and getattr(s, f.name) != getattr(default, f.name)
+        and getattr(s, f.name) != getattr(by_name[s.name], f.name)
+    ]
+    if ignored:
+        log.warning(
+            "%s: %s only range_m of each config sensor is used (the mounts are those of "
+            "%s); ignored: %s",
+            cfg.source,
+            where,
+            owner,
+            ", ".join(ignored),
+        )
+
+
 __all__ = [
     "Counter",
     "build_policy",
+    "check_config_sensors",
     "check_ranges",
     "close_sinks",
     "distance_of",
