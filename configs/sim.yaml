@@ -2,13 +2,12 @@
 # mounts), a differential-drive base. `robot-app sim` reads this file by default.
 range_m: 0.5                 # detection range, one-way along each zone's line of sight
 detector: {kind: histogram, target_fpr: 0.05, components: [1, 15], sigma: 5.0, random_state: 0}
-calibration: {frames: 30, speed_mps: 0.05, time_limit_s: 30}
+calibration: {frames: 30, validation_frames: 15, max_frames: 90, speed_mps: 0.05, time_limit_s: 60}
 policy:
   cruise_mps: 0.2
   slow_mps: 0.06
   turn_radps: 0.8
-  enter_k: 2                 # 3 = fewer false stops on clear floor, later on small objects (README)
-  enter_n: 3
+  false_stops_per_hour: 1    # the budget: false stops an hour on clear floor (README)
   clear_m: 3
 timeouts: {sensor_timeout_s: 1.0}
 log_dir: logs

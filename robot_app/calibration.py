@@ -12,14 +12,18 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+
+import numpy as np
 
 from drivers.errors import FrameLogError, ModelError, ModelFileError
 from drivers.framelog import FrameLogReader, FrameLogWriter
 from drivers.tmf8820.frame import Frame
 from robot_app.config import DetectorConfig
-from robot_app.sensor_models import SensorDetector
+from robot_app.sensor_models import SensorDetector, model_input
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +78,67 @@ def fit_detectors(
             progress(f"fitting {name} ({i}/{len(frames)}, {len(fs)} frames)")
         out[name] = SensorDetector.fit(name, kind, cfg, ranges_m[name], fs)
     return out
+
+
+@dataclass(frozen=True)
+class Validation:
+    """One sensor's model checked on frames it was not fitted on."""
+
+    sensor: str
+    frames: int
+    flagged: int  # frames with p <= target_fpr
+    allowed: int  # at most this many flagged frames pass
+    log_evidence: float  # log of the product of the frames' e-values
+    alarm: bool  # the budgeted sequential test blocked on them
+
+    @property
+    def ok(self) -> bool:
+        return (
+            self.flagged <= self.allowed
+            and self.log_evidence < math.log(1.0 / VALIDATION_LEVEL)
+            and not self.alarm
+        )
+
+    def why(self) -> str:
+        parts = [f"{self.flagged} of {self.frames} validation frames flagged (at most "
+                 f"{self.allowed} expected)"]
+        if self.log_evidence >= math.log(1.0 / VALIDATION_LEVEL):
+            parts.append(f"evidence against the model {math.exp(min(self.log_evidence, 700)):.3g}"
+                         f" (over {1 / VALIDATION_LEVEL:g})")
+        if self.alarm:
+            parts.append("the budgeted test would have stopped the robot")
+        return "; ".join(parts)
+
+
+VALIDATION_LEVEL = 0.01  # the validation stretch's test: a 1 % chance of refitting a good model
+
+
+def validate_detector(
+    detector: SensorDetector, frames: list[Frame], *, alarm_frames: float, clear_m: int = 3
+) -> Validation:
+    """Check a fitted detector on ``frames`` it never saw (the validation stretch).
+
+    Three tests, all at about ``VALIDATION_LEVEL`` for a model that fits the floor:
+    the number of frames with ``p <= target_fpr`` is within the binomial's upper
+    ``1 - VALIDATION_LEVEL`` quantile; the product of the frames' e-values (a test
+    martingale: Ville's inequality) stays below ``1 / VALIDATION_LEVEL``; and the
+    robot's own budgeted test (``alarm_frames``) does not block on them.
+    """
+    from scipy.stats import binom
+
+    from robot_app.evidence import SequentialBlocker, log_e_value
+
+    x = model_input(detector.kind, frames, detector.range_m)
+    s = detector.model.score(x)
+    fpr = float(detector.model.target_fpr)
+    flagged = int(np.count_nonzero(s["p_value"] <= fpr + 1e-12))
+    allowed = int(binom.ppf(1.0 - VALIDATION_LEVEL, len(frames), fpr))
+    log_e = [log_e_value(float(lp)) for lp in s["log_p_value"]]
+    blocker = SequentialBlocker(alarm_frames, clear_m=clear_m, release_p=fpr)
+    alarm = False
+    for lp in s["log_p_value"]:
+        alarm = blocker.update_log_p(float(lp)) or alarm
+    return Validation(detector.sensor, len(frames), flagged, allowed, float(sum(log_e)), alarm)
 
 
 def save_models(

@@ -21,7 +21,8 @@ Format (lengths in metres, angles in degrees, times in seconds)::
            max_decel_mps2: 0.5}    # type: create2 | null (quoted or not)
     detector: {kind: histogram, target_fpr: 0.05, components: [1, 15], sigma: 5.0,
                random_state: 0}    # kind: histogram | peaks | distances
-    calibration: {frames: 30, speed_mps: 0.05, time_limit_s: 30}
+    calibration: {frames: 30, validation_frames: 15, max_frames: 90, speed_mps: 0.05,
+                  time_limit_s: 60}
     policy: {cruise_mps: 0.2, ...}  # see PolicyConfig
     timeouts: {sensor_timeout_s: 1.0, reconnect_min_s: 0.5, reconnect_max_s: 8.0}
     log_dir: logs
@@ -41,6 +42,7 @@ from drivers.schema import Reader, load_yaml
 
 DETECTORS = ("histogram", "peaks", "distances")
 BASES = ("create2", "null", "sim")
+DECISIONS = ("budget", "k_of_n")
 DEFAULT_PITCH_DEG = 17.1
 
 
@@ -75,18 +77,29 @@ class DetectorConfig:
 
 @dataclass(frozen=True)
 class CalibrationConfig:
+    """Collect ``frames`` per sensor driving forward at ``speed_mps``, fit, then check the
+    models on the next ``validation_frames`` (never fitted on); a model that flags more of
+    them than the budget allows is refitted with the validation frames added and checked
+    on new ones, up to ``max_frames`` fitted, within ``time_limit_s`` (else refused,
+    naming the sensor). ``validation_frames: 0`` skips the check (the paper's 30)."""
+
     frames: int = 30
     speed_mps: float = 0.05
-    time_limit_s: float = 30.0
+    time_limit_s: float = 60.0
+    validation_frames: int = 15
+    max_frames: int = 90
 
 
 @dataclass(frozen=True)
 class PolicyConfig:
     """Reactive avoidance (see ``robot_app.policy``).
 
-    ``enter_k`` of the last ``enter_n`` frames of a sensor must deviate before it counts
-    as blocked; ``clear_m`` clear frames in a row release it. ``cruise_mps`` is lowered
-    to what stops the robot within the detection range (``Policy.max_cruise_mps``).
+    ``decision: budget`` (default): a sensor is blocked when the evidence of its frames
+    reaches the level that ``false_stops_per_hour`` allows (``robot_app.evidence``);
+    ``decision: k_of_n``: when ``enter_k`` of its last ``enter_n`` frames deviate.
+    ``clear_m`` clear frames in a row release it. ``learn_new_floors``: a deviation that
+    is a plane where the floor is (another material) is driven onto and learned.
+    ``cruise_mps`` is lowered to what stops the robot within the detection range (``Policy.max_cruise_mps``).
     """
 
     cruise_mps: float = 0.2
@@ -104,6 +117,9 @@ class PolicyConfig:
     frame_period_s: float = 0.35  # the robot's sensors: 2-4 frames/s (sim: its rate)
     clear_turn_s: float = 0.0
     turn_memory_s: float = 1.5
+    decision: str = "budget"  # budget | k_of_n (enter_k of enter_n, an expert setting)
+    false_stops_per_hour: float = 1.0  # the robot's budget of false stops on clear floor
+    learn_new_floors: bool = True  # a plane where the floor is, of another material: learn it
 
 
 @dataclass(frozen=True)
@@ -281,11 +297,18 @@ def _detector(r: Reader | None) -> DetectorConfig:
 def _calibration(r: Reader | None) -> CalibrationConfig:
     if r is None:
         return CalibrationConfig()
+    frames = r.integer("frames", 30, min=5)
     c = CalibrationConfig(
-        frames=r.integer("frames", 30, min=5),
+        frames=frames,
         speed_mps=r.number("speed_mps", 0.05, min=0.0, max=0.3),
-        time_limit_s=r.number("time_limit_s", 30.0, min=1.0, max=3600.0),
+        time_limit_s=r.number("time_limit_s", 60.0, min=1.0, max=3600.0),
+        validation_frames=r.integer("validation_frames", 15, min=0),
+        max_frames=r.integer("max_frames", max(90, frames), min=5),
     )
+    if c.validation_frames and c.validation_frames < 5:
+        raise r.fail("validation_frames", f"0 (no check) or at least 5, got {c.validation_frames}")
+    if c.max_frames < c.frames:
+        raise r.fail("max_frames", f"must be >= frames ({c.frames}), got {c.max_frames}")
     r.done()
     return c
 
@@ -310,6 +333,11 @@ def _policy(r: Reader | None) -> PolicyConfig:
         frame_period_s=r.number("frame_period_s", d.frame_period_s, min=0.02, max=5.0),
         clear_turn_s=r.number("clear_turn_s", d.clear_turn_s, min=0.0, max=10.0),
         turn_memory_s=r.number("turn_memory_s", d.turn_memory_s, min=0.0, max=60.0),
+        decision=r.string("decision", d.decision, choices=DECISIONS),
+        false_stops_per_hour=r.number(
+            "false_stops_per_hour", d.false_stops_per_hour, min=1e-3, max=3600.0
+        ),
+        learn_new_floors=r.boolean("learn_new_floors", d.learn_new_floors),
     )
     if p.enter_k > p.enter_n:
         raise r.fail("enter_k", f"must be <= enter_n ({p.enter_n}), got {p.enter_k}")

@@ -21,7 +21,7 @@ from collections.abc import Callable
 
 from drivers.errors import ModelError
 from drivers.tmf8820.frame import Frame
-from robot_app.calibration import Calibrator, fit_detectors
+from robot_app.calibration import Calibrator, fit_detectors, validate_detector
 from robot_app.config import AppConfig
 from robot_app.policy import Policy
 from robot_app.records import Command, Decision, Detection, Event
@@ -60,8 +60,11 @@ class Core:
         self.down: set[str] = set()
         self.t0_s: float | None = None
         self.state = "calibrating"
+        self.fit_n = cfg.calibration.frames  # frames per sensor the models are fitted on
         self.calibrator = Calibrator(
-            self.sensors, cfg.calibration.frames, cfg.calibration.time_limit_s
+            self.sensors,
+            cfg.calibration.frames + cfg.calibration.validation_frames,
+            cfg.calibration.time_limit_s,
         )
         self.fault_reason: str | None = None
         if detectors is not None:
@@ -215,8 +218,69 @@ class Core:
         )
 
     def calibration_frames(self) -> dict[str, list[Frame]]:
-        """This floor's frames, plus any earlier floors' (``calibrate --append``)."""
+        """This floor's frames (fitted and validation), plus any earlier floors'
+        (``calibrate --append``)."""
         return {s: list(self.extra.get(s, [])) + self.calibrator.frames[s] for s in self.sensors}
+
+    def fit_frames(self) -> dict[str, list[Frame]]:
+        """The frames the models are fitted on: earlier floors' and this floor's first
+        ``fit_n`` (the rest is the validation stretch)."""
+        return {
+            s: list(self.extra.get(s, [])) + self.calibrator.frames[s][: self.fit_n]
+            for s in self.sensors
+        }
+
+    def _validate(self, t_s: float, detectors: dict[str, SensorDetector]) -> bool:
+        """Check each model on its validation stretch; extend the calibration (back to
+        ``calibrating``) or refuse it (``fault``) when one fails. True: all passed."""
+        v = self.cfg.calibration.validation_frames
+        if v <= 0:
+            return True
+        failed = []
+        for name, d in detectors.items():
+            held = self.calibrator.frames[name][self.fit_n :]
+            res = validate_detector(
+                d, held, alarm_frames=self.policy.alarm_frames, clear_m=self.cfg.policy.clear_m
+            )
+            self._event(
+                t_s,
+                "validation",
+                f"{name}: {'passed' if res.ok else 'failed'}: {res.why()}",
+                sensor=name,
+                ok=res.ok,
+                frames=res.frames,
+                flagged=res.flagged,
+                allowed=res.allowed,
+                log_evidence=res.log_evidence,
+                fitted_frames=self.fit_n,
+            )
+            if not res.ok:
+                failed.append(res)
+        if not failed:
+            return True
+        names = ", ".join(r.sensor for r in failed)
+        if self.fit_n + v > self.cfg.calibration.max_frames:
+            why = "; ".join(f"{r.sensor}: {r.why()}" for r in failed)
+            self.fault(
+                t_s,
+                f"calibration refused: the floor could not be learned with "
+                f"{self.fit_n} frames (calibration.max_frames {self.cfg.calibration.max_frames}):"
+                f" {why}. Calibrate on a clear, flat stretch of one floor, or raise "
+                "calibration.max_frames",
+            )
+            return False
+        self.fit_n += v
+        self.calibrator.needed += v
+        self._event(
+            t_s,
+            "calibration",
+            f"{names}: the model does not hold on its validation frames; refitting on "
+            f"{self.fit_n} frames and checking on {v} more",
+            counts=self.calibrator.counts(),
+        )
+        self._set_state(t_s, "calibrating", f"extending the calibration ({names})")
+        self.detectors = {}
+        return False
 
     def fit(
         self, t_s: float, progress: Callable[[str], None] | None = None
@@ -225,8 +289,8 @@ class Core:
         if self.state != "fitting":
             raise ModelError(f"fit() in state {self.state!r}")
         try:
-            self.detectors = fit_detectors(
-                self.calibration_frames(),
+            detectors = fit_detectors(
+                self.fit_frames(),
                 kind=self.cfg.detector.kind,
                 cfg=self.cfg.detector,
                 ranges_m=self.ranges_m,
@@ -235,6 +299,9 @@ class Core:
         except ModelError as err:
             self.fault(t_s, f"calibration refused: {err}")
             return None
+        if not self._validate(t_s, detectors):
+            return None
+        self.detectors = detectors
         for name, d in self.detectors.items():
             s = d.summary()
             summary = {k: v for k, v in s.items() if isinstance(v, int | float | str | bool)}

@@ -5,9 +5,12 @@ commands (``replay --check`` relies on it).
 
 How it decides:
 
-- **Hysteresis per sensor.** A sensor is *blocked* once ``enter_k`` of its last
-  ``enter_n`` frames deviate (the detector's frame-level decision, which holds the target
-  false-positive rate); it is released after ``clear_m`` clear frames in a row.
+- **When a sensor is blocked** (``decision``). ``"budget"`` (default): evidence
+  accumulated over the sensor's frames reaches the level that the false-stop budget
+  ``false_stops_per_hour`` and the frame rate allow (``robot_app.evidence``: a
+  Shiryaev-Roberts test over e-values of the frames' p-values); ``"k_of_n"`` (expert):
+  ``enter_k`` of its last ``enter_n`` frames deviate at the detector's per-frame level.
+  Either way it is released after ``clear_m`` clear frames in a row.
 - **Where.** Each zone of a blocked sensor has a direction in the robot's frame (the
   mount's yaw, pitch and roll through the one zone table, ``drivers.tmf8820.zones``).
   Zones whose deviation probability reaches ``zone_threshold`` mark their sector: *left*
@@ -40,6 +43,7 @@ import numpy as np
 
 from drivers.tmf8820.zones import zone_centres_deg
 from robot_app.config import PolicyConfig
+from robot_app.evidence import SequentialBlocker, alarm_frames, frames_to_block
 from robot_app.records import Command, Detection
 
 LEFT, CENTRE, RIGHT = "left", "centre", "right"
@@ -92,7 +96,8 @@ def max_cruise_mps(
 ) -> float:
     """The fastest cruise that stops before a deviation first seen at the range's edge.
 
-    Stopping distance ``v * (latency + enter_k * period) + v^2 / (2 * decel)`` must stay
+    Stopping distance ``v * (latency + k * period) + v^2 / (2 * decel)``, with ``k`` the
+    frames the decision waits (``frames_to_decide``), must stay
     below the forward reach of the most forward-looking sensor minus ``STOP_MARGIN_M``.
     """
     if not mounts:
@@ -101,9 +106,18 @@ def max_cruise_mps(
     room = ahead.reach_ahead_m(robot_front_m) - STOP_MARGIN_M
     if room <= 0:
         return 0.0
-    t = cfg.latency_s + cfg.enter_k * frame_period_s
+    t = cfg.latency_s + frames_to_decide(cfg, len(mounts), frame_period_s) * frame_period_s
     a = 1.0 / (2.0 * decel_mps2)
     return (-t + math.sqrt(t * t + 4 * a * room)) / (2 * a)
+
+
+def frames_to_decide(cfg: PolicyConfig, n_sensors: int, frame_period_s: float) -> int:
+    """Frames from the first deviating frame to a blocked sensor: ``enter_k``, or under
+    the budget the frames in a row at p = 1e-6 (an object in range) that reach the alarm
+    level (2 at 1 an hour, three sensors at 4 Hz)."""
+    if cfg.decision == "k_of_n":
+        return cfg.enter_k
+    return frames_to_block(alarm_frames(cfg.false_stops_per_hour, n_sensors, frame_period_s))
 
 
 class _Hysteresis:
@@ -123,6 +137,41 @@ class _Hysteresis:
             self.recent.clear()
 
 
+class _KOfN:
+    """``enter_k`` of the last ``enter_n`` frames deviate (``decision: k_of_n``)."""
+
+    def __init__(self, cfg: PolicyConfig) -> None:
+        self._h = _Hysteresis(cfg.enter_k, cfg.enter_n, cfg.clear_m)
+
+    @property
+    def blocked(self) -> bool:
+        return self._h.blocked
+
+    def update(self, det: Detection) -> None:
+        self._h.update(det.is_deviation)
+
+
+class _Budget:
+    """The sequential test at the false-stop budget (``decision: budget``)."""
+
+    def __init__(self, cfg: PolicyConfig, threshold: float, release_p: float) -> None:
+        self._s = SequentialBlocker(threshold, clear_m=cfg.clear_m, release_p=release_p)
+
+    @property
+    def blocked(self) -> bool:
+        return self._s.blocked
+
+    @property
+    def evidence(self) -> float:
+        return self._s.evidence
+
+    def update(self, det: Detection) -> None:
+        log_p = det.log_p_value
+        if not math.isfinite(log_p) or log_p > 0:  # a record without one (older logs)
+            log_p = math.log(max(1.0 - det.probability, 1e-300))
+        self._s.update_log_p(log_p)
+
+
 class Policy:
     """Reactive avoidance over named sensors; see the module docstring.
 
@@ -130,8 +179,21 @@ class Policy:
     for now. ``cruise_mps`` is the (already bounded) cruise speed.
     """
 
-    def __init__(self, mounts: list[Mount], cfg: PolicyConfig, *, cruise_mps: float) -> None:
+    def __init__(
+        self,
+        mounts: list[Mount],
+        cfg: PolicyConfig,
+        *,
+        cruise_mps: float,
+        frame_period_s: float | None = None,
+        release_p: float = 0.05,
+    ) -> None:
         self.cfg = cfg
+        self.frame_period_s = float(frame_period_s or cfg.frame_period_s)
+        self.release_p = float(release_p)
+        self.alarm_frames = alarm_frames(
+            cfg.false_stops_per_hour, max(len(mounts), 1), self.frame_period_s
+        )
         self.cruise_mps = min(cruise_mps, cfg.cruise_mps)
         self.mounts = {m.name: m for m in mounts}
         self._sector = {}
@@ -141,7 +203,7 @@ class Policy:
                 az > cfg.side_deg, LEFT, np.where(az < -cfg.side_deg, RIGHT, CENTRE)
             )
         self._az = {m.name: m.zone_azimuths_deg() for m in mounts}
-        self._hyst = {m.name: _Hysteresis(cfg.enter_k, cfg.enter_n, cfg.clear_m) for m in mounts}
+        self._hyst = {m.name: self._make_blocker(m.name) for m in mounts}
         self.latest: dict[str, Detection] = {}
         self._turn = 1.0  # +1 left, -1 right: kept while avoiding
         self._centre_since: float | None = None
@@ -149,6 +211,13 @@ class Policy:
         self._backed_off = False
         self._last_avoid_t: float | None = None
         self._clear_until: float | None = None
+
+    def _make_blocker(self, name: str) -> _KOfN | _Budget:
+        """The per-sensor rule that says when ``name`` is blocked (``cfg.decision``)."""
+        del name  # every sensor gets the same rule
+        if self.cfg.decision == "k_of_n":
+            return _KOfN(self.cfg)
+        return _Budget(self.cfg, self.alarm_frames, self.release_p)
 
     def blocked_sectors(self) -> dict[str, float]:
         """Sector -> strongest zone evidence among blocked sensors (only blocked sectors)."""
@@ -180,7 +249,7 @@ class Policy:
         if det.sensor not in self._hyst:
             raise KeyError(f"policy has no sensor {det.sensor!r}")
         self.latest[det.sensor] = det
-        self._hyst[det.sensor].update(det.is_deviation)
+        self._hyst[det.sensor].update(det)
         cmd = self._decide(det.t_s)
         if cmd.state == "avoiding":
             self._last_avoid_t = det.t_s

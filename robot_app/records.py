@@ -97,6 +97,10 @@ class Detection:
         SHA-256 (hex, first 16 characters) of the model that scored the frame.
     range_m : float
         The detection range (one-way, along each zone's line of sight) of that model.
+    log_p_value : float
+        Natural log of the frame's planar p-value with its lower tail modelled (below
+        ``1/(n+1)``; ``robot_app.detection.tail``): what the budgeted decision
+        accumulates. NaN in logs written before it existed.
     """
 
     sensor: str
@@ -109,6 +113,7 @@ class Detection:
     zone_log_likelihood: np.ndarray
     model_hash: str
     range_m: float
+    log_p_value: float = float("nan")
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "zone_probability", _ro(self.zone_probability))
@@ -126,6 +131,7 @@ class Detection:
             "zone_log_likelihood": self.zone_log_likelihood.tolist(),
             "model_hash": self.model_hash,
             "range_m": self.range_m,
+            "log_p_value": self.log_p_value,
         }
 
     @classmethod
@@ -144,11 +150,12 @@ class Detection:
                     "zone_log_likelihood": "list of numbers",
                     "model_hash": "string",
                     "range_m": "number",
+                    "log_p_value": "-number?",
                 },
                 exact=True,
             )
         )
-        return cls(**_nan_for_null(d, ("probability", "log_likelihood")))
+        return cls(**_nan_for_null(d, ("probability", "log_likelihood", "log_p_value")))
 
 
 @dataclass(frozen=True)
@@ -278,6 +285,11 @@ class Decision:
             )
         for name, d in a.detections.items():
             e = b.detections[name]
+            if not _close(d.log_p_value, e.log_p_value, 1e-6 * max(1.0, abs(d.log_p_value))):
+                return (
+                    f"{name}'s log p-value: recorded {d.log_p_value:.9g}, replayed "
+                    f"{e.log_p_value:.9g}; the command is the same, {cmd(a)}"
+                )
             if not _close(d.probability, e.probability, tol):
                 return (
                     f"{name}'s probability: recorded {d.probability:.9g}, replayed "

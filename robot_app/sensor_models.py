@@ -115,6 +115,7 @@ class SensorDetector:
             zone_log_likelihood=s["zone_log_likelihood"][0],
             model_hash=self.hash,
             range_m=self.range_m,
+            log_p_value=float(s["log_p_value"][0]),
         )
 
     def summary(self) -> dict:

@@ -19,4 +19,4 @@ obstacles:
   - {type: object, kind: glove, at: [6.1, -0.25, 120]}
   - {type: cable, name: extension_cord, points: [[6.8, -0.55], [6.9, -0.1], [6.75, 0.3], [6.9, 0.55]]}
 robot:
-  start: [0.0, 0.0, 0]
+  start: [-0.35, 0.0, 0]   # calibration (0.56 m ahead) clear of the bottle cap

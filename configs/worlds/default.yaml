@@ -12,4 +12,4 @@ obstacles:
   - {type: object, kind: chair, at: [0.9, -0.75, 10]}
   - {type: wall, from: [-0.5, 1.0], to: [3.0, 1.0], height_m: 0.8}
 robot:
-  start: [0.0, 0.0, 0]
+  start: [-0.3, 0.0, 0]   # 0.2 m from the edge behind: room to calibrate ahead

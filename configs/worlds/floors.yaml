@@ -12,4 +12,4 @@ surface:
 scatter:
   - {kinds: [bottle_cap, cable, fork, glove, sd_card, tennis_ball], count: 12, region: [0.5, -0.9, 6.5, 0.9], seed: 7}
 robot:
-  start: [0.0, 0.0, 0]
+  start: [-0.4, 0.0, 0]   # calibration (0.56 m ahead) stays on the paper

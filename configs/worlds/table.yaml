@@ -15,4 +15,4 @@ obstacles:
   - {type: object, kind: cable, at: [0.3, -0.1, 100]}
   - {type: box, name: book, at: [-1.05, -0.6, 10], size: [0.24, 0.17, 0.04], material: fabric}
 robot:
-  start: [-1.0, 0.0, 0]
+  start: [-1.25, 0.0, 0]   # calibration (0.56 m ahead) stays clear of the ball

@@ -70,6 +70,7 @@ from drivers.errors import ModelError
 
 from .mixture import SphericalMixture, aic, bic, fit_spherical
 from .persistence import fingerprint, load_detector, save_detector
+from .tail import ExponentialTail, fit_tail, log_p_values
 
 log = logging.getLogger(__name__)
 
@@ -178,7 +179,8 @@ class MixtureDetector:
         p-values. Learned attributes of an earlier fit are cleared first.
         """
         self._check_params()
-        for name in [k for k in vars(self) if k.endswith("_") or k == "_reference_cache"]:
+        caches = ("_reference_cache", "_tail_cache")
+        for name in [k for k in vars(self) if k.endswith("_") or k in caches]:
             delattr(self, name)  # a refit that fails must not leave the old model half-there
         feats = self._features(x, fitting=True)
         n = feats.shape[0]
@@ -402,6 +404,10 @@ class MixtureDetector:
           ``deviation_probability = 1 - p_value``; ``is_deviation = p_value <=
           target_fpr``, whose false-positive rate on planar frames the module docstring
           bounds;
+        - ``log_p_value (n,)``: the natural log of the frame-level p-value with its lower
+          tail modelled (``tail.py``): equal to ``log(p_value)`` in the body, smaller
+          than ``log(1/(n_ref+1))`` for frames beyond every reference (what the
+          sequential decision of the robot, ``robot_app.evidence``, accumulates);
         - ``zone_p_value (n, zones)``, ``zone_deviation_probability = 1 - zone_p_value``:
           the same per zone, each valid for its zone alone (for steering).
         """
@@ -411,23 +417,36 @@ class MixtureDetector:
         zone, joint = self.mixture_.group_log_density(feats, groups)
         count = np.zeros(joint.shape[0])
         zone_count = np.zeros(zone.shape)
-        for k, (ref, zone_ref) in enumerate(self._references()):
+        refs = self._references()
+        fold_stat = np.empty((joint.shape[0], len(refs)))
+        for k, (ref, zone_ref) in enumerate(refs):
             zk, jk = self.fold_mixtures_[k].group_log_density(feats, groups)
             tk = self._frame_stat(zk, jk, self.fold_zone_center_[k], self.fold_zone_scale_[k])
+            fold_stat[:, k] = tk
             count += np.searchsorted(ref, tk, side="right")
             zone_count += _count_at_most(zone_ref, zk)
         n_ref = self.calibration_log_likelihood_.shape[0]
         p = (1.0 + count) / (n_ref + 1.0)
         zone_p = (1.0 + zone_count) / (n_ref + 1.0)
+        weights = np.array([ref.shape[0] for ref, _ in refs], dtype=np.float64) / n_ref
         return {
             "log_likelihood": joint,
             "zone_log_likelihood": zone,
             "p_value": p,
+            "log_p_value": log_p_values(p, fold_stat, weights, self._tail()),
             "zone_p_value": zone_p,
             "deviation_probability": 1.0 - p,
             "is_deviation": p <= self.target_fpr,
             "zone_deviation_probability": 1.0 - zone_p,
         }
+
+    def _tail(self) -> ExponentialTail | None:
+        """The lower tail of the reference frame statistics (``tail.py``), cached."""
+        cached = self.__dict__.get("_tail_cache")
+        if cached is None or cached[0] is not self.calibration_statistic_:
+            cached = (self.calibration_statistic_, fit_tail(self.calibration_statistic_))
+            self._tail_cache = cached
+        return cached[1]
 
     def _references(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Per fold: its frames' sorted frame statistics and per-zone (column-sorted) scores."""

@@ -19,7 +19,7 @@ MOUNTS = [
     Mount("centre", (0.16, 0.0, 0.10), 0.0, 17.1, 0.0, 0.5),
     Mount("left", (0.139, 0.08, 0.10), 30.0, 17.1, 0.0, 0.5),
 ]
-CFG = PolicyConfig()
+CFG = PolicyConfig(decision="k_of_n")  # the crafted detections carry no p-values
 
 
 def det(sensor, t, deviating=False, zones=None):
@@ -90,7 +90,7 @@ def test_turn_direction_is_kept_until_clear():
 
 
 def test_release_needs_m_clear_frames():
-    cfg = PolicyConfig(clear_turn_s=0.5)
+    cfg = PolicyConfig(clear_turn_s=0.5, decision="k_of_n")
     p = Policy(MOUNTS, cfg, cruise_mps=0.15)
     hot = np.full(9, 0.99)
     for t in (0.0, 0.25):
@@ -128,7 +128,7 @@ def test_zone_columns_follow_the_roll():
     turns right both times."""
     for roll in (0.0, -90.0, 90.0, 180.0):
         m = [Mount("centre", (0.16, 0.0, 0.1), 0.0, 17.1, roll, 0.5)]
-        p = Policy(m, PolicyConfig(side_deg=5.0), cruise_mps=0.15)
+        p = Policy(m, PolicyConfig(side_deg=5.0, decision="k_of_n"), cruise_mps=0.15)
         az = zone_centres_deg(roll)[:, 0]
         zp = np.where(az > 5.0, 0.99, 0.0)  # the zones looking left
         c = [p.step(det("centre", t, True, zp)) for t in (0.0, 0.25)][-1]
