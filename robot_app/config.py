@@ -99,7 +99,8 @@ class PolicyConfig:
     ``decision: k_of_n``: when ``enter_k`` of its last ``enter_n`` frames deviate.
     ``clear_m`` clear frames in a row release it. ``learn_new_floors``: a deviation that
     is a plane where the floor is (another material) is driven onto and learned.
-    ``cruise_mps`` is lowered to what stops the robot within the detection range (``Policy.max_cruise_mps``).
+    ``cruise_mps`` is lowered to what stops the robot within the detection range
+    (``Policy.max_cruise_mps``).
     """
 
     cruise_mps: float = 0.2
