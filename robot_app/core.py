@@ -17,12 +17,16 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 from collections.abc import Callable
 
+import numpy as np
+
 from drivers.errors import ModelError
-from drivers.tmf8820.frame import Frame
+from drivers.tmf8820.frame import Frame, stack_histograms
 from robot_app.calibration import Calibrator, fit_detectors, validate_detector
 from robot_app.config import AppConfig
+from robot_app.floor_change import FloorGeometry
 from robot_app.policy import Policy
 from robot_app.records import Command, Decision, Detection, Event
 from robot_app.sensor_models import SensorDetector
@@ -30,6 +34,39 @@ from robot_app.sensor_models import SensorDetector
 log = logging.getLogger(__name__)
 
 STOP = (0.0, 0.0)
+LEARN_FRAMES = 30  # frames per sensor of a new floor driven onto before it is fitted
+LEARN_VALIDATION = 10  # the last of them check the refitted model
+LEARN_TIME_LIMIT_S = 30.0
+LEARN_COOLDOWN_S = 10.0  # after a refusal, that long before trying to learn again
+COVER_ZONES = 9  # a new floor deviates in this many zones of all sensors together at the
+# end (the median of each sensor's last five frames): an object covers one to three
+
+
+class _Learning:
+    """The frames of a new floor, collected while driving onto it."""
+
+    def __init__(self, t0_s: float, sensors: list[str]) -> None:
+        self.t0_s = t0_s
+        self.frames: dict[str, list[Frame]] = {s: [] for s in sensors}
+        self.cover: dict[str, deque[int]] = {s: deque(maxlen=5) for s in sensors}
+
+    def add(self, frame: Frame, det: Detection) -> None:
+        self.frames[frame.sensor].append(frame)
+        self.cover[frame.sensor].append(int(np.count_nonzero(det.zone_probability >= 0.95)))
+
+    def enough(self, n: int) -> bool:
+        return all(len(f) >= n for f in self.frames.values())
+
+    def progress(self, n: int) -> str:
+        return f"{min(len(f) for f in self.frames.values())}/{n} frames"
+
+    def cover_text(self) -> str:
+        return "; ".join(f"{s} {list(c)}" for s, c in self.cover.items())
+
+    def covers_view(self) -> bool:
+        """A floor, unlike a small object, ends up under many zones."""
+        typical = [sorted(c)[len(c) // 2] for c in self.cover.values() if c]
+        return sum(typical) >= COVER_ZONES
 
 
 class Core:
@@ -67,6 +104,12 @@ class Core:
             cfg.calibration.time_limit_s,
         )
         self.fault_reason: str | None = None
+        self.floors: dict[str, FloorGeometry] = {}  # each sensor's floor geometry (learning)
+        self.learned: dict[str, list[Frame]] = {s: [] for s in self.sensors}
+        self.learning: _Learning | None = None
+        self._learn_cooldown_until = -math.inf
+        self._plane_like: dict[str, bool] = {}
+        self.floors_learned = 0
         if detectors is not None:
             self.detectors = dict(detectors)
             self.state = "driving"
@@ -175,6 +218,8 @@ class Core:
         det = self.detectors[frame.sensor].detect(frame, seq)
         self.latest[frame.sensor] = det
         cmd = self.policy.step(det)
+        if self.cfg.policy.learn_new_floors and self.floors:
+            cmd = self._floor_step(frame, det, cmd, t)
         stale = self._stale(t)
         if stale:
             self._hold(t, stale)
@@ -219,16 +264,140 @@ class Core:
 
     def calibration_frames(self) -> dict[str, list[Frame]]:
         """This floor's frames (fitted and validation), plus any earlier floors'
-        (``calibrate --append``)."""
-        return {s: list(self.extra.get(s, [])) + self.calibrator.frames[s] for s in self.sensors}
+        (``calibrate --append``) and the floors learned on the way."""
+        return {
+            s: list(self.extra.get(s, [])) + self.calibrator.frames[s] + self.learned[s]
+            for s in self.sensors
+        }
 
     def fit_frames(self) -> dict[str, list[Frame]]:
         """The frames the models are fitted on: earlier floors' and this floor's first
-        ``fit_n`` (the rest is the validation stretch)."""
+        ``fit_n`` (the rest is the validation stretch), and the floors learned since."""
         return {
-            s: list(self.extra.get(s, [])) + self.calibrator.frames[s][: self.fit_n]
+            s: list(self.extra.get(s, []))
+            + self.calibrator.frames[s][: self.fit_n]
+            + self.learned[s]
             for s in self.sensors
         }
+
+    # -- new floors --------------------------------------------------------------------
+    def _fit_floors(self) -> None:
+        """Each sensor's floor geometry from the frames its model is fitted on."""
+        from robot_app.detection import zone_trims_for_range
+
+        for name, frames in self.fit_frames().items():
+            stops = np.array([t[1] for t in zone_trims_for_range(self.ranges_m[name])])
+            self.floors[name] = FloorGeometry.fit(stack_histograms(frames), stops)
+
+    def _floor_step(self, frame: Frame, det: Detection, cmd: Command, t: float) -> Command:
+        """Learn a new floor: start when the policy avoids and every sensor's latest frame
+        is a plane where the floor is; drive onto it slowly while every frame stays so;
+        then fit (``fitting``) on it. Anything else is the policy's command."""
+        why = self.floors[frame.sensor].check(frame.histograms)
+        lr = self.learning
+        if lr is not None:
+            if why:
+                return self._stop_learning(t, f"{frame.sensor}: {why[0]}", cmd)
+            lr.add(frame, det)
+            if t - lr.t0_s > LEARN_TIME_LIMIT_S:
+                return self._stop_learning(t, "the new floor did not fill the view in time", cmd)
+            if lr.enough(LEARN_FRAMES):
+                if not lr.covers_view():
+                    return self._stop_learning(
+                        t,
+                        "the deviation does not cover the view: not a floor (deviating "
+                        f"zones in the last frames: {lr.cover_text()})",
+                        cmd,
+                    )
+                self._set_state(t, "fitting", "fitting the models to the new floor")
+                return Command(0.0, 0.0, "fitting", "learning the new floor")
+            return Command(
+                min(self.cfg.policy.slow_mps, self.policy.cruise_mps),
+                0.0,
+                "learning",
+                f"a new floor ahead: driving onto it to learn it ({lr.progress(LEARN_FRAMES)})",
+            )
+        self._plane_like[frame.sensor] = not why
+        if cmd.state != "avoiding" or t < self._learn_cooldown_until:
+            return cmd
+        if not all(self._plane_like.get(s, False) for s in self.sensors):
+            return cmd
+        self.learning = _Learning(t, self.sensors)
+        self._event(
+            t,
+            "floor",
+            f"a plane where the floor is, of another kind ({cmd.reason}): driving onto it "
+            "slowly to learn it",
+            sensors=list(self.sensors),
+        )
+        self._set_state(t, "learning", "a new floor ahead")
+        return Command(
+            min(self.cfg.policy.slow_mps, self.policy.cruise_mps),
+            0.0,
+            "learning",
+            "a new floor ahead: driving onto it to learn it",
+        )
+
+    def _stop_learning(self, t: float, why: str, cmd: Command) -> Command:
+        self.learning = None
+        self._learn_cooldown_until = t + LEARN_COOLDOWN_S
+        self._event(t, "floor", f"not learning the floor: {why}", learned=False)
+        return cmd
+
+    def _fit_learned(self, t_s: float, progress) -> dict[str, SensorDetector] | None:
+        """Refit every model with the new floor's frames (the paper's "All" model), check
+        it on the last of them, and drive on; if it does not hold, keep the old models."""
+        lr = self.learning
+        self.learning = None
+        assert lr is not None
+        fit_part = {s: fs[: -LEARN_VALIDATION] for s, fs in lr.frames.items()}
+        held = {s: fs[-LEARN_VALIDATION:] for s, fs in lr.frames.items()}
+        base = self.fit_frames()
+        try:
+            new = fit_detectors(
+                {s: base[s] + fit_part[s] for s in self.sensors},
+                kind=self.cfg.detector.kind,
+                cfg=self.cfg.detector,
+                ranges_m=self.ranges_m,
+                progress=progress,
+            )
+        except ModelError as err:
+            return self._learn_failed(t_s, f"the models could not be refitted: {err}")
+        bad = []
+        for name, d in new.items():
+            res = validate_detector(
+                d, held[name], alarm_frames=self.policy.alarm_frames,
+                clear_m=self.cfg.policy.clear_m,
+            )
+            if not res.ok:
+                bad.append(f"{name}: {res.why()}")
+        if bad:
+            return self._learn_failed(t_s, "the refitted models do not hold: " + "; ".join(bad))
+        for s in self.sensors:
+            self.learned[s].extend(lr.frames[s])
+        self.detectors = new
+        self._fit_floors()
+        self.policy.reset_evidence()
+        self.floors_learned += 1
+        n = {s: len(f) for s, f in self.fit_frames().items()}
+        self._event(
+            t_s,
+            "floor",
+            f"learned a new floor (number {self.floors_learned}); models refitted on "
+            + ", ".join(f"{s} {k}" for s, k in n.items())
+            + " frames",
+            learned=True,
+            frames=n,
+        )
+        self._emit_models(t_s)
+        self._set_state(t_s, "driving", "new floor learned")
+        return self.detectors
+
+    def _learn_failed(self, t_s: float, why: str) -> None:
+        self._learn_cooldown_until = t_s + LEARN_COOLDOWN_S
+        self._event(t_s, "floor", f"not learning the floor: {why}", learned=False)
+        self._set_state(t_s, "driving", "kept the models")
+        return None
 
     def _validate(self, t_s: float, detectors: dict[str, SensorDetector]) -> bool:
         """Check each model on its validation stretch; extend the calibration (back to
@@ -288,6 +457,8 @@ class Core:
         """Fit every sensor's detector (state ``fitting``); a refused sensor is a fault."""
         if self.state != "fitting":
             raise ModelError(f"fit() in state {self.state!r}")
+        if self.learning is not None:
+            return self._fit_learned(t_s, progress)
         try:
             detectors = fit_detectors(
                 self.fit_frames(),
@@ -302,6 +473,20 @@ class Core:
         if not self._validate(t_s, detectors):
             return None
         self.detectors = detectors
+        if self.cfg.policy.learn_new_floors:
+            self._fit_floors()
+        self._emit_models(t_s)
+        # staleness is judged afresh from the first frame after the fit: fitting takes
+        # time on the robot, and the frames that piled up meanwhile are dropped
+        self.t0_s = None
+        self.last_frame_t.clear()
+        if self.calibrate_only:
+            self._set_state(t_s, "stopped", "calibration done")
+        else:
+            self._set_state(t_s, "driving", "models fitted")
+        return self.detectors
+
+    def _emit_models(self, t_s: float) -> None:
         for name, d in self.detectors.items():
             s = d.summary()
             summary = {k: v for k, v in s.items() if isinstance(v, int | float | str | bool)}
@@ -313,15 +498,6 @@ class Core:
                     {"sensor": name, **summary},
                 )
             )
-        # staleness is judged afresh from the first frame after the fit: fitting takes
-        # time on the robot, and the frames that piled up meanwhile are dropped
-        self.t0_s = None
-        self.last_frame_t.clear()
-        if self.calibrate_only:
-            self._set_state(t_s, "stopped", "calibration done")
-        else:
-            self._set_state(t_s, "driving", "models fitted")
-        return self.detectors
 
     def decision(self, seq: int, frame: Frame, cmd: Command, **extra) -> Decision:
         return Decision(

@@ -212,6 +212,10 @@ class Policy:
         self._last_avoid_t: float | None = None
         self._clear_until: float | None = None
 
+    def reset_evidence(self) -> None:
+        """Start every sensor's evidence afresh (new models: their p-values are new)."""
+        self._hyst = {name: self._make_blocker(name) for name in self.mounts}
+
     def _make_blocker(self, name: str) -> _KOfN | _Budget:
         """The per-sensor rule that says when ``name`` is blocked (``cfg.decision``)."""
         del name  # every sensor gets the same rule

@@ -19,7 +19,7 @@ import numpy as np
 
 from drivers.errors import FrameLogError
 
-STATES = ("calibrating", "fitting", "driving", "avoiding", "stopped", "fault")
+STATES = ("calibrating", "fitting", "driving", "avoiding", "learning", "stopped", "fault")
 
 
 def _ro(a, dtype=np.float64) -> np.ndarray:

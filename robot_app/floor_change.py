@@ -1,0 +1,161 @@
+"""Is a deviation a new floor? The floor's geometry per zone, and a frame checked against it.
+
+Pure numpy; no I/O. A change of floor material at the same height changes how much light
+each part of a zone's footprint returns (albedo, reflectance against incidence), not
+*where* the footprint is: the return starts at the same range (the zone's nearest floor
+ray), ends at the same range (its farthest), and nothing returns from nearer. An object
+or a wall returns from nearer than the floor (space carving: light from a range means
+something is there); a cliff or a divot removes the far part of the return or moves it
+later; a step up or down moves the start. So, per zone, from the calibration frames:
+
+- ``lead``: where the ambient-removed return first rises to 5 % of its peak (sub-bin);
+- ``trail``: the last bin with a return (``SNR`` Poisson sigmas above ambient);
+- ``early``: the share of the return before the floor's earliest ``lead`` (minus a margin);
+- ``total``: the return's size (albedo), to tell a dark floor from no floor at all.
+
+A frame is *plane-like* when in every zone its lead and trail are where the floor's are
+(within ``max(3 sd, tolerance)``), its early share is no larger, and its return is not
+missing; the reasons it is not are named per zone. Bins are taken from 6 cm (past the
+package's own crosstalk) to a little beyond the detection window.
+
+This is necessary for a new floor, not sufficient: an object that sits inside the floor's
+footprint and returns no earlier than the floor is the paper's geometry-albedo ambiguity,
+which one frame cannot resolve. The robot therefore only learns while every frame of a
+slow drive onto the new floor stays plane-like (``robot_app.core``), and fits, then
+validates, before it trusts the result.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from robot_app.detection import ambient_level
+
+FIRST_BIN = 17  # ~6 cm: the package's crosstalk peaks at bins 13-15
+BEYOND_WINDOW = 8  # bins past the detection window that still count (~11 cm)
+LEAD_TOL_BINS = 1.0  # a 1 cm step seen at 34 deg moves the near edge by ~1.3 bins
+TRAIL_TOL_BINS = 5.0  # the far edge depends on reflectance at grazing incidence, too (~7 cm)
+EARLY_TOL = 0.05  # share of the return allowed before the floor's nearest range
+MISSING_FRACTION = 0.03  # a return under 3 % of the floor's smallest is missing
+SNR = 5.0  # Poisson sigmas above ambient for a bin to count as a return
+EDGE_FRACTION = 0.05  # the return's edges: where it rises above, and last is at, 5 % of its
+# peak (a share of the peak, so a brighter or darker floor does not move them)
+
+
+def _zone_features(h: np.ndarray, stops: np.ndarray, early_before: np.ndarray | None):
+    """``h (n, zones, bins)`` counts -> lead, trail, total (n, zones) and early share."""
+    h = np.asarray(h, dtype=np.float64)
+    n, z, b = h.shape
+    a = ambient_level(h.reshape(n * z, b)).reshape(n, z, 1)
+    r = h - a
+    bins = np.arange(b)
+    inside = (bins[None, None, :] >= FIRST_BIN) & (bins[None, None, :] < stops[None, :, None])
+    sig = (r > SNR * np.sqrt(np.maximum(a, 1.0))) & inside
+    rr = np.where(sig, r, 0.0)
+    total = rr.sum(axis=2)
+    peak = rr.max(axis=2)
+    has = total > 0
+    level = EDGE_FRACTION * peak[..., None]
+    above = rr >= level
+    first = np.argmax(above, axis=2)
+    # sub-bin: where the rising edge crosses the level, between the bin before and it
+    prev = np.take_along_axis(rr, np.maximum(first - 1, 0)[..., None], axis=2)[..., 0]
+    cur = np.take_along_axis(rr, first[..., None], axis=2)[..., 0]
+    frac = np.clip((level[..., 0] - prev) / np.maximum(cur - prev, 1e-9), 0.0, 1.0)
+    lead = np.where(has, first - 1 + frac, np.nan)
+    last = b - 1 - np.argmax(sig[..., ::-1], axis=2)  # the last bin with any return
+    trail = np.where(has, last, np.nan).astype(np.float64)
+    early = np.zeros((n, z))
+    if early_before is not None:
+        before = bins[None, None, :] < early_before[None, :, None]
+        early = np.where(has, (rr * before).sum(axis=2) / np.maximum(total, 1e-9), 0.0)
+    return lead, trail, total, early
+
+
+@dataclass(frozen=True)
+class FloorGeometry:
+    """One sensor's floor, per zone (arrays ``(zones,)``), from its calibration frames."""
+
+    stops: np.ndarray  # last bin (exclusive) looked at
+    has_return: np.ndarray  # bool: the floor returns light inside the bins looked at
+    lead_mean: np.ndarray
+    lead_sd: np.ndarray
+    trail_mean: np.ndarray
+    trail_sd: np.ndarray
+    early_before: np.ndarray  # bins before this are nearer than the floor
+    early_max: np.ndarray
+    total_min: np.ndarray
+    total_max: np.ndarray
+
+    @classmethod
+    def fit(cls, h: np.ndarray, window_stops) -> FloorGeometry:
+        """``h (n, zones, bins)``: clear-floor frames; ``window_stops``: each zone's
+        detection window end (exclusive bin), one or per zone."""
+        h = np.asarray(h)
+        z, b = h.shape[1], h.shape[2]
+        stops = np.clip(np.broadcast_to(np.asarray(window_stops), (z,)) + BEYOND_WINDOW, 0, b)
+        lead, trail, total, _ = _zone_features(h, stops, None)
+        has = np.mean(np.isfinite(lead), axis=0) >= 0.9
+        lead_c = np.where(np.isfinite(lead), lead, np.nan)
+        trail_c = np.where(np.isfinite(trail), trail, np.nan)
+        with np.errstate(all="ignore"):
+            lm, ls = np.nanmean(lead_c, axis=0), np.nanstd(lead_c, axis=0)
+            tm, ts = np.nanmean(trail_c, axis=0), np.nanstd(trail_c, axis=0)
+            lmin = np.nanmin(np.where(np.isfinite(lead_c), lead_c, np.inf), axis=0)
+        early_before = np.where(has, np.floor(lmin) - 2.0, stops.astype(np.float64))
+        _, _, _, early = _zone_features(h, stops, early_before)
+        return cls(
+            stops=stops.astype(np.int64),
+            has_return=has,
+            lead_mean=np.nan_to_num(lm),
+            lead_sd=np.nan_to_num(ls),
+            trail_mean=np.nan_to_num(tm),
+            trail_sd=np.nan_to_num(ts),
+            early_before=early_before,
+            early_max=early.max(axis=0),
+            total_min=np.where(has, np.nanmin(np.where(total > 0, total, np.nan), axis=0), 0.0)
+            if np.any(total > 0)
+            else np.zeros(z),
+            total_max=total.max(axis=0),
+        )
+
+    def check(self, h: np.ndarray) -> list[str]:
+        """``h (zones, bins)`` one frame -> why it is not a plane where the floor is, per
+        zone (empty: plane-like)."""
+        h = np.asarray(h)[None]
+        lead, trail, total, early = (
+            v[0] for v in _zone_features(h, self.stops, self.early_before)
+        )
+        why = []
+        for z in range(h.shape[1]):
+            if self.has_return[z]:
+                if total[z] < MISSING_FRACTION * self.total_min[z] or not np.isfinite(lead[z]):
+                    why.append(f"zone {z}: return missing")
+                    continue
+                if abs(lead[z] - self.lead_mean[z]) > max(3 * self.lead_sd[z], LEAD_TOL_BINS):
+                    side = "nearer" if lead[z] < self.lead_mean[z] else "farther"
+                    why.append(
+                        f"zone {z}: return starts {side} (bin {lead[z]:.0f}, floor "
+                        f"{self.lead_mean[z]:.1f})"
+                    )
+                    continue
+                # a darker floor's far return sinks into the noise sooner: an earlier end
+                # is evidence only when the return is no weaker than the floor's
+                shorter_ok = total[z] < self.total_min[z]
+                gap = trail[z] - self.trail_mean[z]
+                if (gap > 0 or not shorter_ok) and abs(gap) > max(
+                    3 * self.trail_sd[z], TRAIL_TOL_BINS
+                ):
+                    side = "nearer" if trail[z] < self.trail_mean[z] else "farther"
+                    why.append(
+                        f"zone {z}: return ends {side} (bin {trail[z]:.0f}, floor "
+                        f"{self.trail_mean[z]:.1f})"
+                    )
+                    continue
+                if early[z] > self.early_max[z] + EARLY_TOL:
+                    why.append(f"zone {z}: {early[z]:.0%} of the return nearer than the floor")
+            elif total[z] > max(3.0 * self.total_max[z], 0.0) and np.isfinite(lead[z]):
+                why.append(f"zone {z}: a return where the floor gives none")
+        return why
