@@ -1,0 +1,124 @@
+"""New floors are crossed, obstacles are not: the whole application in the simulator.
+
+Each world is driven over three seeds. The frames of one drive are correlated, so a
+seed is one sample: the assertions are about each run (learned or not, incidents), not
+about rates pooled over frames.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import yaml
+
+from robot_app.commands.common import load_sim_config
+from robot_app.logbook import read_events
+from robot_app.sim_run import run_sim
+
+ROOT = Path(__file__).resolve().parents[2]
+SEEDS = [0, 1, 2]
+
+PAPER = {"material": "white_paper", "rect": [-1.0, -3.0, 1.0, 3.0]}
+WORLDS = {
+    # paper, then patterned carpet at the same height from x = 1 m
+    "new_floor": {
+        "surface": [PAPER, {"material": "patterned_carpet", "rect": [1.0, -3.0, 4.0, 3.0]}],
+    },
+    # the same, with a tennis ball on the new floor
+    "new_floor_ball": {
+        "surface": [PAPER, {"material": "patterned_carpet", "rect": [1.0, -3.0, 4.0, 3.0]}],
+        "obstacles": [{"type": "object", "kind": "tennis_ball", "at": [1.7, 0.0, 0]}],
+    },
+    # a new floor that ends in a cliff 0.8 m on
+    "new_floor_cliff": {
+        "surface": [PAPER, {"material": "patterned_carpet", "rect": [1.0, -3.0, 1.8, 3.0]}],
+        "below": {"depth_m": 0.75, "material": "wood"},
+    },
+    # steps and divots of another material: geometry, never a new floor
+    "steps": {
+        "surface": [
+            PAPER,
+            {"material": "patterned_carpet", "rect": [1.0, -3.0, 1.6, 3.0], "z_m": 0.012},
+            {"material": "white_paper", "rect": [1.6, -3.0, 4.0, 3.0]},
+            {"material": "tile", "rect": [-1.0, 1.2, 4.0, 3.0], "z_m": -0.03},
+            {"material": "tile", "rect": [-1.0, -3.0, 4.0, -1.2], "z_m": -0.03},
+        ],
+    },
+}
+
+
+def _world(tmp_path: Path, name: str) -> Path:
+    doc = {"name": name, "seed": 0, **WORLDS[name], "robot": {"start": [-0.5, 0.0, 0]}}
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def _run(tmp_path: Path, name: str, seed: int, duration: float = 90.0):
+    cfg = load_sim_config(ROOT / "configs/sim.yaml")
+    s = run_sim(
+        cfg,
+        world_path=_world(tmp_path, name),
+        seed=seed,
+        duration_s=duration,
+        log_dir=str(tmp_path / "logs"),
+        rays_per_zone=64,
+        keep_decisions=True,
+    )
+    events = read_events(Path(s["log_dir"]))
+    learned = [e for e in events if e.kind == "floor" and e.data.get("learned")]
+    return s, learned
+
+
+def _incidents(summary) -> list:
+    return list(summary.get("collisions", [])) + list(summary.get("falls", []))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_new_floor_at_the_same_height_is_learned_and_crossed(tmp_path, seed):
+    s, learned = _run(tmp_path, "new_floor", seed)
+    assert learned, "the robot never learned the carpet"
+    assert not _incidents(s)
+    xs = [d.pose[0] for d in s["_decisions"] if d.pose is not None]
+    assert max(xs) > 1.3, f"never on the carpet (x reached {max(xs):.2f} m)"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+def test_an_object_on_the_new_floor_is_still_avoided(tmp_path, seed):
+    s, _ = _run(tmp_path, "new_floor_ball", seed)
+    assert not [c for c in s.get("collisions", []) if c.get("height_m", 1.0) >= 0.02], s
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_new_floor_that_ends_in_a_cliff_does_not_take_the_robot_over_it(tmp_path, seed):
+    s, _ = _run(tmp_path, "new_floor_cliff", seed)
+    assert not s.get("falls"), s.get("falls")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+def test_steps_and_divots_are_never_learned(tmp_path, seed):
+    s, learned = _run(tmp_path, "steps", seed, duration=60.0)
+    assert not learned, [e.message for e in learned]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+def test_objects_walls_and_edges_of_one_floor_are_never_learned(tmp_path, seed):
+    """The default world: one floor (carpet), the paper's objects, a wall, table edges."""
+    cfg = load_sim_config(ROOT / "configs/sim.yaml")
+    s = run_sim(
+        cfg,
+        world_path=ROOT / "configs/worlds/default.yaml",
+        seed=seed,
+        duration_s=60.0,
+        log_dir=str(tmp_path / "logs"),
+        rays_per_zone=64,
+    )
+    events = read_events(Path(s["log_dir"]))
+    assert not [e for e in events if e.kind == "floor" and e.data.get("learned")]
+    assert not s.get("falls")
