@@ -64,7 +64,7 @@ def build_policy(
             cfg.policy.cruise_mps,
             cruise,
         )
-    return Policy(mounts, cfg.policy, cruise_mps=cruise), cruise
+    return Policy(mounts, cfg.policy, cruise_mps=cruise, frame_period_s=frame_period_s), cruise
 
 
 def summarise(result: RunResult, runner: Runner, extra: dict[str, Any]) -> dict[str, Any]:
@@ -78,6 +78,7 @@ def summarise(result: RunResult, runner: Runner, extra: dict[str, Any]) -> dict[
         "frames": {s: result.frames.get(s, 0) for s in sensors},
         "frames_dropped": {s: int(dropped.get(s, 0)) for s in sensors},
         "faults": list(result.faults),
+        "floors_learned": int(getattr(runner.core, "floors_learned", 0)),
         "latency_ms": {
             "median": float(np.median(lat)),
             "p99": float(np.percentile(lat, 99)),

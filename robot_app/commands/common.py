@@ -168,6 +168,8 @@ def print_summary(summary: dict[str, Any], out: TextIO) -> None:
         lines.append(
             f"  avoidance manoeuvres: {summary['avoidance_entries']}, "
             f"stops: {summary.get('stops', 0)}"
+            + (f", new floors learned: {summary['floors_learned']}"
+               if summary.get("floors_learned") else "")
         )
     told = set()
     for kind in ("collisions", "falls"):

@@ -102,7 +102,7 @@ def test_a_new_floor_that_ends_in_a_cliff_does_not_take_the_robot_over_it(tmp_pa
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", SEEDS)
 def test_steps_and_divots_are_never_learned(tmp_path, seed):
-    s, learned = _run(tmp_path, "steps", seed, duration=60.0)
+    _, learned = _run(tmp_path, "steps", seed, duration=60.0)
     assert not learned, [e.message for e in learned]
 
 
@@ -122,3 +122,28 @@ def test_objects_walls_and_edges_of_one_floor_are_never_learned(tmp_path, seed):
     events = read_events(Path(s["log_dir"]))
     assert not [e for e in events if e.kind == "floor" and e.data.get("learned")]
     assert not s.get("falls")
+
+
+OPEN = {"seed": 0, "robot": {"start": [0.0, 0.0, 0]}}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("material", ["wood", "patterned_carpet", "dark_floor"])
+def test_clear_floors_stay_within_the_false_stop_budget(tmp_path, material):
+    """Open floors, nothing on them: every avoidance is a false one. At the default budget
+    (1 an hour) three seeds of two simulated minutes (~5 min of driving) expect 0.08
+    false stops; more than one would put the budget's promise at a 0.3 % chance. (The
+    old two-of-three rule made 31 in four minutes on wood.) Seeds are independent
+    drives; frames within a drive are not, which is why the unit is a run."""
+    doc = {"name": f"open_{material}", **OPEN,
+           "surface": [{"material": material, "rect": [-1.0, -30.0, 60.0, 30.0]}]}
+    path = tmp_path / "open.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    cfg = load_sim_config(ROOT / "configs/sim.yaml")
+    avoid = 0
+    for seed in SEEDS:
+        s = run_sim(cfg, world_path=path, seed=seed, duration_s=120.0,
+                    log_dir=str(tmp_path / "logs"), rays_per_zone=64)
+        assert s.get("exit_code", 0) == 0, s.get("faults")
+        avoid += int(s["avoidance_entries"])
+    assert avoid <= 1, f"{avoid} false avoidances in {len(SEEDS)} x 120 s on {material}"
