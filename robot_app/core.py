@@ -38,8 +38,8 @@ LEARN_FRAMES = 30  # frames per sensor of a new floor driven onto before it is f
 LEARN_VALIDATION = 10  # the last of them check the refitted model
 LEARN_TIME_LIMIT_S = 30.0
 LEARN_COOLDOWN_S = 10.0  # after a refusal, that long before trying to learn again
-COVER_ZONES = 9  # a new floor deviates in this many zones of all sensors together at the
-# end (the median of each sensor's last five frames): an object covers one to three
+COVER_SENSORS = 2  # a new floor deviates for this many sensors at the end (most of their
+# last five frames): a small object is in one sensor's view
 
 
 class _Learning:
@@ -48,11 +48,12 @@ class _Learning:
     def __init__(self, t0_s: float, sensors: list[str]) -> None:
         self.t0_s = t0_s
         self.frames: dict[str, list[Frame]] = {s: [] for s in sensors}
-        self.cover: dict[str, deque[int]] = {s: deque(maxlen=5) for s in sensors}
+        self.cover: dict[str, deque[bool]] = {s: deque(maxlen=5) for s in sensors}
+        self.odd: dict[str, int] = dict.fromkeys(sensors, 0)
 
     def add(self, frame: Frame, det: Detection) -> None:
         self.frames[frame.sensor].append(frame)
-        self.cover[frame.sensor].append(int(np.count_nonzero(det.zone_probability >= 0.95)))
+        self.cover[frame.sensor].append(bool(det.is_deviation))
 
     def enough(self, n: int) -> bool:
         return all(len(f) >= n for f in self.frames.values())
@@ -61,12 +62,13 @@ class _Learning:
         return f"{min(len(f) for f in self.frames.values())}/{n} frames"
 
     def cover_text(self) -> str:
-        return "; ".join(f"{s} {list(c)}" for s, c in self.cover.items())
+        return "; ".join(f"{s} {sum(c)} of {len(c)}" for s, c in self.cover.items())
 
     def covers_view(self) -> bool:
-        """A floor, unlike a small object, ends up under many zones."""
-        typical = [sorted(c)[len(c) // 2] for c in self.cover.values() if c]
-        return sum(typical) >= COVER_ZONES
+        """A floor, unlike a small object, ends up under the view of several sensors:
+        ``COVER_SENSORS`` of them deviate in most of their last five frames."""
+        wide = [s for s, c in self.cover.items() if sum(c) >= 3]
+        return len(wide) >= min(COVER_SENSORS, len(self.cover))
 
 
 class Core:
@@ -296,8 +298,13 @@ class Core:
         why = self.floors[frame.sensor].check(frame.histograms)
         lr = self.learning
         if lr is not None:
-            if why:
+            # two frames in a row of one sensor (1.5 cm apart at the slow speed): one noisy
+            # frame does not end it, anything real does before the robot gets there
+            lr.odd[frame.sensor] = lr.odd[frame.sensor] + 1 if why else 0
+            if lr.odd[frame.sensor] >= 2:
                 return self._stop_learning(t, f"{frame.sensor}: {why[0]}", cmd)
+            if why:
+                return Command(0.0, 0.0, "learning", f"{frame.sensor}: checking ({why[0]})")
             lr.add(frame, det)
             if t - lr.t0_s > LEARN_TIME_LIMIT_S:
                 return self._stop_learning(t, "the new floor did not fill the view in time", cmd)

@@ -45,7 +45,8 @@ EDGE_FRACTION = 0.05  # the return's edges: where it rises above, and last is at
 
 
 def _zone_features(h: np.ndarray, stops: np.ndarray, early_before: np.ndarray | None):
-    """``h (n, zones, bins)`` counts -> lead, trail, total (n, zones) and early share."""
+    """``h (n, zones, bins)`` counts -> lead, trail (last bin with a return), trail5 (last at
+    5 % of the peak), total (n, zones) and early share."""
     h = np.asarray(h, dtype=np.float64)
     n, z, b = h.shape
     a = ambient_level(h.reshape(n * z, b)).reshape(n, z, 1)
@@ -67,11 +68,13 @@ def _zone_features(h: np.ndarray, stops: np.ndarray, early_before: np.ndarray | 
     lead = np.where(has, first - 1 + frac, np.nan)
     last = b - 1 - np.argmax(sig[..., ::-1], axis=2)  # the last bin with any return
     trail = np.where(has, last, np.nan).astype(np.float64)
+    last5 = b - 1 - np.argmax(above[..., ::-1], axis=2)  # the last at 5 % of the peak
+    trail5 = np.where(has, last5, np.nan).astype(np.float64)
     early = np.zeros((n, z))
     if early_before is not None:
         before = bins[None, None, :] < early_before[None, :, None]
         early = np.where(has, (rr * before).sum(axis=2) / np.maximum(total, 1e-9), 0.0)
-    return lead, trail, total, early
+    return lead, trail, trail5, total, early
 
 
 @dataclass(frozen=True)
@@ -84,6 +87,8 @@ class FloorGeometry:
     lead_sd: np.ndarray
     trail_mean: np.ndarray
     trail_sd: np.ndarray
+    trail5_mean: np.ndarray
+    trail5_sd: np.ndarray
     early_before: np.ndarray  # bins before this are nearer than the floor
     early_max: np.ndarray
     total_min: np.ndarray
@@ -96,16 +101,17 @@ class FloorGeometry:
         h = np.asarray(h)
         z, b = h.shape[1], h.shape[2]
         stops = np.clip(np.broadcast_to(np.asarray(window_stops), (z,)) + BEYOND_WINDOW, 0, b)
-        lead, trail, total, _ = _zone_features(h, stops, None)
+        lead, trail, trail5, total, _ = _zone_features(h, stops, None)
         has = np.mean(np.isfinite(lead), axis=0) >= 0.9
         lead_c = np.where(np.isfinite(lead), lead, np.nan)
         trail_c = np.where(np.isfinite(trail), trail, np.nan)
         with np.errstate(all="ignore"):
             lm, ls = np.nanmean(lead_c, axis=0), np.nanstd(lead_c, axis=0)
             tm, ts = np.nanmean(trail_c, axis=0), np.nanstd(trail_c, axis=0)
+            t5m, t5s = np.nanmean(trail5, axis=0), np.nanstd(trail5, axis=0)
             lmin = np.nanmin(np.where(np.isfinite(lead_c), lead_c, np.inf), axis=0)
         early_before = np.where(has, np.floor(lmin) - 2.0, stops.astype(np.float64))
-        _, _, _, early = _zone_features(h, stops, early_before)
+        early = _zone_features(h, stops, early_before)[4]
         return cls(
             stops=stops.astype(np.int64),
             has_return=has,
@@ -113,6 +119,8 @@ class FloorGeometry:
             lead_sd=np.nan_to_num(ls),
             trail_mean=np.nan_to_num(tm),
             trail_sd=np.nan_to_num(ts),
+            trail5_mean=np.nan_to_num(t5m),
+            trail5_sd=np.nan_to_num(t5s),
             early_before=early_before,
             early_max=early.max(axis=0),
             total_min=np.where(has, np.nanmin(np.where(total > 0, total, np.nan), axis=0), 0.0)
@@ -125,7 +133,7 @@ class FloorGeometry:
         """``h (zones, bins)`` one frame -> why it is not a plane where the floor is, per
         zone (empty: plane-like)."""
         h = np.asarray(h)[None]
-        lead, trail, total, early = (
+        lead, trail, trail5, total, early = (
             v[0] for v in _zone_features(h, self.stops, self.early_before)
         )
         why = []
@@ -141,17 +149,22 @@ class FloorGeometry:
                         f"{self.lead_mean[z]:.1f})"
                     )
                     continue
-                # a darker floor's far return sinks into the noise sooner: an earlier end
-                # is evidence only when the return is no weaker than the floor's
-                shorter_ok = total[z] < self.total_min[z]
-                gap = trail[z] - self.trail_mean[z]
-                if (gap > 0 or not shorter_ok) and abs(gap) > max(
-                    3 * self.trail_sd[z], TRAIL_TOL_BINS
-                ):
-                    side = "nearer" if trail[z] < self.trail_mean[z] else "farther"
+                # nearer: the last bin with any return (a cliff cuts it); a darker floor's
+                # far return sinks into the noise sooner, so only when no weaker
+                tol = max(3 * self.trail_sd[z], TRAIL_TOL_BINS)
+                if total[z] >= self.total_min[z] and trail[z] < self.trail_mean[z] - tol:
                     why.append(
-                        f"zone {z}: return ends {side} (bin {trail[z]:.0f}, floor "
+                        f"zone {z}: return ends nearer (bin {trail[z]:.0f}, floor "
                         f"{self.trail_mean[z]:.1f})"
+                    )
+                    continue
+                # farther: where it falls to 5 % of its peak (a divot's lower floor is
+                # strong; a weak far tail of a brighter material is not)
+                tol5 = max(3 * self.trail5_sd[z], TRAIL_TOL_BINS)
+                if trail5[z] > self.trail5_mean[z] + tol5:
+                    why.append(
+                        f"zone {z}: return ends farther (bin {trail5[z]:.0f}, floor "
+                        f"{self.trail5_mean[z]:.1f})"
                     )
                     continue
                 if early[z] > self.early_max[z] + EARLY_TOL:
