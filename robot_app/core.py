@@ -5,7 +5,11 @@ robot, in simulation and in replay, so ``replay --check`` is a comparison of two
 
 States: ``calibrating`` -> ``fitting`` -> ``driving`` <-> ``avoiding``, ``stopped`` (a
 sensor is stale or disconnected: the robot waits until every sensor is fresh again), and
-``fault`` (final). Every change of state is an ``Event``.
+``fault`` (final). Every change of state is an ``Event``. Fitting checks the models on a
+validation stretch and may go back to ``calibrating`` for more frames (or refuse: fault).
+``learning``: the policy would avoid a plane where the floor is (another material,
+``robot_app.floor_change``): the robot drives onto it slowly, collecting frames, then
+``fitting`` refits the models with them and it drives on (``policy.learn_new_floors``).
 
 Safety rules that live here (so they replay exactly): a sensor without a frame for
 ``sensor_timeout_s`` (judged at each frame, and at ``tick`` when no frame comes), or one
@@ -115,6 +119,10 @@ class Core:
         if detectors is not None:
             self.detectors = dict(detectors)
             self.state = "driving"
+            # saved models: new floors can be learned only with the frames they were
+            # fitted on (given as extra_calibration)
+            if cfg.policy.learn_new_floors and all(self.extra.get(s) for s in self.sensors):
+                self._fit_floors()
 
     # -- events ------------------------------------------------------------------------
     def _event(self, t_s: float, kind: str, message: str, **data) -> None:

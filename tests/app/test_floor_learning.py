@@ -147,3 +147,35 @@ def test_clear_floors_stay_within_the_false_stop_budget(tmp_path, material):
         assert s.get("exit_code", 0) == 0, s.get("faults")
         avoid += int(s["avoidance_entries"])
     assert avoid <= 1, f"{avoid} false avoidances in {len(SEEDS)} x 120 s on {material}"
+
+
+@pytest.mark.slow
+def test_the_robot_path_on_the_pty_fakes_uses_the_same_rules(tmp_path):
+    """The real TMF8820 and Create 2 drivers on pty fakes fed by the simulator (the
+    robot's code path): the validation stretch runs, the budgeted decision drives, and
+    replay reproduces it."""
+    from robot_app.logbook import read_decisions
+    from robot_app.replay_run import run_replay
+    from robot_app.serial_sim import run_sim_serial
+
+    cfg = load_sim_config(ROOT / "configs/sim.yaml")
+    assert cfg.policy.decision == "budget" and cfg.calibration.validation_frames > 0
+    s = run_sim_serial(
+        cfg,
+        world_path=ROOT / "configs/worlds/default.yaml",
+        seed=0,
+        duration_s=25.0,
+        log_dir=str(tmp_path),
+        rays_per_zone=16,
+    )
+    assert s["exit_code"] == 0, s
+    events = read_events(Path(s["log_dir"]))
+    assert {e.data["sensor"] for e in events if e.kind == "validation"} == set(s["frames"])
+    decisions = read_decisions(Path(s["log_dir"]))
+    driving = [d for d in decisions if d.command.state in ("driving", "avoiding")]
+    assert driving, "never drove after calibrating"
+    assert all(
+        all(x.log_p_value <= 0 for x in d.detections.values()) for d in driving
+    )
+    rep = run_replay(Path(s["log_dir"]), log_dir=str(tmp_path / "replays"))
+    assert rep["check"], rep["check_message"]
