@@ -42,8 +42,8 @@ LEARN_FRAMES = 30  # frames per sensor of a new floor driven onto before it is f
 LEARN_VALIDATION = 10  # the last of them check the refitted model
 LEARN_TIME_LIMIT_S = 30.0
 LEARN_COOLDOWN_S = 10.0  # after a refusal, that long before trying to learn again
-COVER_SENSORS = 2  # a new floor deviates for this many sensors at the end (most of their
-# last five frames): a small object is in one sensor's view
+COVER_FRAMES = 2  # at the end of the drive onto it, a new floor still deviates in this
+# many of a sensor's last five frames
 
 
 class _Learning:
@@ -69,10 +69,10 @@ class _Learning:
         return "; ".join(f"{s} {sum(c)} of {len(c)}" for s, c in self.cover.items())
 
     def covers_view(self) -> bool:
-        """A floor, unlike a small object, ends up under the view of several sensors:
-        ``COVER_SENSORS`` of them deviate in most of their last five frames."""
-        wide = [s for s, c in self.cover.items() if sum(c) >= 3]
-        return len(wide) >= min(COVER_SENSORS, len(self.cover))
+        """A new floor is still in view after the drive onto it; a small object the
+        robot drove toward has left the view below its near edge (~15 cm ahead): at
+        least one sensor deviates in ``COVER_FRAMES`` of its last five frames."""
+        return any(sum(c) >= COVER_FRAMES for c in self.cover.values())
 
 
 class Core:
