@@ -7,11 +7,17 @@ Two layers, used by the simulator's world files and the application's configs al
   keys (YAML keeps the last), files that are not UTF-8 text (binary), files larger than
   ``max_bytes`` (1 MB by default), aliases that expand the document to more than
   ``MAX_YAML_NODES`` nodes (or than it has characters, if more; a "billion laughs" is a
-  few hundred bytes) or refer to themselves. Every
-  failure is a ``ConfigError`` naming the file.
+  few hundred bytes) or refer to themselves, collections nested deeper than
+  ``MAX_YAML_DEPTH`` (refused while scanning, before the parser's cost grows with the
+  depth) and integers of more than ``MAX_INT_DIGITS`` digits. Every failure is a
+  ``ConfigError`` naming the file.
 - ``Reader(data, where, path)``: reads one mapping key by key with types and ranges;
   ``done()`` refuses keys nobody asked for. The messages explain YAML 1.1's surprises:
-  ``3e-2`` (no dot) is text, ``yes``/``no``/``on``/``off`` are booleans.
+  ``3e-2`` (no dot) is text, ``yes``/``no``/``on``/``off`` are booleans. An integer
+  key without its own ``max`` is bounded by ``INT_LIMIT``.
+- ``name_problem(name)`` / ``check_name(name, where)``: the one rule for a name from a
+  file that becomes a file name (a sensor's ``models/<name>.npz``): 1-64 bytes of UTF-8,
+  no slash, backslash or control character (NUL, newline), not ``.`` or ``..``.
 """
 
 from __future__ import annotations
@@ -29,6 +35,14 @@ MAX_YAML_BYTES = 1_000_000
 # after expanding aliases; the largest shipped file has ~200. A text of more characters
 # may have as many nodes (a node takes at least one): one without aliases always passes
 MAX_YAML_NODES = 100_000
+# the deepest shipped file nests 5 levels; a config is read by people
+MAX_YAML_DEPTH = 32
+# the longest integer a config may write out (Python refuses to parse more than 4300)
+MAX_INT_DIGITS = 30
+# an integer key with no max of its own: beyond this no count, seed or size makes sense,
+# and arithmetic with floats would overflow
+INT_LIMIT = 2**63 - 1
+MAX_NAME_BYTES = 64
 
 # YAML 1.1 (PyYAML) needs a dot in a float: "3e-2" and "1E5" are read as strings
 _NUMBER_TEXT = re.compile(r"^[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$")
@@ -36,7 +50,28 @@ _BOOL_HINT = "(YAML 1.1 reads yes/no/on/off/true/false as booleans: quote it)"
 
 
 class _StrictLoader(yaml.SafeLoader):
-    """``SafeLoader`` that refuses a key given twice in one mapping."""
+    """``SafeLoader`` that refuses a key given twice in one mapping, and nesting deeper
+    than ``MAX_YAML_DEPTH`` as soon as the scanner meets it."""
+
+    def fetch_flow_collection_start(self, TokenClass) -> None:
+        if self.flow_level + len(self.indents) >= MAX_YAML_DEPTH:
+            self._too_deep()
+        super().fetch_flow_collection_start(TokenClass)
+
+    def add_indent(self, column: int) -> bool:
+        added = super().add_indent(column)
+        if added and self.flow_level + len(self.indents) > MAX_YAML_DEPTH:
+            self._too_deep()
+        return added
+
+    def _too_deep(self) -> None:
+        raise yaml.scanner.ScannerError(
+            None,
+            None,
+            f"collections nested deeper than {MAX_YAML_DEPTH} levels; a config is not that "
+            "deep (a damaged or hostile file?)",
+            self.get_mark(),
+        )
 
     def construct_mapping(self, node: yaml.Node, deep: bool = False) -> dict:
         if isinstance(node, yaml.MappingNode):
@@ -117,36 +152,65 @@ def _expansion_problem(root: yaml.Node, limit: int) -> str | None:
     """Why the document under ``root`` is refused before it is built, or None: its
     aliases expand it to more than ``limit`` nodes, or one is inside what it names. The
     walk visits each node once (sizes are remembered), so it costs what the text holds."""
-    sizes: dict[int, int] = {}
+    sizes: dict[int, tuple[int, int]] = {}  # node -> (nodes, height)
     open_: set[int] = set()
 
-    def size(node: yaml.Node) -> int:
+    def size(node: yaml.Node, depth: int = 1, at: str = "") -> int:
         key = id(node)
-        if key in sizes:
-            return sizes[key]
+        if key not in sizes:
+            sizes[key] = _measure(node, depth, at)
+        n, height = sizes[key]
+        if depth + height - 1 > MAX_YAML_DEPTH:  # aliases nest what the scanner saw shallow
+            raise _TooDeep(node)
+        return n
+
+    def _measure(node: yaml.Node, depth: int, at: str) -> tuple[int, int]:
+        key = id(node)
         if key in open_:
             raise _Recursive(node)
+        if depth > MAX_YAML_DEPTH:
+            raise _TooDeep(node)
         open_.add(key)
-        n = 1
+        n, height = 1, 1
+        if isinstance(node, yaml.ScalarNode) and node.tag == "tag:yaml.org,2002:int":
+            digits = sum(c.isdigit() for c in node.value)
+            if digits > MAX_INT_DIGITS:
+                raise _TooLong(node, digits, at)
         if isinstance(node, yaml.SequenceNode):
-            children = node.value
+            children = [(x, f"{at}[{i}]") for i, x in enumerate(node.value)]
         elif isinstance(node, yaml.MappingNode):
-            children = [x for pair in node.value for x in pair]
+            children = []
+            for k, v in node.value:
+                name = k.value if isinstance(k, yaml.ScalarNode) else "?"
+                children += [(k, at), (v, f"{at}.{name}" if at else str(name))]
         else:
             children = []
-        for child in children:
-            n += size(child)
+        for child, where in children:
+            n += size(child, depth + 1, where)
+            height = max(height, 1 + sizes[id(child)][1])
             if n > limit:
                 break  # the whole is too large already; no need to count on
         open_.discard(key)
-        sizes[key] = n
-        return n
+        return n, height
 
     try:
         n = size(root)
     except _Recursive as rec:
         line = rec.node.start_mark.line + 1
         return f"the node on line {line} contains an alias (*name) to itself"
+    except _TooDeep as deep:
+        line = deep.node.start_mark.line + 1
+        return (
+            f"its aliases (*name) nest it deeper than {MAX_YAML_DEPTH} levels (at line "
+            f"{line}); write the values out"
+        )
+    except _TooLong as long:
+        mark = long.node.start_mark
+        key = f"{long.at}: " if long.at else ""
+        return (
+            f"{key}an integer of {long.digits} digits (at most {MAX_INT_DIGITS}; line "
+            f"{mark.line + 1}, column {mark.column + 1})"
+        )
     if n > limit:
         return (
             f"its aliases (*name) expand it to more than {limit} nodes "
@@ -158,6 +222,16 @@ def _expansion_problem(root: yaml.Node, limit: int) -> str | None:
 class _Recursive(Exception):
     def __init__(self, node: yaml.Node) -> None:
         self.node = node
+
+
+class _TooDeep(Exception):
+    def __init__(self, node: yaml.Node) -> None:
+        self.node = node
+
+
+class _TooLong(Exception):
+    def __init__(self, node: yaml.Node, digits: int, at: str) -> None:
+        self.node, self.digits, self.at = node, digits, at
 
 
 def _yaml_message(err: yaml.YAMLError) -> str:
@@ -227,6 +301,8 @@ class Reader:
         v = self.raw(key, default)
         if isinstance(v, bool) or not isinstance(v, int):
             raise self.fail(key, f"expected an integer, got {_show(v)}")
+        if max is None and abs(v) > INT_LIMIT:
+            raise self.fail(key, f"must be within +-{INT_LIMIT}, got {_show(v)}")
         if min is not None and v < min:
             raise self.fail(key, f"must be >= {min}, got {v}")
         if max is not None and v > max:
@@ -237,6 +313,13 @@ class Reader:
         v = self.raw(key, default)
         if not isinstance(v, bool):
             raise self.fail(key, f"expected true or false, got {_show(v)}")
+        return v
+
+    def name(self, key: str, default: Any = ..., *, what: str = "a name") -> str:
+        """A string that becomes a file name (``check_name``'s rule)."""
+        v = self.string(key, default)
+        if (why := name_problem(v)) is not None:
+            raise self.fail(key, f"{what} {why}, got {_show(v)}")
         return v
 
     def string(self, key: str, default: Any = ..., *, choices=None) -> str:
@@ -310,6 +393,39 @@ class Reader:
             raise self.fail(
                 extra[0], f"unknown key (expected one of {sorted(self._seen, key=str)})"
             )
+
+
+def name_problem(name: Any) -> str | None:
+    """Why ``name`` cannot become a file name inside a folder, or None. The one rule for
+    every name from a config, a world or a session log that is joined to a folder."""
+    if not isinstance(name, str):
+        return f"must be a string, not {_kind(name)}"
+    if not name:
+        return "must not be empty"
+    try:
+        size = len(name.encode("utf-8"))
+    except UnicodeEncodeError:
+        return "must be valid UTF-8 text"
+    if size > MAX_NAME_BYTES:
+        return f"must be at most {MAX_NAME_BYTES} bytes (UTF-8)"
+    if name in (".", ".."):
+        return "must not be '.' or '..'"
+    bad = [c for c in name if c in "/\\" or ord(c) < 0x20 or 0x7F <= ord(c) < 0xA0]
+    if bad:
+        return (
+            f"must be 1-{MAX_NAME_BYTES} bytes without slashes, backslashes or control "
+            f"characters (it has {bad[0]!r})"
+        )
+    return None
+
+
+def check_name(name: Any, where: str, what: str = "name") -> str:
+    """``name`` if it may become a file name (``name_problem``), else ``ConfigError``
+    naming ``where`` (the file and key it came from)."""
+    if (why := name_problem(name)) is not None:
+        shown = repr(name) if len(repr(name)) <= 80 else repr(name)[:77] + "..."
+        raise ConfigError(f"{where}: {what} {why}, got {shown}")
+    return name
 
 
 def _is_number(v: Any) -> bool:

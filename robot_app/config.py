@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -183,6 +184,7 @@ def config_from_dict(data: Any, where: str = "<dict>") -> AppConfig:
     )
     r.done()
     _check_can_detect(cfg)
+    _check_ports(cfg)
     return cfg
 
 
@@ -220,13 +222,37 @@ def _sensor(r: Reader, default_range: float) -> SensorConfig:
 
 
 def _name(r: Reader) -> str:
-    name = r.string("name")
-    if not name or len(name.encode("utf-8")) > 64 or any(c in name for c in "/\\\n\r\t"):
-        raise r.fail(
-            "name",
-            f"a sensor name is 1-64 bytes without slashes or control characters, got {name!r}",
-        )
-    return name
+    # it becomes a file name (models/<name>.npz): drivers.schema.name_problem's rule
+    return r.name("name", what="a sensor name")
+
+
+def port_identity(port: str) -> str:
+    """What makes two ports the same device: a pyserial URL (``loop://``,
+    ``socket://host:port``) as written, a device path with its symlinks resolved and
+    doubled slashes and ``..`` collapsed (``/dev/serial/by-id/...`` is its ``/dev/ttyACM0``)."""
+    if "://" in port:
+        return port
+    return os.path.realpath(os.path.expanduser(port))
+
+
+def _check_ports(cfg: AppConfig) -> None:
+    """Refuse one device named twice (two sensors, or a sensor and the base), however it
+    is spelled: both readers would take each other's bytes."""
+    keys = [(f"sensors[{i}].port", s.port) for i, s in enumerate(cfg.sensors)]
+    keys.append(("base.port", cfg.base.port if cfg.base.type == "create2" else None))
+    seen: dict[str, tuple[str, str]] = {}
+    for key, port in keys:
+        if port is None:
+            continue
+        ident = port_identity(port)
+        if ident in seen:
+            first_key, first_port = seen[ident]
+            same = f"{first_port!r}" if first_port == port else f"{first_port!r} and {port!r}"
+            raise ConfigError(
+                f"{cfg.source}: {first_key} and {key} name the same device ({same} are "
+                f"{ident}); each sensor and the base need a port of their own"
+            )
+        seen[ident] = (key, port)
 
 
 def _roll(r: Reader) -> float:
@@ -282,7 +308,7 @@ def _calibration(r: Reader | None) -> CalibrationConfig:
     if r is None:
         return CalibrationConfig()
     c = CalibrationConfig(
-        frames=r.integer("frames", 30, min=5),
+        frames=r.integer("frames", 30, min=5, max=1_000_000),
         speed_mps=r.number("speed_mps", 0.05, min=0.0, max=0.3),
         time_limit_s=r.number("time_limit_s", 30.0, min=1.0, max=3600.0),
     )
