@@ -38,13 +38,13 @@ def _write(tmp_path: Path, text: str) -> Path:
 @pytest.mark.parametrize(
     "text, key",
     [
-        ("calibration: {frames: %d}\n" % 10**299, "calibration.frames"),  # was OverflowError
-        ("calibration: {frames: %d}\n" % 10**25, "calibration.frames"),
-        ("calibration: {frames: 1%s}\n" % ("0" * 4999), "calibration.frames"),  # was ValueError
-        ("detector: {random_state: %d}\n" % 2**70, "detector.random_state"),
-        ("sim: {seed: -%d}\n" % 10**40, "sim.seed"),
-        ("policy: {enter_k: %d, enter_n: %d}\n" % (2**64, 2**64), "policy.enter_k"),
-        ("range_m: 1%s\n" % ("0" * 400), "range_m"),
+        (f"calibration: {{frames: {10**299}}}\n", "calibration.frames"),  # was OverflowError
+        (f"calibration: {{frames: {10**25}}}\n", "calibration.frames"),
+        (f"calibration: {{frames: 1{'0' * 4999}}}\n", "calibration.frames"),  # was ValueError
+        (f"detector: {{random_state: {2**70}}}\n", "detector.random_state"),
+        (f"sim: {{seed: -{10**40}}}\n", "sim.seed"),
+        (f"policy: {{enter_k: {2**64}, enter_n: {2**64}}}\n", "policy.enter_k"),
+        (f"range_m: 1{'0' * 400}\n", "range_m"),
     ],
 )
 def test_huge_integers_are_config_errors_naming_file_and_key(tmp_path, text, key):
@@ -145,7 +145,7 @@ BAD_NAMES = ["../../x", "/abs", "a/b", "a\\b", "a\x00b", "a\nb", "..", ".", "", 
 @pytest.mark.parametrize("name", BAD_NAMES)
 def test_names_that_would_leave_their_folder_are_refused(name):
     assert name_problem(name) is not None
-    with pytest.raises(ConfigError, match="world.yaml: sensors"):
+    with pytest.raises(ConfigError, match=r"world\.yaml: sensors"):
         check_name(name, "world.yaml: sensors[0].name")
     with pytest.raises(ConfigError, match=r"c\.yaml: sensors\[0\]\.name"):
         config_from_dict({"sensors": [{"name": name}]}, where="c.yaml")
