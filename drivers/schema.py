@@ -247,6 +247,8 @@ class Reader:
     """Reads one mapping; ``done()`` refuses keys nobody asked for."""
 
     def __init__(self, data: Any, where: str, path: str) -> None:
+        if data is None and not path:
+            raise ConfigError(f"{where}: the file is empty (expected a mapping of keys)")
         if not isinstance(data, dict):
             raise ConfigError(
                 f"{where}: {path or 'top level'}: expected a mapping, got {_kind(data)}"

@@ -181,6 +181,15 @@ class SessionLog:
                 log.error("closing the session log: %s", err)
 
 
+def check_session_dir(logdir: Path) -> None:
+    """``FrameLogError`` unless ``logdir`` is an existing folder (before its contents are
+    looked for: "no config.yaml" about a path that does not exist misleads)."""
+    if not logdir.exists():
+        raise FrameLogError(f"{logdir}: no such session folder (it does not exist)")
+    if not logdir.is_dir():
+        raise FrameLogError(f"{logdir}: not a session folder (it is a file)")
+
+
 def read_jsonl(path: Path) -> list[dict[str, Any]]:
     """Records of a JSON-lines file; a torn *last* line (a crash mid-write) is skipped,
     a bad line before the end is an error naming the line."""

@@ -36,6 +36,7 @@ from robot_app.logbook import (
     EVENTS,
     FRAMES,
     MODELS,
+    check_session_dir,
     read_decisions,
     read_events,
 )
@@ -160,6 +161,7 @@ def run_replay(
 ) -> dict[str, Any]:
     """Replay one session; the summary holds ``check`` (bool) and ``check_message``."""
     logdir = Path(logdir)
+    check_session_dir(logdir)
     for need in (CONFIG, FRAMES, DECISIONS, EVENTS):
         if not (logdir / need).exists():
             raise FrameLogError(f"{logdir}: not a session log (no {need})")

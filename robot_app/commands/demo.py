@@ -14,9 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from drivers.errors import ConfigError
-from robot_app.detection import DistanceModel, PeakModel, SurfaceModel
-from robot_app.evaluation.datasets import band_split, load_plane_sweep
-from robot_app.evaluation.metrics import auroc
 
 BANDS_M = ((0.0125, 0.02), (0.02, 0.05), (0.05, 1.0))
 MIN_FIT = 4  # frames: every fold model (and its inner folds) needs two to fit
@@ -59,6 +56,11 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     if args.save_model is not None:
         _check_save_path(args.save_model)
+    # the detectors import scikit-learn: only once the command runs, not for --help
+    from robot_app.detection import DistanceModel, PeakModel, SurfaceModel
+    from robot_app.evaluation.datasets import band_split, load_plane_sweep
+    from robot_app.evaluation.metrics import auroc
+
     if args.data is not None:
         _check_data_path(args.data)
     sweep = load_plane_sweep(args.data)

@@ -29,11 +29,8 @@ from drivers.errors import ConfigError
 from robot_app.commands import common
 from robot_app.commands.dataset import check_flags
 from robot_app.evaluation.datasets import load_dataset
-from robot_app.evaluation.plots import write_plots
 from robot_app.evaluation.pool import n_workers
 from robot_app.evaluation.progress import ProgressBar
-from robot_app.evaluation.report import report_md
-from robot_app.evaluation.run import evaluate
 from robot_app.evaluation.simdata import KINDS, emulator_commit, git_commit
 
 FORWARD_BUDGET_S = 180.0
@@ -77,6 +74,9 @@ def _clean(x):
 
 
 def _write(out: Path, metrics: dict, header: str) -> None:
+    from robot_app.evaluation.plots import write_plots  # matplotlib: only here
+    from robot_app.evaluation.report import report_md
+
     out.mkdir(parents=True, exist_ok=True)
     plots = {kind: write_plots(kind, sec, out) for kind, sec in metrics.items()}
     (out / "metrics.json").write_text(json.dumps(_clean(metrics), indent=1) + "\n")
@@ -99,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
     bar = ProgressBar(sys.stderr)
     if not args.all:
         ds = load_dataset(args.dataset, planar_m=args.planar_distance, band_m=args.band)
+        from robot_app.evaluation.run import evaluate  # the detectors (scikit-learn)
+
         t0 = time.perf_counter()
         sec = evaluate(ds, repeats=args.repeats, workers=args.workers, progress=bar)
         dt = time.perf_counter() - t0
@@ -118,6 +120,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run_all(args: argparse.Namespace, bar: ProgressBar) -> int:
     from robot_app.commands.dataset import make
+    from robot_app.evaluation.run import evaluate
 
     metrics, timing = {}, {}
     load = os.getloadavg()

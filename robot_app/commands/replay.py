@@ -41,6 +41,9 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from robot_app.logbook import check_session_dir
+
+    check_session_dir(args.logdir)  # before the detectors' imports
     from robot_app.replay_run import run_replay
 
     sinks = common.rerun_sinks(args, headless=not args.realtime)

@@ -1,15 +1,4 @@
-"""``robot-app calibrate-then-drive`` and ``robot-app calibrate``: the real robot.
-
-calibrate-then-drive: the robot (three TMF8820s and a Create 2, or a null base) starts in
-a clear area, drives forward slowly collecting frames, fits one surface model per sensor,
-then drives and avoids whatever the models call a deviation, until Ctrl-C. ``--models``
-reuses saved models and skips calibration.
-
-calibrate: only the calibration; the models (with their calibration frames) are saved in
-the session log, and with ``--append DIR`` this floor's frames are added to the models in
-DIR and the models refitted there: one model per sensor for several floors (the paper's
-"All" model). Without it a change of floor is a deviation (the paper's Table II).
-"""
+"""``robot-app calibrate-then-drive`` and ``robot-app calibrate``: the real robot."""
 
 from __future__ import annotations
 
@@ -18,6 +7,23 @@ import sys
 from pathlib import Path
 
 from robot_app.commands import common
+
+DRIVE_DOC = """\
+the robot (three TMF8820s and a Create 2, or a null base) starts in a clear area, drives
+forward slowly collecting frames, fits one surface model per sensor, then drives and
+avoids whatever the models call a deviation, until Ctrl-C. --models DIR reuses saved
+models (a session's models/ folder) and skips calibration.
+"""
+
+CALIBRATE_DOC = """\
+only the calibration: the robot drives forward slowly collecting frames and fits one
+surface model per sensor; the models (with their calibration frames) are saved in the
+session log, and with --append DIR this floor's frames are added to the models in DIR
+and the models refitted there: one model per sensor for several floors (the paper's
+"All" model). Without it a change of floor is a deviation (the paper's Table II). The
+saved folder is written whole or not at all. To drive with these models, give their
+folder to calibrate-then-drive (its option for saved models).
+"""
 
 
 def _common(p) -> None:
@@ -40,7 +46,7 @@ def add_parser(sub) -> None:
     p = sub.add_parser(
         "calibrate-then-drive",
         help="on the robot: calibrate on the floor ahead, then drive and avoid",
-        description=__doc__,
+        description=DRIVE_DOC,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _common(p)
@@ -61,7 +67,7 @@ def add_parser(sub) -> None:
     c = sub.add_parser(
         "calibrate",
         help="on the robot: calibrate only, and save the models",
-        description=__doc__,
+        description=CALIBRATE_DOC,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     _common(c)
@@ -77,9 +83,10 @@ def add_parser(sub) -> None:
 
 def _run(args, **kw) -> int:
     from robot_app.config import load_config
-    from robot_app.robot_run import run_robot
 
     cfg = load_config(args.config)
+    from robot_app.robot_run import run_robot  # the detectors: only for a good config
+
     sinks = common.rerun_sinks(args)
     progress = common.Progress("robot", None)
     sinks.append(progress)

@@ -27,7 +27,6 @@ import numpy as np
 
 from drivers.errors import ConfigError, DriverError
 from drivers.tmf8820.zones import N_ZONES, zone_centres_deg, zone_grid
-from robot_app.detection import ambient_level
 
 SIDE_DEG = 3.0  # a zone whose centre is this far left (right) of the axis is on that side
 DROP_FRACTION = 0.5  # a zone "dropped" when it lost at least this share of its floor return
@@ -102,6 +101,8 @@ def floor_return_drop(before: np.ndarray, after: np.ndarray, sigma: float = 5.0)
     half of its peak; the drop is ``1 - after / before`` summed over those bins, in
     [0, 1] (nan where the clear view had no return: a peak under five times the shot
     noise of the ambient level)."""
+    from robot_app.detection.ambient import ambient_level  # not the whole package
+
     b, a = (np.asarray(x, float) for x in (before, after))
     if b.ndim != 3 or a.ndim != 3 or b.shape[1:] != a.shape[1:] or len(b) == 0 or len(a) == 0:
         raise ValueError(

@@ -69,8 +69,6 @@ def add_parser(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from robot_app.sim_run import run_sim
-
     cfg = common.load_sim_config(args.config)
     sim = cfg.sim
     if args.world is not None:  # configs/worlds/... from another folder: the project's
@@ -109,11 +107,15 @@ def run(args: argparse.Namespace) -> int:
         sinks=sinks,
         progress=progress,
     )
+    # the simulator and the detectors (pymunk, scikit-learn) are imported once the flags
+    # and the config are known good: an error costs no heavy import
     if args.serial:
         from robot_app.serial_sim import run_sim_serial
 
         summary = run_sim_serial(cfg, **run)  # real time by nature
     else:
+        from robot_app.sim_run import run_sim
+
         summary = run_sim(cfg, realtime=args.realtime, **run)
     common.print_summary(summary, sys.stdout)
     return common.exit_code(int(summary.get("exit_code", 0)), sinks)
