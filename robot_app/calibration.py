@@ -19,6 +19,7 @@ from drivers.errors import FrameLogError, ModelError, ModelFileError
 from drivers.framelog import FrameLogReader, FrameLogWriter
 from drivers.tmf8820.frame import Frame
 from robot_app.config import DetectorConfig
+from robot_app.model_set import load_sensor_model, recover_model_set, save_model_set
 from robot_app.sensor_models import SensorDetector
 
 log = logging.getLogger(__name__)
@@ -83,7 +84,7 @@ def save_models(
     write the disk refuses (a full disk) names the folder."""
     directory = Path(directory)
     try:
-        _save_models(directory, detectors, frames)
+        save_model_set(directory, detectors, lambda d: _save_models(d, detectors, frames))
     except OSError as err:
         if err.filename:
             raise
@@ -116,6 +117,7 @@ def _save_models(
 
 
 def read_index(directory: Path) -> dict:
+    recover_model_set(directory)  # a save that died mid-way: the old set or the new
     path = Path(directory) / INDEX
     try:
         index = json.loads(path.read_text(encoding="utf-8"))
@@ -154,7 +156,7 @@ def load_models(
                 f"{directory}: the model of {name!r} was fitted for range {entry['range_m']} m; "
                 f"the config asks for {ranges_m[name]} m (recalibrate, or change range_m)"
             )
-        det = SensorDetector.load(name, kind, ranges_m[name], directory / f"{name}.npz")
+        det = load_sensor_model(directory, name, kind, ranges_m[name])
         if entry.get("hash") and det.hash != entry["hash"]:
             raise ModelFileError(
                 f"{directory / f'{name}.npz'}: its model (hash {det.hash}) is not the one "

@@ -102,4 +102,8 @@ def run_drive(args: argparse.Namespace) -> int:
 
 
 def run_calibrate(args: argparse.Namespace) -> int:
+    if args.append is not None:  # a save there that died mid-way: its old set, or its new
+        from robot_app.model_set import recover_model_set
+
+        recover_model_set(args.append)
     return _run(args, calibrate_only=True, append=args.append)
