@@ -12,7 +12,8 @@ One file. It is a zip (numpy's ``.npz``) holding the learned arrays and one more
 constructor parameter, the learned sizes and windows, and every array's dtype, shape and
 bytes in a fixed order: a file that was truncated, edited (``target_fpr`` included) or
 mixed up is refused. Reading never trusts the file: each zip member is read whole with its
-CRC checked and size bounded before numpy parses it, object (pickle) members are refused
+CRC checked and size bounded (the declared sizes before inflating, and the inflated
+bytes in bounded chunks while inflating) before numpy parses it, object (pickle) members are refused
 before parsing, only JSON is parsed, parameters and arrays are validated, and anything
 that goes wrong raises ``ModelFileError`` naming the file. Nothing in a model file can
 run code. Writes go to a temporary file that replaces the target only when complete, so
@@ -40,6 +41,10 @@ from .mixture import SphericalMixture
 FORMAT = "robot_app.detector"
 FORMAT_VERSION = 2
 MAX_FILE_BYTES = 256 * 2**20  # a model is kilobytes to a few megabytes
+# what its members may inflate to, together: checked against the sizes the zip declares
+# before anything is inflated, and counted while inflating (a header may lie)
+MAX_INFLATED_BYTES = 32 * 2**20
+_CHUNK = 1 << 20
 _ARRAYS = (
     "weights",
     "means",
@@ -177,15 +182,21 @@ def _read_members(path: Path) -> dict[str, np.ndarray]:
     try:
         with zipfile.ZipFile(path) as z:
             infos = z.infolist()
-            if sum(i.file_size for i in infos) > MAX_FILE_BYTES:
-                raise ModelFileError(f"{path}: members too large for a model file")
+            declared = sum(i.file_size for i in infos)
+            if declared > MAX_INFLATED_BYTES:
+                raise ModelFileError(
+                    f"{path}: its members declare {declared} bytes inflated, more than a "
+                    f"model file holds ({MAX_INFLATED_BYTES}); refused before inflating"
+                )
+            budget = MAX_INFLATED_BYTES
             for info in infos:
                 name = info.filename
                 if not name.endswith(".npy") or name[:-4] in out:
                     raise ModelFileError(f"{path}: unexpected member {name!r}")
                 if info.flag_bits & 0x1:
                     raise ModelFileError(f"{path}: member {name!r} is encrypted")
-                data = z.read(info)  # checks the member's CRC-32
+                data = _inflate(path, z, info, min(info.file_size, budget))
+                budget -= len(data)
                 buf = io.BytesIO(data)
                 version = np.lib.format.read_magic(buf)
                 if version == (1, 0):
@@ -208,6 +219,23 @@ def _read_members(path: Path) -> dict[str, np.ndarray]:
             f"{path}: not a readable model file ({type(err).__name__}: {err})"
         ) from err
     return out
+
+
+def _inflate(path: Path, z: zipfile.ZipFile, info: zipfile.ZipInfo, limit: int) -> bytes:
+    """A member's bytes, inflated in bounded chunks: more than ``limit`` (its declared
+    size, within the file's budget) is refused as soon as it shows, so a member whose
+    header lies about its size costs at most ``limit`` bytes. The CRC-32 is checked."""
+    parts, n = [], 0
+    with z.open(info) as f:  # ZipExtFile checks the CRC-32 at the end of the member
+        while chunk := f.read(min(_CHUNK, limit - n + 1)):
+            n += len(chunk)
+            if n > limit:
+                raise ModelFileError(
+                    f"{path}: member {info.filename!r} inflates beyond the {limit} bytes "
+                    "it may hold; refused"
+                )
+            parts.append(chunk)
+    return b"".join(parts)
 
 
 def load_detector(path: str | os.PathLike, cls):
