@@ -190,26 +190,55 @@ def check_session_dir(logdir: Path) -> None:
         raise FrameLogError(f"{logdir}: not a session folder (it is a file)")
 
 
-def read_jsonl(path: Path) -> list[dict[str, Any]]:
+MAX_LINE_BYTES = 1 << 20  # a decision of several sensors is a few kB; an event less
+
+
+def read_jsonl(path: Path, *, max_line_bytes: int = MAX_LINE_BYTES) -> list[dict[str, Any]]:
     """Records of a JSON-lines file; a torn *last* line (a crash mid-write) is skipped,
-    a bad line before the end is an error naming the line."""
+    a bad line before the end is an error naming the line. Read line by line with a
+    bound: a line longer than ``max_line_bytes`` (a runaway or hostile tail, whatever its
+    size) is damage, an error naming its line number, found without holding it."""
     path = Path(path)
     if not path.is_file():
         raise FrameLogError(f"{path}: no such file")
-    lines = path.read_text(encoding="utf-8", errors="replace").split("\n")
     out = []
-    last = len(lines) - 1
-    while last >= 0 and lines[last] == "":
-        last -= 1
-    for i, line in enumerate(lines[: last + 1]):
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError as err:
-            if i == last:
-                log.warning("%s: skipping a torn last line (%d bytes)", path, len(line))
+    pending: tuple[int, bytes] | None = None  # a line that did not parse: torn if last
+    blank: int | None = None  # the first empty line since the last record
+    with path.open("rb") as f:
+        number = 0
+        while True:
+            raw = f.readline(max_line_bytes + 1)
+            if not raw:
                 break
-            raise FrameLogError(f"{path}: line {i + 1} is not JSON: {err}") from err
+            number += 1
+            if len(raw) > max_line_bytes:
+                raise FrameLogError(
+                    f"{path}: line {number} is longer than {max_line_bytes} bytes (damaged, "
+                    "or not a session log's file)"
+                )
+            line = raw[:-1] if raw.endswith(b"\n") else raw
+            if not line:  # empty: fine at the end, an error before a record
+                blank = number if blank is None else blank
+                continue
+            if pending is not None:  # a bad line with more after it: not a torn tail
+                raise _bad_line(path, *pending)
+            if blank is not None:
+                raise _bad_line(path, blank, b"")
+            try:
+                out.append(json.loads(line.decode("utf-8", errors="replace")))
+            except json.JSONDecodeError:
+                pending = (number, line)
+    if pending is not None:
+        log.warning("%s: skipping a torn last line (%d bytes)", path, len(pending[1]))
     return out
+
+
+def _bad_line(path: Path, number: int, line: bytes) -> FrameLogError:
+    try:
+        json.loads(line.decode("utf-8", errors="replace"))
+    except json.JSONDecodeError as err:
+        return FrameLogError(f"{path}: line {number} is not JSON: {err}")
+    return FrameLogError(f"{path}: line {number} is not JSON")
 
 
 def read_decisions(session: Path) -> list[Decision]:

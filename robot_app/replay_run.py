@@ -24,9 +24,11 @@ from drivers.framelog import FrameLogReader
 from drivers.schema import load_yaml
 from robot_app.calibration import (
     CALIBRATION_FRAMES,
+    INDEX,
     fit_detectors,
     load_calibration_frames,
     load_models,
+    read_index,
 )
 from robot_app.config import AppConfig, config_from_dict
 from robot_app.core import Core
@@ -102,15 +104,65 @@ def notices_from_events(logdir: Path) -> list[SensorNotice]:
 
 
 def compare(recorded: list[Decision], replayed: list[Decision]) -> tuple[bool, str]:
-    """Whether every decision equals the recorded one; the first difference if not."""
+    """Whether every decision equals the recorded one, made by the same models (each
+    detection's ``model_hash``); the first difference if not."""
     for i, (a, b) in enumerate(zip(recorded, replayed, strict=False)):
-        if (why := a.difference(b)) is not None:
+        if (why := a.difference(b) or _model_difference(a, b)) is not None:
             return False, (
                 f"decision {i} (seq {a.seq}, t {a.t_s:.3f} s, sensor {a.sensor}) differs: {why}"
             )
     if len(recorded) != len(replayed):
         return False, f"recorded {len(recorded)} decisions, replayed {len(replayed)}"
     return True, f"all {len(recorded)} decisions identical"
+
+
+def _model_difference(a: Decision, b: Decision) -> str | None:
+    """The first sensor whose detection was made by another model than recorded."""
+    for name, d in a.detections.items():
+        e = b.detections.get(name)
+        if e is not None and d.model_hash != e.model_hash:
+            return (
+                f"{name}'s model: recorded model_hash {d.model_hash}, replayed {e.model_hash} "
+                "(the session's models/ are not the models it drove with, or the replay "
+                "fitted others)"
+            )
+    return None
+
+
+def models_folder_difference(logdir: Path, recorded: list[Decision]) -> str | None:
+    """Whether the session's ``models/`` still hold the models its decisions were made
+    with: each sensor's model hash in ``models.json`` against the ``model_hash`` of its
+    last recorded detection. None when they agree (or the session saved no models)."""
+    d = Path(logdir) / MODELS
+    if not (d / INDEX).exists():
+        return None
+    try:
+        index = read_index(d)
+    except ModelFileError as err:
+        return f"{d}: {err}"
+    last: dict[str, str] = {}
+    for dec in recorded:
+        for name, det in dec.detections.items():
+            last[name] = det.model_hash
+    for name, rec_hash in last.items():
+        saved = index.get(name, {}).get("hash")
+        if saved and saved != rec_hash:
+            return (
+                f"{d}: the model of {name!r} (hash {saved}) is not the one the session "
+                f"drove with (its decisions record model_hash {rec_hash}): the models "
+                "folder was replaced or changed"
+            )
+    return None
+
+
+def torn_note(torn_at: int | None, frames: int) -> str:
+    """What a torn frame log means for the replay, for the summary and ``--check``."""
+    if torn_at is None:
+        return ""
+    return (
+        f"the frame log {FRAMES} is torn at byte {torn_at} (a crash mid-write): "
+        f"replayed the {frames} complete frames before it"
+    )
 
 
 def integrate_commands(
@@ -250,6 +302,11 @@ def run_replay(
     )
     result = runner.run()
     ok, message = compare(recorded, result.decisions)
+    if ok and (why := models_folder_difference(logdir, recorded)) is not None:
+        ok, message = False, why
+    torn = torn_note(reader.torn_at if reader.torn_tail else None, len(frames))
+    if torn:
+        message = f"{message}; {torn}"
     if rec_pose:
         path = [d.pose for d in recorded if d.pose is not None]
         path_kind = "true pose (simulation)"
@@ -273,6 +330,8 @@ def run_replay(
             "check_message": message,
             "recorded_decisions": len(recorded),
             "torn_tail": reader.torn_tail,
+            "torn_at": reader.torn_at if reader.torn_tail else None,
+            "frame_log": torn or f"{FRAMES}: whole",
             "path_from": path_kind,
             "distance_m": distance_of(path),
             "path_contacts": contacts,

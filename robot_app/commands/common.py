@@ -164,6 +164,8 @@ def print_summary(summary: dict[str, Any], out: TextIO) -> None:
         "  frames: "
         + ", ".join(f"{k} {v} ({dropped.get(k, 0)} dropped)" for k, v in frames.items())
     )
+    if summary.get("torn_tail"):
+        lines.append(f"  {summary.get('frame_log') or 'the frame log is torn'}")
     if "avoidance_entries" in summary:
         lines.append(
             f"  avoidance manoeuvres: {summary['avoidance_entries']}, "
