@@ -20,6 +20,13 @@ FLAT_TOP_MIN_COUNTS = 1000.0  # ... when the maximum is this far above ambient
 RETURN_SIGMAS = 6.0  # a return: some kept bin this many Poisson sigmas above ambient ...
 RETURN_MIN_COUNTS = 20.0  # ... and at least this many counts above it
 FIRST_FLOOR_BIN = 17  # bins 13-16 (0-6 cm) hold the cover-glass crosstalk every zone shows
+# Shot noise: a bin's count over frames varies at least as a Poisson count does (variance
+# ~ mean; real and emulated frames show a median variance/mean of 1.0-1.4). A zone whose
+# bins vary this many times less is a stuck sensor repeating a frame with a count's jitter
+SHOT_NOISE_MIN_RATIO = 0.2
+SHOT_NOISE_MIN_COUNTS = 10.0  # bins with a mean below this are left out (too few counts)
+SHOT_NOISE_MIN_BINS = 8  # ... and a zone with fewer such bins is not judged
+SHOT_NOISE_MIN_FRAMES = 3
 
 
 def check_calibration_frames(
@@ -47,7 +54,11 @@ def check_calibration_frames(
     zero (a dead sensor) or whose every zone is constant (a flat frame); counts at the
     24-bit ceiling or a zone peak clipped flat over ``FLAT_TOP_BINS`` bins (saturation,
     pile-up flat tops); two identical frames (a stuck sensor or a repeated read: real
-    frames carry shot noise and never repeat); a zone all zero in every frame; a zone with
+    frames carry shot noise and never repeat); frames that vary less than shot noise
+    would make them (a zone whose bins' variance over the frames is below
+    ``SHOT_NOISE_MIN_RATIO`` of their mean count, in the median over its bins of at least
+    ``SHOT_NOISE_MIN_COUNTS``: one frame repeated with a count or two of jitter); a zone
+    all zero in every frame; a zone with
     no return (``RETURN_SIGMAS`` Poisson sigmas and ``RETURN_MIN_COUNTS`` above its
     ambient) inside its trim window, from bin ``FIRST_FLOOR_BIN`` on (before it, the
     cover glass's crosstalk), in any frame.
@@ -117,6 +128,7 @@ def check_calibration_frames(
                 f"{same[:5].tolist()} are identical); a stuck sensor or a repeated read: "
                 "real frames carry shot noise and never repeat"
             )
+    _check_shot_noise(h, where)
     dead = ~h.any(axis=(0, 2))
     if dead.any():
         raise ModelError(
@@ -145,4 +157,33 @@ def check_calibration_frames(
             f"{where}: zone(s) {zs} show no return above ambient inside the trim window "
             f"{[windows[z] for z in zs]} in any of {n} frames: they never see the floor in "
             "the detection range (blocked, pointing away, or the range is too short)"
+        )
+
+
+def shot_noise_ratio(h: np.ndarray) -> np.ndarray:
+    """Per zone, the median over its bins (mean count >= ``SHOT_NOISE_MIN_COUNTS``) of
+    the bin's variance over the frames divided by its mean: about 1 or more for real
+    counts (Poisson), NaN where too few bins have counts. ``h``: (n, zones, bins)."""
+    mean = h.mean(axis=0)
+    var = h.var(axis=0, ddof=1)
+    out = np.full(h.shape[1], np.nan)
+    for z in range(h.shape[1]):
+        ok = mean[z] >= SHOT_NOISE_MIN_COUNTS
+        if ok.sum() >= SHOT_NOISE_MIN_BINS:
+            out[z] = float(np.median(var[z, ok] / mean[z, ok]))
+    return out
+
+
+def _check_shot_noise(h: np.ndarray, where: str) -> None:
+    if h.shape[0] < SHOT_NOISE_MIN_FRAMES:
+        return
+    ratio = shot_noise_ratio(h)
+    low = np.flatnonzero(np.nan_to_num(ratio, nan=np.inf) < SHOT_NOISE_MIN_RATIO)
+    if low.size:
+        z = int(low[0])
+        raise ModelError(
+            f"{where}: zone(s) {low.tolist()} vary far less than shot noise over the "
+            f"{h.shape[0]} frames (zone {z}: variance {ratio[z]:.3g} x the mean count; "
+            f"real counts give about 1, at least {SHOT_NOISE_MIN_RATIO}): a stuck sensor "
+            "repeating one frame with a little jitter"
         )
