@@ -33,6 +33,7 @@ import yaml
 
 from drivers.errors import FrameLogError
 from drivers.framelog import FrameLogWriter
+from drivers.schema import check_name
 from robot_app.records import Decision, Detection, Event
 
 log = logging.getLogger(__name__)
@@ -48,6 +49,7 @@ MODELS = "models"
 def new_session_dir(log_dir: str | Path, mode: str) -> Path:
     """A fresh ``<log_dir>/<UTC time>-<mode>`` folder (suffixed if the name is taken)."""
     root = Path(log_dir)
+    check_name(mode, f"{root}", "a session mode")  # it becomes the folder's name
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S.%fZ")
     for k in range(1000):
         path = root / (f"{stamp}-{mode}" + (f"-{k}" if k else ""))

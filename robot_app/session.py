@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from drivers.errors import ConfigError
+from drivers.schema import check_name
 from robot_app.config import AppConfig, SensorConfig
 from robot_app.logbook import SessionLog, new_session_dir
 from robot_app.policy import Mount, Policy, max_cruise_mps
@@ -26,15 +27,29 @@ log = logging.getLogger(__name__)
 
 
 def mounts_for(sensors: list[SensorConfig]) -> list[Mount]:
+    """The policy's mounts; every sensor name is checked first with the config's rule
+    for names that become file names (``models/<name>.npz``), whichever loader made it."""
+    check_sensor_names(sensors)
     return [
         Mount(s.name, tuple(s.position_m), s.yaw_deg, s.pitch_deg, s.roll_deg, s.range_m)
         for s in sensors
     ]
 
 
+def check_sensor_names(sensors: list[SensorConfig], where: str = "sensors") -> None:
+    """``ConfigError`` for a sensor name that cannot be a file name (``../x``, ``/x``,
+    NUL, newline: ``drivers.schema.check_name``) or that two sensors share."""
+    seen: set[str] = set()
+    for i, s in enumerate(sensors):
+        check_name(s.name, f"{where}[{i}].name", "a sensor name")
+        if s.name in seen:
+            raise ConfigError(f"{where}[{i}].name: two sensors are named {s.name!r}")
+        seen.add(s.name)
+
+
 def sensors_from_world(world, cfg: AppConfig) -> list[SensorConfig]:
     """The world's mounts, with each sensor's range from the config (by name) or its
-    default ``range_m``."""
+    default ``range_m``; their names checked (``check_sensor_names``)."""
     by_name = {s.name: s for s in cfg.sensors}
     out = []
     for m in world.sensors:
@@ -42,6 +57,7 @@ def sensors_from_world(world, cfg: AppConfig) -> list[SensorConfig]:
         out.append(
             SensorConfig(m.name, None, tuple(m.position), m.yaw_deg, m.pitch_deg, m.roll_deg, rng)
         )
+    check_sensor_names(out, f"{getattr(world, 'source', None) or 'the world'}: sensors")
     return out
 
 
@@ -216,6 +232,7 @@ __all__ = [
     "build_policy",
     "check_config_sensors",
     "check_ranges",
+    "check_sensor_names",
     "close_sinks",
     "distance_of",
     "make_log",

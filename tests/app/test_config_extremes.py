@@ -230,3 +230,32 @@ def test_printable_names_round_trip_through_a_config_file(tmp_path):
     names = ["centre", "left", "right-low", string.ascii_letters[:20]]
     text = yaml.safe_dump({"sensors": [{"name": n} for n in names]})
     assert [s.name for s in load_config(_write(tmp_path, text)).sensors] == names
+
+
+# -- names checked where they become paths, even if a loader forgot --------------------
+@pytest.mark.parametrize("name", ["../../x", "/abs", "a\x00b", "a\nb"])
+def test_a_world_sensor_name_is_checked_when_the_session_takes_it(name):
+    from types import SimpleNamespace
+
+    from robot_app.config import AppConfig
+    from robot_app.session import mounts_for, sensors_from_world
+
+    mount = SimpleNamespace(
+        name=name, position=(0.16, 0.0, 0.1), yaw_deg=0.0, pitch_deg=17.1, roll_deg=0.0
+    )
+    world = SimpleNamespace(sensors=[mount], source="worlds/evil.yaml")
+    with pytest.raises(ConfigError, match=r"worlds/evil\.yaml: sensors\[0\]\.name"):
+        sensors_from_world(world, AppConfig())
+    from robot_app.config import SensorConfig
+
+    with pytest.raises(ConfigError, match="a sensor name"):
+        mounts_for([SensorConfig(name)])
+
+
+def test_a_session_mode_that_is_not_a_file_name_is_refused(tmp_path):
+    from robot_app.logbook import new_session_dir
+
+    with pytest.raises(ConfigError):
+        new_session_dir(tmp_path / "logs", "../escape")
+    assert not (tmp_path / "logs").exists()
+    assert new_session_dir(tmp_path / "logs", "sim").parent == tmp_path / "logs"
