@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 import robot_app
 
 
@@ -55,6 +57,7 @@ def test_demo_refuses_a_bad_save_path_before_the_run(tmp_path):
     assert r.returncode == 2 and "not a regular file" in r.stderr
 
 
+@pytest.mark.slow
 def test_calibrate_emulator_dry_run_writes_nothing():
     """The fit's determinism against the committed optics is tests/sim/test_optics.py's;
     here: the command runs, prints its table, and a dry run leaves the files alone."""

@@ -70,6 +70,7 @@ def test_huge_integers_are_config_errors_naming_file_and_key(tmp_path, text, key
     value=st.one_of(
         st.integers(min_value=-(10**40), max_value=10**40),
         st.integers(min_value=10**40, max_value=10**60),
+        st.integers(min_value=10**300, max_value=10**320),  # was OverflowError
         st.floats(allow_nan=True, allow_infinity=True),
         st.booleans(),
         st.text(max_size=20),

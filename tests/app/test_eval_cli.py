@@ -48,6 +48,7 @@ def test_dataset_is_deterministic_and_eval_writes_the_cliff_report(tmp_path):
     assert "fit_samples" not in m["cliff"]
 
 
+@pytest.mark.slow
 def test_eval_all_generates_every_dataset_and_one_report(tmp_path, capsys):
     out = tmp_path / "rep"
     args = ["eval", "--all", "--out", str(out), "--rays", "16", "--repeats", "0"]

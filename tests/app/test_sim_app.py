@@ -105,6 +105,7 @@ def test_replay_takes_an_edited_copy_of_the_sessions_own_config(session, tmp_pat
     assert run_replay(Path(session["log_dir"]), config=same, log_dir=str(tmp_path))["check"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [1, 2])
 def test_a_simulated_run_is_deterministic(tmp_path, seed):
     a = _run(tmp_path / "a", seed=seed, duration=12.0)
@@ -115,6 +116,7 @@ def test_a_simulated_run_is_deterministic(tmp_path, seed):
     assert [x.pose for x in da] == [y.pose for y in db]
 
 
+@pytest.mark.slow
 def test_a_baseline_detector_runs_the_same_loop(tmp_path):
     s = _run(tmp_path, detector="peaks", duration=12.0)
     assert s["detector"] == "peaks" and s["distance_m"] > 0
@@ -149,6 +151,7 @@ surface:
 """
 
 
+@pytest.mark.slow
 def test_kill_9_leaves_a_log_that_replays(tmp_path):
     world = tmp_path / "open.yaml"
     world.write_text(OPEN_FLOOR)
@@ -230,6 +233,7 @@ class _InterruptedView:
         return lambda *a, **k: None
 
 
+@pytest.mark.slow
 def test_an_interrupt_inside_a_view_leaves_every_logged_frame_with_its_decision(tmp_path):
     from drivers.framelog import FrameLogReader
 
@@ -307,6 +311,7 @@ def test_a_sensor_gap_during_calibration_stops_then_calibration_goes_on(session,
     assert states[:4] == ["stopped", "calibrating", "fitting", "driving"], states
 
 
+@pytest.mark.slow
 def test_a_session_log_the_disk_refuses_ends_the_run_naming_the_file(tmp_path):
     """A full disk under the session log (here: a 400 kB file-size limit) ends the run
     (motors stopped first) with one line naming the file, not a traceback per frame."""

@@ -585,6 +585,7 @@ if __name__ == "__main__":
 """
 
 
+@pytest.mark.slow
 def test_a_recording_cut_short_by_a_full_disk_makes_the_run_exit_4(tmp_path):
     """The view process may write only 300 kB (a full disk, as far as it can tell); the
     run itself ends well, but the command must not exit 0 with a broken recording."""

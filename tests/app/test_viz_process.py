@@ -259,6 +259,7 @@ def test_sigint_is_the_robots_not_the_views(tmp_path):
     assert "[info] after Ctrl-C" in texts
 
 
+@pytest.mark.slow
 def test_a_simulated_run_goes_on_when_the_view_process_is_killed(tmp_path):
     """The real loop (headless, so the sink waits for the view when it is full): the
     view process is killed mid-run; the run ends normally and close returns."""
@@ -290,6 +291,7 @@ def test_a_simulated_run_goes_on_when_the_view_process_is_killed(tmp_path):
     assert view.dropped["decision"] > 0
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_the_run_and_the_view_closes_its_recording(tmp_path):
     """``robot-app sim --rerun save=...`` and Ctrl-C at the terminal (SIGINT to the whole
     process group): exit 130, and the recording holds the interruption."""

@@ -285,6 +285,7 @@ def test_any_byte_damage_is_refused_or_harmless(small_file, tmp_path, data):
     _loads_identically_or_refuses(bytes(damaged), tmp_path, expect, probe)
 
 
+@pytest.mark.slow
 def test_every_bit_of_the_zip_directory_flipped(small_file, tmp_path):
     # The zip's central directory and end record (the last bytes) hold the member names,
     # sizes, offsets and methods: flip every ninth of their bits (9 and 8 are coprime, so

@@ -52,6 +52,7 @@ def test_components_are_capped_by_the_frames():
     SurfaceModel(selection="bic").fit(h[:3])
 
 
+@pytest.mark.slow
 def test_deviations_score_low_and_zone_marginals_say_where():
     rng = np.random.default_rng(5)
     m = SurfaceModel().fit(synthetic_frames(60, rng))
@@ -198,6 +199,7 @@ def _fpr_over_draws(conformal, n, draws, alpha, seed):
     return np.array(rates)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("conformal", "seed"), [("cross", 21), ("split", 22)])
 def test_false_positive_rate_holds_over_calibration_draws(conformal, seed):
     # The guarantee is marginal over calibration sets: the mean over draws. 40 frames:

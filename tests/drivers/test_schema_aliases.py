@@ -56,6 +56,7 @@ def test_ordinary_aliases_and_merges_still_load():
         parse_yaml(bomb(levels=6, width=7))  # 7**6 = 117649 leaves
 
 
+@pytest.mark.slow
 def test_a_large_document_without_aliases_is_not_refused():
     n = MAX_YAML_NODES + 10
     text = "points: [" + ",".join(["1"] * n) + "]\n"

@@ -65,6 +65,7 @@ def test_topdown_looks_straight_down_from_28_cm():
     assert {c.labels["surface"] for c in caps} == {"solid_carpet"}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 7])
 def test_the_same_seed_gives_the_same_frames(seed):
     a, la, _ = generate("topdown", seed, rays_per_zone=16, workers=1)
@@ -75,6 +76,7 @@ def test_the_same_seed_gives_the_same_frames(seed):
     assert not np.array_equal(a[0].histograms, c[0].histograms)
 
 
+@pytest.mark.slow
 def test_objects_change_what_the_sensor_sees():
     frames, labels, _ = generate("topdown", 1, rays_per_zone=64, workers=1)
     h = np.stack([f.histograms for f in frames]).astype(float)

@@ -35,6 +35,7 @@ def _dataset(seed: int, bump_counts: float = 4e4) -> Dataset:
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_a_clear_object_is_found_and_located(seed):
     ds = _dataset(seed)
@@ -52,6 +53,7 @@ def test_a_clear_object_is_found_and_located(seed):
     assert dvd["fpr"] < 0.05 and all(r == 1.0 for r in dvd["rate"] if not np.isnan(r))
 
 
+@pytest.mark.slow
 def test_tables_two_and_three_and_the_curve_on_a_tiny_dataset():
     ds = _dataset(5, bump_counts=3e3)  # a faint object: AUROC below 1 somewhere
     per = study.per_surface(ds)

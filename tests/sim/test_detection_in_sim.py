@@ -42,6 +42,10 @@ EXPECT = {
 }
 
 
+# the module's fixture fits and scores every object in simulation (~30 s): the slow suite
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def results():
     """AUROC per seed set, method and object kind; and our fits' component counts."""

@@ -42,6 +42,7 @@ def test_a_damaged_optics_file_is_a_clear_error(tmp_path, damage, match):
         Optics.load(p)
 
 
+@pytest.mark.slow
 def test_the_fit_is_deterministic_and_reproduces_the_shipped_file():
     from robot_app.emulator_fit.fit import calibrate
 

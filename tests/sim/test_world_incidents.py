@@ -159,6 +159,7 @@ def test_what_is_lower_than_the_clearance_or_higher_than_the_robot_is_passed(obs
     assert not term and info["pose"][0] > 1.5
 
 
+@pytest.mark.slow
 def test_episodes_are_deterministic_over_seeds_including_the_incident():
     w = load_world("configs/worlds/floors.yaml")
 
