@@ -308,7 +308,7 @@ def _calibration(r: Reader | None) -> CalibrationConfig:
     if r is None:
         return CalibrationConfig()
     c = CalibrationConfig(
-        frames=r.integer("frames", 30, min=5, max=1_000_000),
+        frames=r.integer("frames", 30, min=5),
         speed_mps=r.number("speed_mps", 0.05, min=0.0, max=0.3),
         time_limit_s=r.number("time_limit_s", 30.0, min=1.0, max=3600.0),
     )
