@@ -238,21 +238,23 @@ def port_identity(port: str) -> str:
 def _check_ports(cfg: AppConfig) -> None:
     """Refuse one device named twice (two sensors, or a sensor and the base), however it
     is spelled: both readers would take each other's bytes."""
-    keys = [(f"sensors[{i}].port", s.port) for i, s in enumerate(cfg.sensors)]
-    keys.append(("base.port", cfg.base.port if cfg.base.type == "create2" else None))
-    seen: dict[str, tuple[str, str]] = {}
-    for key, port in keys:
+    keys = [(f"sensors[{i}].port", repr(s.name), s.port) for i, s in enumerate(cfg.sensors)]
+    keys.append(("base.port", "the base", cfg.base.port if cfg.base.type == "create2" else None))
+    seen: dict[str, tuple[str, str, str]] = {}
+    for key, who, port in keys:
         if port is None:
             continue
         ident = port_identity(port)
         if ident in seen:
-            first_key, first_port = seen[ident]
-            same = f"{first_port!r}" if first_port == port else f"{first_port!r} and {port!r}"
-            raise ConfigError(
-                f"{cfg.source}: {first_key} and {key} name the same device ({same} are "
-                f"{ident}); each sensor and the base need a port of their own"
+            first_key, first_who, first_port = seen[ident]
+            spelled = (
+                "" if first_port == port else f" ({first_port} and {port} are both {ident})"
             )
-        seen[ident] = (key, port)
+            raise ConfigError(
+                f"{cfg.source}: {first_key} and {key}: {first_who} and {who} are both on port "
+                f"{first_port}{spelled}; each sensor and the base need a port of their own"
+            )
+        seen[ident] = (key, who, port)
 
 
 def _roll(r: Reader) -> float:

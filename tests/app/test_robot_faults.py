@@ -259,8 +259,8 @@ def test_config_port_mistakes_are_refused_before_any_hardware_opens(tmp_path, fr
     from drivers.errors import ConfigError
 
     fakes = {n: type("P", (), {"port": "/dev/ttyACM0"})() for n in NAMES}
-    cfg = write_config(tmp_path, fakes, "/dev/does-not-exist")
     with pytest.raises(ConfigError, match="are both on port /dev/ttyACM0"):
+        cfg = write_config(tmp_path, fakes, "/dev/does-not-exist")  # refused at config check
         run_robot(cfg, duration_s=1.0)
     assert not (tmp_path / "logs").exists()  # refused before a session folder was made
 
