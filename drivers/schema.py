@@ -37,8 +37,10 @@ MAX_YAML_BYTES = 1_000_000
 MAX_YAML_NODES = 100_000
 # the deepest shipped file nests 5 levels; a config is read by people
 MAX_YAML_DEPTH = 32
-# the longest integer a config may write out (Python refuses to parse more than 4300)
-MAX_INT_DIGITS = 30
+# the longest integer a text may write out: Python refuses to parse more than 4300 digits
+# (ValueError); a longer one is refused here, naming the key (beyond float range, 309
+# digits, the Reader refuses it as no number)
+MAX_INT_DIGITS = 1000
 # an integer key with no max of its own: beyond this no count, seed or size makes sense,
 # and arithmetic with floats would overflow
 INT_LIMIT = 2**63 - 1
