@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -200,6 +201,7 @@ def config_from_dict(data: Any, where: str = "<dict>") -> AppConfig:
     )
     r.done()
     _check_can_detect(cfg)
+    _check_ports(cfg)
     return cfg
 
 
@@ -237,13 +239,39 @@ def _sensor(r: Reader, default_range: float) -> SensorConfig:
 
 
 def _name(r: Reader) -> str:
-    name = r.string("name")
-    if not name or len(name.encode("utf-8")) > 64 or any(c in name for c in "/\\\n\r\t"):
-        raise r.fail(
-            "name",
-            f"a sensor name is 1-64 bytes without slashes or control characters, got {name!r}",
-        )
-    return name
+    # it becomes a file name (models/<name>.npz): drivers.schema.name_problem's rule
+    return r.name("name", what="a sensor name")
+
+
+def port_identity(port: str) -> str:
+    """What makes two ports the same device: a pyserial URL (``loop://``,
+    ``socket://host:port``) as written, a device path with its symlinks resolved and
+    doubled slashes and ``..`` collapsed (``/dev/serial/by-id/...`` is its ``/dev/ttyACM0``)."""
+    if "://" in port:
+        return port
+    return os.path.realpath(os.path.expanduser(port))
+
+
+def _check_ports(cfg: AppConfig) -> None:
+    """Refuse one device named twice (two sensors, or a sensor and the base), however it
+    is spelled: both readers would take each other's bytes."""
+    keys = [(f"sensors[{i}].port", repr(s.name), s.port) for i, s in enumerate(cfg.sensors)]
+    keys.append(("base.port", "the base", cfg.base.port if cfg.base.type == "create2" else None))
+    seen: dict[str, tuple[str, str, str]] = {}
+    for key, who, port in keys:
+        if port is None:
+            continue
+        ident = port_identity(port)
+        if ident in seen:
+            first_key, first_who, first_port = seen[ident]
+            spelled = (
+                "" if first_port == port else f" ({first_port} and {port} are both {ident})"
+            )
+            raise ConfigError(
+                f"{cfg.source}: {first_key} and {key}: {first_who} and {who} are both on port "
+                f"{first_port}{spelled}; each sensor and the base need a port of their own"
+            )
+        seen[ident] = (key, who, port)
 
 
 def _roll(r: Reader) -> float:
