@@ -68,7 +68,15 @@ import numpy as np
 
 from drivers.errors import ModelError
 
-from .mixture import SphericalMixture, aic, bic, fit_spherical
+from . import em
+from .mixture import (
+    MixtureStack,
+    SphericalMixture,
+    _threadpools,
+    aic,
+    bic,
+    fit_spherical_sklearn,
+)
 from .persistence import fingerprint, load_detector, save_detector
 
 log = logging.getLogger(__name__)
@@ -78,6 +86,8 @@ CONFORMALS = ("cross", "split")
 FRAME_STATISTICS = ("min_zone", "joint")
 _PATIENCE = 3  # bic / cv: stop the sweep after this many counts no better than the best
 _INNER_FOLDS = 3  # cv inside each calibration fold's training frames (cost: K x 3 fits)
+_CACHES = ("_scorer_cache",)  # derived from the learned attributes, rebuilt on use
+_SMALL_BATCH = 1 << 20  # comparisons counted at once below this many (else searchsorted)
 
 
 def _cv_train(n: int, folds: int) -> int:
@@ -178,7 +188,7 @@ class MixtureDetector:
         p-values. Learned attributes of an earlier fit are cleared first.
         """
         self._check_params()
-        for name in [k for k in vars(self) if k.endswith("_") or k == "_reference_cache"]:
+        for name in [k for k in vars(self) if k.endswith("_") or k in _CACHES]:
             delattr(self, name)  # a refit that fails must not leave the old model half-there
         feats = self._features(x, fitting=True)
         n = feats.shape[0]
@@ -200,7 +210,10 @@ class MixtureDetector:
                 f"no component count in {list(self.components)} fits {n} frames "
                 f"with {n_folds} folds (at most {max(largest, 0)})"
             )
-        c, mixture, crit, aics = self._select(feats, tried)
+        fits = _Fits(self, feats)
+        with _threadpools().limit(limits=1):  # small products: one thread is faster
+            c, mixture, crit, aics = self._select(fits, np.arange(n), tried)
+            self._calibrate(fits, folds, tried)
         self.mixture_ = mixture
         self.n_components_ = c
         self.components_tried_ = np.array(tried)
@@ -215,7 +228,6 @@ class MixtureDetector:
                 c,
                 tried,
             )
-        self._calibrate(feats, folds, tried)
         n_ref = self.calibration_log_likelihood_.shape[0]
         if 1.0 / (n_ref + 1) > self.target_fpr:
             log.warning(
@@ -230,69 +242,80 @@ class MixtureDetector:
         return self
 
     def _select(
-        self, feats: np.ndarray, tried: list[int], cv_folds: int | None = None
+        self, fits: _Fits, idx: np.ndarray, tried: list[int], cv_folds: int | None = None
     ) -> tuple[int, SphericalMixture, np.ndarray, np.ndarray]:
-        """Choose a count on ``feats`` by ``selection``: ``(c, mixture, criterion, aic)``.
+        """Choose a count on frames ``idx`` by ``selection``: ``(c, mixture, criterion, aic)``.
 
         ``criterion`` and ``aic`` hold one value per count tried (NaN where the sweep
         stopped early); lower criterion is better. ``cv_folds``: folds of held-out
-        likelihood (default ``n_folds``).
+        likelihood (default ``n_folds``). Every fit comes from ``fits``, so a mixture
+        that another part of the calibration already fitted on the same frames is reused.
         """
         crit = np.full(len(tried), np.nan)
         aics = np.full(len(tried), np.nan)
-        fits: dict[int, SphericalMixture] = {}
         best = 0
+        feats = fits.feats[idx]
         for j, c in enumerate(tried):
             if self.selection == "cv":
                 k = int(self.n_folds) if cv_folds is None else cv_folds
-                crit[j] = -2.0 * self._held_out_log_likelihood(feats, c, k)
+                crit[j] = -2.0 * self._held_out_log_likelihood(fits, idx, c, k)
             else:
-                fits[c] = self._fit_mixture(feats, c)
-                aics[j] = aic(fits[c], feats)
-                crit[j] = aics[j] if self.selection == "aic" else bic(fits[c], feats)
+                m = fits.get(idx, c)
+                aics[j] = aic(m, feats)
+                crit[j] = aics[j] if self.selection == "aic" else bic(m, feats)
             if crit[j] < crit[best]:  # ties: the first, i.e. the fewest components
                 best = j
             if self.selection != "aic" and j - best >= _PATIENCE:
                 break
         c = tried[best]
-        mixture = fits.get(c) or self._fit_mixture(feats, c)
+        mixture = fits.get(idx, c)
         if self.selection == "cv":
             aics[best] = aic(mixture, feats)
         return c, mixture, crit, aics
 
-    def _held_out_log_likelihood(self, feats: np.ndarray, c: int, folds: int) -> float:
-        n = feats.shape[0]
+    def _held_out_log_likelihood(self, fits: _Fits, idx: np.ndarray, c: int, folds: int) -> float:
+        n = idx.shape[0]
         total = 0.0
         for held in np.array_split(np.arange(n), min(folds, n)):
-            train = np.setdiff1d(np.arange(n), held)
-            total += float(self._fit_mixture(feats[train], c).log_density(feats[held]).sum())
+            m = fits.get(idx[_without(n, held)], c)
+            total += float(m.log_density(fits.feats[idx[held]]).sum())
         return total
 
-    def _calibrate(self, feats: np.ndarray, folds: list[np.ndarray], tried: list[int]) -> None:
-        """Fold models (each selected and fitted without its fold) and their references."""
+    def _calibrate(self, fits: _Fits, folds: list[np.ndarray], tried: list[int]) -> None:
+        """Fold models (each selected and fitted without its fold) and their references.
+
+        Every calibration frame is scored under every fold model in one pass (the same
+        ``MixtureStack`` that scores queries); each fold model's zone centre and scale
+        come from its training frames' rows, its references from its own fold's.
+        """
+        feats = fits.feats
         n = feats.shape[0]
-        models, comps, fold_of = [], [], np.full(n, -1, dtype=np.int64)
-        joint, zone, stat, centers, scales = [], [], [], [], []
-        groups = self._groups()
+        models, comps, trains = [], [], []
+        fold_of = np.full(n, -1, dtype=np.int64)
         for k, held in enumerate(folds):
-            train = np.setdiff1d(np.arange(n), held)
+            train = _without(n, held)
             cap = len(train)
             if self.selection == "cv":
                 cap = _cv_train(cap, _INNER_FOLDS)
             c, m, _, _ = self._select(
-                feats[train], [t for t in tried if t <= cap], cv_folds=_INNER_FOLDS
+                fits, train, [t for t in tried if t <= cap], cv_folds=_INNER_FOLDS
             )
             models.append(m)
             comps.append(c)
+            trains.append(train)
             fold_of[held] = k
+        stack = MixtureStack(models, self._groups())
+        zone_all, joint_all = stack.scores(feats)  # (folds, n, zones), (folds, n)
+        joint, zone, stat, centers, scales = [], [], [], [], []
+        for k, held in enumerate(folds):
             # The zones' scale, from the fold model's own training frames only (so the
             # statistic stays a function of the model: the conformal argument holds).
-            zt, _ = m.group_log_density(feats[train], groups)
+            zt = zone_all[k, trains[k]]
             center, scale = zt.mean(axis=0), zt.std(axis=0)
             scale = np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
             centers.append(center)
             scales.append(scale)
-            z, j = m.group_log_density(feats[held], groups)
+            z, j = zone_all[k, held], joint_all[k, held]
             zone.append(z)
             joint.append(j)
             stat.append(self._frame_stat(z, j, center, scale))
@@ -309,20 +332,11 @@ class MixtureDetector:
     def _frame_stat(
         self, zone: np.ndarray, joint: np.ndarray, center: np.ndarray, scale: np.ndarray
     ) -> np.ndarray:
-        """The frame statistic (larger = more planar): see ``frame_statistic``."""
+        """The frame statistic (larger = more planar): see ``frame_statistic``. ``zone
+        (..., zones)`` with ``center`` and ``scale`` broadcasting against it."""
         if self.frame_statistic == "joint":
             return joint
-        return ((zone - center) / scale).min(axis=1)
-
-    def _fit_mixture(self, feats: np.ndarray, c: int) -> SphericalMixture:
-        return fit_spherical(
-            feats,
-            c,
-            random_state=self.random_state,
-            reg_covar=self.reg_covar,
-            n_init=self.n_init,
-            max_iter=self.max_iter,
-        )
+        return ((zone - center) / scale).min(axis=-1)
 
     def _check_params(self) -> None:
         try:
@@ -362,13 +376,14 @@ class MixtureDetector:
             raise ModelError(f"this {name} is not fitted yet: call fit(...) or {name}.load(path)")
 
     def _scores(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(zone (n, zones), joint (n,))`` under ``mixture_`` (the same pass as ``score``)."""
         self._check_fitted()
-        return self.mixture_.group_log_density(self._features(x, fitting=False), self._groups())
+        zone, joint = self._scorer().stack.scores(self._features(x, fitting=False))
+        return zone[0], joint[0]
 
     def log_likelihood(self, x: np.ndarray) -> np.ndarray:
         """Log-likelihood of each frame under the surface model (all frames), ``(n,)``."""
-        self._check_fitted()
-        return self.mixture_.log_density(self._features(x, fitting=False))
+        return self._scores(x)[1]
 
     def zone_log_likelihood(self, x: np.ndarray) -> np.ndarray:
         """Log-likelihood of each zone's part of each frame (exact marginal), ``(n, zones)``."""
@@ -407,15 +422,12 @@ class MixtureDetector:
         """
         self._check_fitted()
         feats = self._features(x, fitting=False)
-        groups = self._groups()
-        zone, joint = self.mixture_.group_log_density(feats, groups)
-        count = np.zeros(joint.shape[0])
-        zone_count = np.zeros(zone.shape)
-        for k, (ref, zone_ref) in enumerate(self._references()):
-            zk, jk = self.fold_mixtures_[k].group_log_density(feats, groups)
-            tk = self._frame_stat(zk, jk, self.fold_zone_center_[k], self.fold_zone_scale_[k])
-            count += np.searchsorted(ref, tk, side="right")
-            zone_count += _count_at_most(zone_ref, zk)
+        sc = self._scorer()
+        zone_all, joint_all = sc.stack.scores(feats)  # every model, one pass
+        zone, joint = zone_all[0], joint_all[0]  # mixture_
+        zk, jk = zone_all[1:], joint_all[1:]  # the fold models, (folds, n, zones)
+        t = self._frame_stat(zk, jk, sc.center, sc.scale)  # (folds, n)
+        count, zone_count = sc.counts(t, zk)
         n_ref = self.calibration_log_likelihood_.shape[0]
         p = (1.0 + count) / (n_ref + 1.0)
         zone_p = (1.0 + zone_count) / (n_ref + 1.0)
@@ -429,20 +441,24 @@ class MixtureDetector:
             "zone_deviation_probability": 1.0 - zone_p,
         }
 
-    def _references(self) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per fold: its frames' sorted frame statistics and per-zone (column-sorted) scores."""
-        cached = self.__dict__.get("_reference_cache")
-        if cached is None or cached[0] is not self.calibration_statistic_:
-            fold = self.calibration_fold_
-            refs = [
-                (
-                    np.sort(self.calibration_statistic_[fold == k]),
-                    np.sort(self.calibration_zone_log_likelihood_[fold == k], axis=0),
-                )
-                for k in range(len(self.fold_mixtures_))
-            ]
-            cached = (self.calibration_statistic_, refs)
-            self._reference_cache = cached
+    def _scorer(self) -> _Scorer:
+        """The scoring constants of the fitted (or loaded) model, built once."""
+        key = tuple(
+            id(v)
+            for v in (
+                self.mixture_,
+                *self.fold_mixtures_,
+                self.calibration_statistic_,
+                self.calibration_zone_log_likelihood_,
+                self.calibration_fold_,
+                self.fold_zone_center_,
+                self.fold_zone_scale_,
+            )
+        )
+        cached = self.__dict__.get("_scorer_cache")
+        if cached is None or cached[0] != key:
+            cached = (key, _Scorer(self))
+            self._scorer_cache = cached
         return cached[1]
 
     # -- description -----------------------------------------------------------------
@@ -502,6 +518,13 @@ def _calibration_folds(n: int, n_folds: int, conformal: str) -> list[np.ndarray]
     return np.array_split(np.arange(n), n_folds)
 
 
+def _without(n: int, held: np.ndarray) -> np.ndarray:
+    """``np.setdiff1d(np.arange(n), held)``, the frames outside ``held``, in order."""
+    keep = np.ones(n, dtype=bool)
+    keep[held] = False
+    return np.flatnonzero(keep)
+
+
 def _count_at_most(ref_sorted: np.ndarray, scores: np.ndarray) -> np.ndarray:
     """Per column, how many of ``ref_sorted (m, z)`` are <= each of ``scores (n, z)``
     (what ``searchsorted(side="right")`` counts): one comparison for small batches (one
@@ -512,3 +535,89 @@ def _count_at_most(ref_sorted: np.ndarray, scores: np.ndarray) -> np.ndarray:
     return np.stack(
         [np.searchsorted(ref_sorted[:, j], scores[:, j], side="right") for j in range(z)], axis=1
     )
+
+
+class _Fits:
+    """Every mixture one ``fit`` needs, each fitted once: keyed by (frames, count).
+
+    The full model's cross-validation fits count ``c`` on the frames outside each
+    calibration fold, exactly the frames that fold's own model is then fitted on; inner
+    folds of different calibration folds share training sets too. A fit is a function
+    of its frames, its count and the settings, so reusing it changes nothing.
+    """
+
+    def __init__(self, det: MixtureDetector, feats: np.ndarray) -> None:
+        if not np.isfinite(feats).all():
+            raise ModelError(
+                f"fit_spherical: the features hold {int((~np.isfinite(feats)).sum())} "
+                "non-finite values"
+            )
+        self.det, self.feats = det, feats
+        self._subsets: dict[bytes, em.Subset] = {}
+        self._fits: dict[tuple[bytes, int], SphericalMixture] = {}
+
+    def get(self, idx: np.ndarray, c: int) -> SphericalMixture:
+        key = np.asarray(idx, dtype=np.int64).tobytes()
+        m = self._fits.get((key, c))
+        if m is None:
+            sub = self._subsets.get(key)
+            if sub is None:
+                sub = self._subsets[key] = em.Subset(self.feats[idx])
+            m = self._fits[(key, c)] = self._fit(sub, c)
+        return m
+
+    def _fit(self, sub: em.Subset, c: int) -> SphericalMixture:
+        det = self.det
+        settings = dict(reg_covar=float(det.reg_covar), n_init=int(det.n_init))
+        settings["max_iter"] = int(det.max_iter)
+        if det.random_state is not None:  # else a fresh draw each time: scikit-learn
+            out = em.fit(sub, c, random_state=int(det.random_state), **settings)
+            if out is not None:
+                if not out.converged:
+                    log.warning(
+                        "EM did not converge: %d components, %d iterations", c, det.max_iter
+                    )
+                return SphericalMixture(out.weights, out.means, out.variances)
+        return fit_spherical_sklearn(sub.x, c, random_state=det.random_state, **settings)
+
+
+class _Scorer:
+    """What scoring needs of a fitted model: all its mixtures stacked (``mixture_``
+    first, then the fold models), each fold's zone centre and scale, and its reference
+    scores sorted, padded with +inf (never at or below a score) to one array."""
+
+    def __init__(self, det: MixtureDetector) -> None:
+        self.stack = MixtureStack([det.mixture_, *det.fold_mixtures_], det._groups())
+        self.center = np.asarray(det.fold_zone_center_)[:, None, :]  # (folds, 1, zones)
+        self.scale = np.asarray(det.fold_zone_scale_)[:, None, :]
+        fold = det.calibration_fold_
+        n_folds = len(det.fold_mixtures_)
+        stat = [np.sort(det.calibration_statistic_[fold == k]) for k in range(n_folds)]
+        zone = [
+            np.sort(det.calibration_zone_log_likelihood_[fold == k], axis=0) for k in range(n_folds)
+        ]
+        self.ref, self.zone_ref = stat, zone
+        m = max(len(r) for r in stat)
+        n_zones = zone[0].shape[1]
+        self.ref_pad = np.full((n_folds, m), np.inf)
+        self.zone_ref_pad = np.full((n_folds, m, n_zones), np.inf)
+        for k in range(n_folds):
+            self.ref_pad[k, : len(stat[k])] = stat[k]
+            self.zone_ref_pad[k, : len(stat[k])] = zone[k]
+
+    def counts(self, t: np.ndarray, zone: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Over all folds, how many of fold ``k``'s references are at or below the
+        frame statistic ``t (folds, n)`` and each zone score ``zone (folds, n, zones)``."""
+        n = t.shape[1]
+        if n * self.zone_ref_pad.size <= _SMALL_BATCH:
+            count = (self.ref_pad[None, :, :] <= t.T[:, :, None]).sum(axis=(1, 2))
+            zone_count = (
+                self.zone_ref_pad[None, :, :, :] <= zone.transpose(1, 0, 2)[:, :, None, :]
+            ).sum(axis=(1, 2))
+            return count.astype(np.float64), zone_count.astype(np.float64)
+        count = np.zeros(n)
+        zone_count = np.zeros(zone.shape[1:])
+        for k in range(len(self.ref)):
+            count += np.searchsorted(self.ref[k], t[k], side="right")
+            zone_count += _count_at_most(self.zone_ref[k], zone[k])
+        return count, zone_count

@@ -30,6 +30,8 @@ from threadpoolctl import ThreadpoolController
 
 from drivers.errors import ModelError
 
+from . import em
+
 log = logging.getLogger(__name__)
 
 _LOG_2PI = float(np.log(2 * np.pi))
@@ -192,6 +194,96 @@ class SphericalMixture:
         )
 
 
+class MixtureStack:
+    """Several mixtures scored together: every component of every mixture in one pass.
+
+    The means of all components are stacked (``C`` rows in all): the joint expansion
+    ``|x|^2 - 2 x.mu + |mu|^2`` takes one matrix product for all of them, and the zones'
+    one batched product over the zones (each zone's slice of the frame against each
+    zone's slice of every mean, unequal zones padded with zeros, which add nothing).
+    The log-sum-exp over each mixture's own components is one segmented reduction.
+    ``scores(x)`` gives ``(zone (m, n, groups), joint (m, n))`` for the ``m`` mixtures,
+    the same values as each mixture's ``group_log_density`` to rounding.
+    """
+
+    def __init__(self, mixtures: list[SphericalMixture], groups: int | tuple[int, ...]) -> None:
+        if not mixtures:
+            raise ModelError("no mixtures to score")
+        k = mixtures[0].n_features
+        if any(m.n_features != k for m in mixtures):
+            raise ModelError("the mixtures have different numbers of features")
+        if isinstance(groups, int | np.integer):
+            if k % int(groups):
+                raise ModelError(f"{k} features do not split into {int(groups)} equal groups")
+            sizes = (k // int(groups),) * int(groups)
+        else:
+            sizes = tuple(int(g) for g in groups)
+            if sum(sizes) != k:
+                raise ModelError(f"expected {k} features in groups {sizes}")
+        self.n_features, self.sizes = k, sizes
+        counts = np.array([m.n_components for m in mixtures])
+        self.n_mixtures = len(mixtures)
+        self._starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        self._counts = counts
+        means = np.concatenate([m.means for m in mixtures])  # (C, k)
+        variances = np.concatenate([m.variances for m in mixtures])
+        self._means_t = np.ascontiguousarray(means.T)  # (k, C)
+        self._mm = np.einsum("ck,ck->c", means, means)
+        self._log_w = np.log(np.concatenate([m.weights for m in mixtures]))
+        self._half_log_norm = -0.5 * (_LOG_2PI + np.log(variances))
+        self._half_precision = 0.5 / variances
+        # zones: a gather of each zone's bins, padded with a zero feature (index k)
+        width = max(sizes)
+        edges = np.concatenate([[0], np.cumsum(sizes)])
+        gather = np.full((len(sizes), width), k, dtype=np.intp)
+        for g, (a, b) in enumerate(itertools.pairwise(edges)):
+            gather[g, : b - a] = np.arange(a, b)
+        self._gather = gather
+        self._equal = len(set(sizes)) == 1
+        padded = np.concatenate([means, np.zeros((means.shape[0], 1))], axis=1)
+        zone_means = padded[:, gather]  # (C, groups, width)
+        self._zone_means_t = np.ascontiguousarray(zone_means.transpose(1, 2, 0))  # (g, w, C)
+        self._zone_mm = np.einsum("cgw,cgw->gc", zone_means, zone_means)  # (groups, C)
+        sz = np.asarray(sizes, dtype=np.float64)
+        self._zone_norm = sz[:, None, None] * self._half_log_norm  # (groups, 1, C)
+
+    def scores(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(zone (m, n, groups), joint (m, n))``: each mixture's zone marginals and joint."""
+        x = np.asarray(x, dtype=np.float64)
+        if x.ndim != 2 or x.shape[1] != self.n_features:
+            raise ModelError(f"expected {self.n_features} features, got shape {x.shape}")
+        n = x.shape[0]
+        zone = np.empty((self.n_mixtures, n, len(self.sizes)))
+        joint = np.empty((self.n_mixtures, n))
+        step = max(1, _CHUNK_ELEMENTS // max(1, self._means_t.shape[1] * len(self.sizes) * 8))
+        for s in range(0, n, step):
+            z, j = self._chunk(x[s : s + step])
+            zone[:, s : s + step] = z.transpose(2, 1, 0)
+            joint[:, s : s + step] = j.T
+        return zone, joint
+
+    def _chunk(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        n, k = x.shape
+        sq = np.einsum("ns,ns->n", x, x)[:, None] - 2.0 * (x @ self._means_t) + self._mm
+        comp = k * self._half_log_norm - self._half_precision * np.maximum(sq, 0.0)
+        joint = self._segment_logsumexp(comp + self._log_w)  # (n, m)
+        if self._equal:
+            xg = x.reshape(n, len(self.sizes), -1).transpose(1, 0, 2)  # (groups, n, size)
+        else:
+            xg = np.concatenate([x, np.zeros((n, 1))], axis=1)[:, self._gather].transpose(1, 0, 2)
+        xm = np.matmul(xg, self._zone_means_t)  # (groups, n, C)
+        sq = np.einsum("gns,gns->gn", xg, xg)[:, :, None] - 2.0 * xm + self._zone_mm[:, None, :]
+        comp = self._zone_norm - self._half_precision * np.maximum(sq, 0.0)
+        zone = self._segment_logsumexp(comp + self._log_w)  # (groups, n, m)
+        return zone, joint
+
+    def _segment_logsumexp(self, a: np.ndarray) -> np.ndarray:
+        """``logsumexp`` of each mixture's components along the last axis."""
+        top = np.maximum.reduceat(a, self._starts, axis=-1)
+        e = np.exp(a - np.repeat(top, self._counts, axis=-1))
+        return top + np.log(np.add.reduceat(e, self._starts, axis=-1))
+
+
 def fit_spherical(
     x: np.ndarray,
     n_components: int,
@@ -200,8 +292,55 @@ def fit_spherical(
     reg_covar: float = 1e-6,
     n_init: int = 1,
     max_iter: int = 100,
+    subset: em.Subset | None = None,
 ) -> SphericalMixture:
-    """Fit a spherical mixture to ``x (n, k)`` with scikit-learn's EM."""
+    """Fit a spherical mixture to ``x (n, k)``: scikit-learn's EM, the same result.
+
+    Runs ``robot_app.detection.em`` (the same algorithm and random draws in plain numpy,
+    ~10x less time on calibration-sized data); where one of its decisions is too close
+    to call, or ``random_state`` is None (a fresh draw each time), scikit-learn itself
+    (``fit_spherical_sklearn``). ``subset``: ``em.Subset(x)`` when several counts are
+    fitted on the same frames (what they share is then computed once).
+    """
+    if not np.isfinite(x).all():  # checked here: scikit-learn is told not to look
+        raise ModelError(f"fit_spherical: the features hold {int((~np.isfinite(x)).sum())} "
+                         "non-finite values")  # fmt: skip
+    if random_state is not None and 1 <= n_components <= x.shape[0] and x.shape[0] >= 2:
+        with _threadpools().limit(limits=1):
+            out = em.fit(
+                subset if subset is not None else em.Subset(x),
+                int(n_components),
+                random_state=int(random_state),
+                reg_covar=float(reg_covar),
+                n_init=int(n_init),
+                max_iter=int(max_iter),
+            )
+        if out is not None:
+            if not out.converged:
+                log.warning(
+                    "EM did not converge: %d components, %d iterations", n_components, max_iter
+                )
+            return SphericalMixture(out.weights, out.means, out.variances)
+    return fit_spherical_sklearn(
+        x,
+        n_components,
+        random_state=random_state,
+        reg_covar=reg_covar,
+        n_init=n_init,
+        max_iter=max_iter,
+    )
+
+
+def fit_spherical_sklearn(
+    x: np.ndarray,
+    n_components: int,
+    *,
+    random_state: int | None = 0,
+    reg_covar: float = 1e-6,
+    n_init: int = 1,
+    max_iter: int = 100,
+) -> SphericalMixture:
+    """Fit a spherical mixture to ``x (n, k)`` with scikit-learn's EM (the reference)."""
     gm = GaussianMixture(
         n_components=n_components,
         covariance_type="spherical",

@@ -60,21 +60,19 @@ def test_surface_model_scores_with_its_own_mixture(sweep):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_fit_spherical_is_scikit_learns_fit_bit_for_bit(seed):
-    """fit_spherical tells scikit-learn to skip its input and parameter checks (it checks
-    the input itself): the fitted mixture must be exactly the one a plain fit gives."""
-    from sklearn.mixture import GaussianMixture
-
+def test_fit_spherical_sklearn_is_scikit_learns_fit_bit_for_bit(seed):
+    """The reference path tells scikit-learn to skip its input and parameter checks (it
+    checks the input itself): the fitted mixture must be exactly the one a plain fit gives."""
     from drivers.errors import ModelError
-    from robot_app.detection.mixture import fit_spherical
+    from robot_app.detection.mixture import fit_spherical_sklearn
 
     rng = np.random.default_rng(seed)
     x = np.concatenate([rng.normal(0, 1, (60, 12)), rng.normal(3, 0.5, (40, 12))])
     for k in (1, 2, 4):
-        ours = fit_spherical(x, k)
+        ours = fit_spherical_sklearn(x, k)
         gm = GaussianMixture(k, covariance_type="spherical", random_state=0).fit(x)
         assert np.array_equal(ours.means, gm.means_) and np.array_equal(ours.weights, gm.weights_)
         assert np.array_equal(ours.variances, gm.covariances_)
     x[3, 4] = np.nan
     with pytest.raises(ModelError, match="non-finite"):
-        fit_spherical(x, 2)
+        fit_spherical_sklearn(x, 2)
