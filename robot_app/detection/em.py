@@ -7,15 +7,18 @@ draws: k-means++ seeding (``2 + int(log c)`` local trials) and Lloyd iterations 
 centred data (``KMeans(n_clusters=c, n_init=1)``, its tolerance ``1e-4`` times the
 mean feature variance, at most 300 iterations), responsibilities from the labels, then
 EM (``tol=1e-3`` on the mean log-likelihood, ``10 * eps`` added to each component's
-weight, ``reg_covar`` added to each variance) with the same ``RandomState`` threading
-through ``n_init`` restarts. What it returns agrees with ``GaussianMixture`` to rounding
-(tested: ``tests/detection/test_em.py``).
+weight, ``reg_covar`` added to each variance), one ``RandomState(random_state)``
+threading through ``n_init`` restarts.
 
-Only the discrete decisions could ever tell the two apart: which candidate seeds a
-cluster, which centre a frame is nearest, whether a shift or a change of likelihood is
-within a tolerance. Each is checked for a margin far above rounding; where one is too
-close to call (a near tie, a cluster left empty, which scikit-learn repairs by
-relocation), ``fit`` returns ``None`` and the caller runs scikit-learn itself.
+The seeding and EM are scikit-learn's numpy operations in scikit-learn's order, so with
+scikit-learn 1.9 the fits are the same bit for bit (tested:
+``tests/detection/test_em.py``; other versions order a sum differently: the same to
+rounding). Lloyd's iterations are compiled code there, so here only the discrete
+decisions are trusted, each with a margin far above rounding: which centre each frame is
+nearest and whether the centres' shift is within the tolerance (and, in EM, whether the
+change of likelihood is). Where one is too close to call, or a cluster empties (which
+scikit-learn repairs by relocation), ``fit`` returns ``None`` and the caller runs
+scikit-learn itself.
 
 ``Subset`` holds one training set with what every count fitted on it shares (the
 centred copy, squared norms, squares), so a sweep over counts computes them once.
@@ -259,14 +262,14 @@ def _e_step(
 
 
 def _logsumexp_rows(a: np.ndarray) -> np.ndarray:
-    """scikit-learn's ``_logsumexp(a, axis=1)`` (1.7+; its maxima's terms are counted
-    exactly and the rest added with ``log1p``)."""
+    """scikit-learn's ``_logsumexp(a, axis=1)`` (1.7+: the maxima are counted, the other
+    terms added with ``log1p``), the same sums of the same terms (a maximum's own term,
+    ``exp(-inf)`` there, is the 0 put in its place here; ``a`` is finite)."""
     top = np.max(a, axis=1, keepdims=True)
     at_top = a == top
-    rest = a.copy()
-    rest[at_top] = -np.inf
-    m = np.sum(at_top.astype(np.float64), axis=1, keepdims=True, dtype=np.float64)
-    shift = np.where(np.isfinite(top), top, 0)
-    s = np.sum(np.exp(rest - shift), axis=1, keepdims=True, dtype=np.float64)
+    e = np.exp(a - top)
+    e[at_top] = 0.0
+    m = np.sum(at_top, axis=1, keepdims=True, dtype=np.float64)
+    s = np.sum(e, axis=1, keepdims=True, dtype=np.float64)
     s = np.where(s == 0, s, s / m)
     return np.squeeze(np.log1p(s) + np.log(m) + top, axis=1)

@@ -19,6 +19,14 @@ defaults' own figures (held-out-likelihood selection, min-zone statistic) follow
   ``(x - mu)^2`` expression with ``scipy.special.logsumexp``.
 
 All three fit 75 real captures (the shared plane sweep) and score real captures.
+
+Then the current code against the code before the fitting and scoring speed-up
+(``tests/detection/reference.py``, kept verbatim: a scikit-learn fit per mixture, each
+fold model scoring on its own), on emulated carpet frames with the application's
+settings (per-zone trims for 0.6 m, norm over the trim) and with the defaults: one
+sensor's fit at 30, 120 and 240 frames and one frame's score, the two interleaved
+run by run, medians of wall time and of the thread's CPU time, side by side, and
+whether they chose and scored the same. ``--speed-only`` runs just that part.
 """
 
 from __future__ import annotations
@@ -38,8 +46,10 @@ from sklearn.neighbors import KernelDensity
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout's code
 
-from robot_app.detection import SurfaceModel
+from robot_app.detection import SurfaceModel, zone_trims_for_range
 from robot_app.evaluation.datasets import load_plane_sweep
+from tests.detection.reference import ReferenceSurfaceModel
+from tests.detection.sim_frames import floor_frames
 
 TRIM = (13, 73)
 SIGMA = 5.0
@@ -150,14 +160,103 @@ def rss_mb() -> float:
         return int(f.read().split()[1]) * resource.getpagesize() / 2**20
 
 
+def interleaved(fns: dict, repeat: int) -> dict[str, tuple[float, float]]:
+    """``name -> (median wall s, median thread CPU s)`` of ``repeat`` rounds, the
+    functions taking turns within each round (so load on the machine hits all alike)."""
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeat):
+        for k, fn in fns.items():
+            t, c = time.perf_counter(), time.thread_time()
+            fn()
+            cpu[k].append(time.thread_time() - c)
+            wall[k].append(time.perf_counter() - t)
+    return {k: (float(np.median(wall[k])), float(np.median(cpu[k]))) for k in fns}
+
+
+def speed_vs_reference(fit_repeat: int, score_repeat: int) -> None:
+    """The fitting and scoring speed-up, measured beside the code before it."""
+    t0 = time.perf_counter()
+    frames = floor_frames(280, 0)  # solid carpet, the centre sensor, a new place per frame
+    queries = frames[240:]
+    print(f"\n{len(frames)} emulated carpet frames ({time.perf_counter() - t0:.0f} s)")
+    settings = {
+        "app": {"trim": zone_trims_for_range(0.6), "norm_range": "trim"},
+        "defaults": {},
+    }
+    print(
+        f"\none sensor's fit, new vs before the speed-up, interleaved, median of {fit_repeat}"
+        "\n(wall s | thread CPU s; ratio = before / new)"
+    )
+    head = f"{'settings':<10}{'frames':>7}{'new wall':>10}{'before':>9}{'ratio':>7}"
+    print(head + f"{'new cpu':>10}{'before':>9}{'ratio':>7}  same counts, same p-values")
+    for name, kw in settings.items():
+        for n in (30, 120, 240):
+            h = frames[:n]
+            reps = fit_repeat if n < 240 else max(1, fit_repeat // 2)
+            r = interleaved(
+                {
+                    "new": lambda h=h, kw=kw: SurfaceModel(**kw).fit(h),
+                    "ref": lambda h=h, kw=kw: ReferenceSurfaceModel(**kw).fit(h),
+                },
+                reps,
+            )
+            a, b = SurfaceModel(**kw).fit(h), ReferenceSurfaceModel(**kw).fit(h)
+            same = a.n_components_ == b.n_components_ and np.array_equal(
+                a.fold_components_, b.fold_components_
+            )
+            sa, sb = a.score(queries), b.score(queries)
+            p_same = np.array_equal(sa["p_value"], sb["p_value"]) and np.array_equal(
+                sa["zone_p_value"], sb["zone_p_value"]
+            )
+            ll = np.abs(sa["log_likelihood"] - sb["log_likelihood"]).max()
+            (nw, nc), (rw, rc) = r["new"], r["ref"]
+            print(
+                f"{name:<10}{n:>7}{nw:>10.3f}{rw:>9.3f}{rw / nw:>6.1f}x{nc:>10.3f}{rc:>9.3f}"
+                f"{rc / nc:>6.1f}x  {same}, {p_same} (c={a.n_components_}, folds "
+                f"{a.fold_components_.tolist()}, max |d ll| {ll:.1e})"
+            )
+    # Scoring: a minute of three sensors at 4 Hz is 720 one-frame calls.
+    print(
+        "\nscoring one frame (one sensor, 120-frame model), new vs before, interleaved "
+        f"blocks of 100 calls, median of {score_repeat}"
+    )
+    for name, kw in settings.items():
+        a = SurfaceModel(**kw).fit(frames[:120])
+        b = ReferenceSurfaceModel(**kw).fit(frames[:120])
+        one = [queries[i : i + 1] for i in range(len(queries))]
+
+        def block(m, one=one):
+            return lambda: [m.score(one[i % len(one)]) for i in range(100)]
+
+        r = interleaved({"new": block(a), "ref": block(b)}, score_repeat)
+        (nw, nc), (rw, rc) = r["new"], r["ref"]
+        feat = interleaved(
+            {"f": lambda a=a, one=one: [a._features(q, fitting=False) for q in one[:100]]}, 5
+        )
+        fc = feat["f"][1]
+        print(
+            f"{name:<10} wall ms/frame new {nw * 10:.3f} before {rw * 10:.3f} ({rw / nw:.1f}x); "
+            f"CPU ms/frame new {nc * 10:.3f} before {rc * 10:.3f} ({rc / nc:.1f}x); "
+            f"CPU s per minute of 3 sensors at 4 Hz: new {nc / 100 * 720:.3f}, before "
+            f"{rc / 100 * 720:.3f} (of which pre-processing {fc / 100 * 720:.3f})"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
         "--memory-frames", type=int, default=1_000_000, help="frames for the memory check"
     )
     ap.add_argument("--repeat", type=int, default=50, help="repeats per latency figure")
+    ap.add_argument("--fit-repeat", type=int, default=5, help="interleaved fits per figure")
+    ap.add_argument("--score-repeat", type=int, default=15, help="interleaved score blocks")
+    ap.add_argument("--speed-only", action="store_true", help="only the new-vs-before part")
     args = ap.parse_args()
     logging.basicConfig(level=logging.ERROR)  # the sweep spans 75 distances: BIC takes 15
+    if args.speed_only:
+        speed_vs_reference(args.fit_repeat, args.score_repeat)
+        return
 
     sweep = load_plane_sweep()
     h = sweep.histograms[4:]  # the first four captures touch the sensor (all-zero zone)
@@ -243,6 +342,7 @@ def main() -> None:
             )
     gc.collect()
     print(f"RSS growth from 10% to 100% of the run: {rss_mb() - start_rss:+.1f} MB")
+    speed_vs_reference(args.fit_repeat, args.score_repeat)
 
 
 if __name__ == "__main__":
