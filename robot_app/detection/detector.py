@@ -213,7 +213,7 @@ class MixtureDetector:
         fits = _Fits(self, feats)
         with _threadpools().limit(limits=1):  # small products: one thread is faster
             c, mixture, crit, aics = self._select(fits, np.arange(n), tried)
-            self._calibrate(fits, folds, tried)
+            self._calibrate(fits, folds, tried, mixture)
         self.mixture_ = mixture
         self.n_components_ = c
         self.components_tried_ = np.array(tried)
@@ -281,12 +281,15 @@ class MixtureDetector:
             total += float(m.log_density(fits.feats[idx[held]]).sum())
         return total
 
-    def _calibrate(self, fits: _Fits, folds: list[np.ndarray], tried: list[int]) -> None:
+    def _calibrate(
+        self, fits: _Fits, folds: list[np.ndarray], tried: list[int], full: SphericalMixture
+    ) -> None:
         """Fold models (each selected and fitted without its fold) and their references.
 
-        Every calibration frame is scored under every fold model in one pass (the same
-        ``MixtureStack`` that scores queries); each fold model's zone centre and scale
-        come from its training frames' rows, its references from its own fold's.
+        Every calibration frame is scored under every fold model in one pass, by the
+        same stack of mixtures (``full`` first) that scores queries; each fold model's
+        zone centre and scale come from its training frames' rows, its references from
+        its own fold's.
         """
         feats = fits.feats
         n = feats.shape[0]
@@ -304,8 +307,8 @@ class MixtureDetector:
             comps.append(c)
             trains.append(train)
             fold_of[held] = k
-        stack = MixtureStack(models, self._groups())
-        zone_all, joint_all = stack.scores(feats)  # (folds, n, zones), (folds, n)
+        zone_all, joint_all = MixtureStack([full, *models], self._groups()).scores(feats)
+        zone_all, joint_all = zone_all[1:], joint_all[1:]  # (folds, n, zones), (folds, n)
         joint, zone, stat, centers, scales = [], [], [], [], []
         for k, held in enumerate(folds):
             # The zones' scale, from the fold model's own training frames only (so the
@@ -442,21 +445,23 @@ class MixtureDetector:
         }
 
     def _scorer(self) -> _Scorer:
-        """The scoring constants of the fitted (or loaded) model, built once."""
-        key = tuple(
-            id(v)
-            for v in (
-                self.mixture_,
-                *self.fold_mixtures_,
-                self.calibration_statistic_,
-                self.calibration_zone_log_likelihood_,
-                self.calibration_fold_,
-                self.fold_zone_center_,
-                self.fold_zone_scale_,
-            )
+        """The scoring constants of the fitted (or loaded) model, built once (again if
+        any learned array it is built from is replaced)."""
+        key = (
+            self.mixture_,
+            *self.fold_mixtures_,
+            self.calibration_statistic_,
+            self.calibration_zone_log_likelihood_,
+            self.calibration_fold_,
+            self.fold_zone_center_,
+            self.fold_zone_scale_,
         )
         cached = self.__dict__.get("_scorer_cache")
-        if cached is None or cached[0] != key:
+        if (
+            cached is None
+            or len(cached[0]) != len(key)
+            or any(a is not b for a, b in zip(cached[0], key, strict=True))
+        ):
             cached = (key, _Scorer(self))
             self._scorer_cache = cached
         return cached[1]
