@@ -56,6 +56,11 @@ its own training frames: a deviation in one zone counts fully (mean AUROC over t
 paper's eight simulated objects on carpet 0.90-0.94 against 0.88-0.91 for the joint,
 three seeds; ``tests/benchmarks/bench_calibration.py``).
 ``"joint"``: the joint log-likelihood over all zones (the paper's score).
+
+Cost: a calibration fits each (frames, count) pair once (``_Fits``: the full model's
+cross-validation fits on exactly the frames each calibration fold's model is then fitted
+on), every fit by ``fit_spherical``'s numpy EM; scoring stacks the full model and the
+fold models into one ``MixtureStack``, so a query costs one pass whatever the folds.
 """
 
 from __future__ import annotations

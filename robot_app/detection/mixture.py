@@ -1,4 +1,4 @@
-"""Spherical Gaussian mixtures: fitting with scikit-learn's EM, scoring with numpy.
+"""Spherical Gaussian mixtures: scikit-learn's EM re-done in numpy, scoring with numpy.
 
 The paper (Eq. 3) models a flattened pre-processed frame with ``c`` components, each with
 a mean per bin, one variance and a weight. As the paper's code did, Eq. 3 is implemented
@@ -12,6 +12,12 @@ scores it with vectorised numpy (it agrees with ``GaussianMixture.score_samples`
 the marginal of a spherical mixture over a zone's bins is the mixture of the same weights,
 the zone's slice of the means and the same variances; that tells the robot *where* a
 deviation is.
+
+``fit_spherical`` runs ``robot_app.detection.em``: scikit-learn's algorithm with the same
+draws in plain numpy, the same fits (bit for bit with scikit-learn 1.9), scikit-learn
+itself (``fit_spherical_sklearn``) wherever a decision is too close to call.
+``MixtureStack`` scores several mixtures at once (a detector's full model and its fold
+models): one matrix product for every component of every mixture.
 """
 
 from __future__ import annotations
