@@ -174,7 +174,7 @@ def interleaved(fns: dict, repeat: int) -> dict[str, tuple[float, float]]:
     return {k: (float(np.median(wall[k])), float(np.median(cpu[k]))) for k in fns}
 
 
-def speed_vs_reference(fit_repeat: int, score_repeat: int) -> None:
+def speed_vs_reference(fit_repeat: int, score_repeat: int, fits: bool = True) -> None:
     """The fitting and scoring speed-up, measured beside the code before it."""
     t0 = time.perf_counter()
     frames = floor_frames(280, 0)  # solid carpet, the centre sensor, a new place per frame
@@ -184,38 +184,39 @@ def speed_vs_reference(fit_repeat: int, score_repeat: int) -> None:
         "app": {"trim": zone_trims_for_range(0.6), "norm_range": "trim"},
         "defaults": {},
     }
-    print(
-        f"\none sensor's fit, new vs before the speed-up, interleaved, median of {fit_repeat}"
-        "\n(wall s | thread CPU s; ratio = before / new)"
-    )
-    head = f"{'settings':<10}{'frames':>7}{'new wall':>10}{'before':>9}{'ratio':>7}"
-    print(head + f"{'new cpu':>10}{'before':>9}{'ratio':>7}  same counts, same p-values")
-    for name, kw in settings.items():
-        for n in (30, 120, 240):
-            h = frames[:n]
-            reps = fit_repeat if n < 240 else max(1, fit_repeat // 2)
-            r = interleaved(
-                {
-                    "new": lambda h=h, kw=kw: SurfaceModel(**kw).fit(h),
-                    "ref": lambda h=h, kw=kw: ReferenceSurfaceModel(**kw).fit(h),
-                },
-                reps,
-            )
-            a, b = SurfaceModel(**kw).fit(h), ReferenceSurfaceModel(**kw).fit(h)
-            same = a.n_components_ == b.n_components_ and np.array_equal(
-                a.fold_components_, b.fold_components_
-            )
-            sa, sb = a.score(queries), b.score(queries)
-            p_same = np.array_equal(sa["p_value"], sb["p_value"]) and np.array_equal(
-                sa["zone_p_value"], sb["zone_p_value"]
-            )
-            ll = np.abs(sa["log_likelihood"] - sb["log_likelihood"]).max()
-            (nw, nc), (rw, rc) = r["new"], r["ref"]
-            print(
-                f"{name:<10}{n:>7}{nw:>10.3f}{rw:>9.3f}{rw / nw:>6.1f}x{nc:>10.3f}{rc:>9.3f}"
-                f"{rc / nc:>6.1f}x  {same}, {p_same} (c={a.n_components_}, folds "
-                f"{a.fold_components_.tolist()}, max |d ll| {ll:.1e})"
-            )
+    if fits:
+        print(
+            f"\none sensor's fit, new vs before the speed-up, interleaved, median of {fit_repeat}"
+            "\n(wall s | thread CPU s; ratio = before / new)"
+        )
+        head = f"{'settings':<10}{'frames':>7}{'new wall':>10}{'before':>9}{'ratio':>7}"
+        print(head + f"{'new cpu':>10}{'before':>9}{'ratio':>7}  same counts, same p-values")
+        for name, kw in settings.items():
+            for n in (30, 120, 240):
+                h = frames[:n]
+                reps = fit_repeat if n < 240 else max(1, fit_repeat // 2)
+                r = interleaved(
+                    {
+                        "new": lambda h=h, kw=kw: SurfaceModel(**kw).fit(h),
+                        "ref": lambda h=h, kw=kw: ReferenceSurfaceModel(**kw).fit(h),
+                    },
+                    reps,
+                )
+                a, b = SurfaceModel(**kw).fit(h), ReferenceSurfaceModel(**kw).fit(h)
+                same = a.n_components_ == b.n_components_ and np.array_equal(
+                    a.fold_components_, b.fold_components_
+                )
+                sa, sb = a.score(queries), b.score(queries)
+                p_same = np.array_equal(sa["p_value"], sb["p_value"]) and np.array_equal(
+                    sa["zone_p_value"], sb["zone_p_value"]
+                )
+                ll = np.abs(sa["log_likelihood"] - sb["log_likelihood"]).max()
+                (nw, nc), (rw, rc) = r["new"], r["ref"]
+                print(
+                    f"{name:<10}{n:>7}{nw:>10.3f}{rw:>9.3f}{rw / nw:>6.1f}x{nc:>10.3f}{rc:>9.3f}"
+                    f"{rc / nc:>6.1f}x  {same}, {p_same} (c={a.n_components_}, folds "
+                    f"{a.fold_components_.tolist()}, max |d ll| {ll:.1e})"
+                )
     # Scoring: a minute of three sensors at 4 Hz is 720 one-frame calls.
     print(
         "\nscoring one frame (one sensor, 120-frame model), new vs before, interleaved "
@@ -229,17 +230,18 @@ def speed_vs_reference(fit_repeat: int, score_repeat: int) -> None:
         def block(m, one=one):
             return lambda: [m.score(one[i % len(one)]) for i in range(100)]
 
-        r = interleaved({"new": block(a), "ref": block(b)}, score_repeat)
-        (nw, nc), (rw, rc) = r["new"], r["ref"]
-        feat = interleaved(
-            {"f": lambda a=a, one=one: [a._features(q, fitting=False) for q in one[:100]]}, 5
-        )
-        fc = feat["f"][1]
+        def pre(m, one=one):
+            return lambda: [m._features(one[i % len(one)], fitting=False) for i in range(100)]
+
+        r = interleaved({"new": block(a), "ref": block(b), "pre": pre(a)}, score_repeat)
+        (nw, nc), (rw, rc), fc = r["new"], r["ref"], r["pre"][1]
         print(
             f"{name:<10} wall ms/frame new {nw * 10:.3f} before {rw * 10:.3f} ({rw / nw:.1f}x); "
             f"CPU ms/frame new {nc * 10:.3f} before {rc * 10:.3f} ({rc / nc:.1f}x); "
             f"CPU s per minute of 3 sensors at 4 Hz: new {nc / 100 * 720:.3f}, before "
-            f"{rc / 100 * 720:.3f} (of which pre-processing {fc / 100 * 720:.3f})"
+            f"{rc / 100 * 720:.3f} (of both, pre-processing {fc / 100 * 720:.3f}: the features"
+            f" of the frame, the same code in both; mixtures and ranks new "
+            f"{(nc - fc) / 100 * 720:.3f}, before {(rc - fc) / 100 * 720:.3f})"
         )
 
 
@@ -252,10 +254,11 @@ def main() -> None:
     ap.add_argument("--fit-repeat", type=int, default=5, help="interleaved fits per figure")
     ap.add_argument("--score-repeat", type=int, default=15, help="interleaved score blocks")
     ap.add_argument("--speed-only", action="store_true", help="only the new-vs-before part")
+    ap.add_argument("--score-only", action="store_true", help="... and of it only scoring")
     args = ap.parse_args()
     logging.basicConfig(level=logging.ERROR)  # the sweep spans 75 distances: BIC takes 15
-    if args.speed_only:
-        speed_vs_reference(args.fit_repeat, args.score_repeat)
+    if args.speed_only or args.score_only:
+        speed_vs_reference(args.fit_repeat, args.score_repeat, fits=not args.score_only)
         return
 
     sweep = load_plane_sweep()
