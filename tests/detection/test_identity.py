@@ -52,7 +52,8 @@ def assert_same(new, ref, queries) -> None:
     ):
         assert_close(getattr(new, name), getattr(ref, name), err_msg=name)
     s_new, s_ref = new.score(queries), ref.score(queries)
-    assert s_new.keys() == s_ref.keys()
+    # log_p_value is new since the reference (the budgeted decision's tail p-value)
+    assert s_new.keys() - {"log_p_value"} == s_ref.keys()
     for key in ("p_value", "zone_p_value", "is_deviation"):
         np.testing.assert_array_equal(s_new[key], s_ref[key], err_msg=key)
     for key in ("log_likelihood", "zone_log_likelihood"):

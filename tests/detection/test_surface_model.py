@@ -225,12 +225,16 @@ def test_score_keys_and_their_relations():
         "log_likelihood",
         "zone_log_likelihood",
         "p_value",
+        "log_p_value",
         "zone_p_value",
         "deviation_probability",
         "is_deviation",
         "zone_deviation_probability",
     }
     assert s["p_value"].shape == (25,) and s["zone_p_value"].shape == (25, 9)
+    # the tail-modelled log p-value: never above log(p), below log(1/41) beyond the refs
+    assert np.all(s["log_p_value"] <= np.log(s["p_value"]) + 1e-12)
+    assert s["log_p_value"][20:].max() < np.log(1 / 41)
     np.testing.assert_array_equal(s["deviation_probability"], 1.0 - s["p_value"])
     np.testing.assert_array_equal(s["zone_deviation_probability"], 1.0 - s["zone_p_value"])
     np.testing.assert_array_equal(s["is_deviation"], s["p_value"] <= 0.1)
