@@ -104,6 +104,17 @@ class PolicyConfig:
     frame_period_s: float = 0.35  # the robot's sensors: 2-4 frames/s (sim: its rate)
     clear_turn_s: float = 0.0
     turn_memory_s: float = 1.5
+    # the local map and the path check (robot_app.local_map, Policy): see policy.py
+    map_object_s: float = 3.0
+    map_missing_s: float = 8.0
+    robot_radius_m: float = 0.17
+    stop_margin_m: float = 0.03
+    slow_margin_m: float = 0.10
+    stop_gap_m: float = 0.08
+    missing_margin_m: float = 0.06
+    approach_s: float = 1.5
+    beside_mps: float = 0.12
+    max_turn_s: float = 4.0
 
 
 @dataclass(frozen=True)
@@ -310,6 +321,16 @@ def _policy(r: Reader | None) -> PolicyConfig:
         frame_period_s=r.number("frame_period_s", d.frame_period_s, min=0.02, max=5.0),
         clear_turn_s=r.number("clear_turn_s", d.clear_turn_s, min=0.0, max=10.0),
         turn_memory_s=r.number("turn_memory_s", d.turn_memory_s, min=0.0, max=60.0),
+        map_object_s=r.number("map_object_s", d.map_object_s, min=0.0, max=60.0),
+        map_missing_s=r.number("map_missing_s", d.map_missing_s, min=0.0, max=120.0),
+        robot_radius_m=r.number("robot_radius_m", d.robot_radius_m, min=0.01, max=1.0),
+        stop_margin_m=r.number("stop_margin_m", d.stop_margin_m, min=0.0, max=0.5),
+        slow_margin_m=r.number("slow_margin_m", d.slow_margin_m, min=0.0, max=1.0),
+        stop_gap_m=r.number("stop_gap_m", d.stop_gap_m, min=0.0, max=1.0),
+        missing_margin_m=r.number("missing_margin_m", d.missing_margin_m, min=0.0, max=0.5),
+        approach_s=r.number("approach_s", d.approach_s, min=0.1, max=20.0),
+        beside_mps=r.number("beside_mps", d.beside_mps, min=0.0, max=0.5),
+        max_turn_s=r.number("max_turn_s", d.max_turn_s, min=0.5, max=60.0),
     )
     if p.enter_k > p.enter_n:
         raise r.fail("enter_k", f"must be <= enter_n ({p.enter_n}), got {p.enter_k}")

@@ -64,6 +64,10 @@ class Core:
             self.sensors, cfg.calibration.frames, cfg.calibration.time_limit_s
         )
         self.fault_reason: str | None = None
+        # the robot's pose for the policy's local map, called at each frame: the true pose
+        # in simulation (and in its replay, the recorded one); None: the policy integrates
+        # its own commands
+        self.pose_fn: Callable[[], tuple[float, float, float] | None] | None = None
         if detectors is not None:
             self.detectors = dict(detectors)
             self.state = "driving"
@@ -171,7 +175,7 @@ class Core:
 
         det = self.detectors[frame.sensor].detect(frame, seq)
         self.latest[frame.sensor] = det
-        cmd = self.policy.step(det)
+        cmd = self.policy.step(det, self.pose_fn() if self.pose_fn is not None else None)
         stale = self._stale(t)
         if stale:
             self._hold(t, stale)

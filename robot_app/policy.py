@@ -1,30 +1,41 @@
-"""Reactive avoidance: detections in, ``Command`` out. Pure: no I/O, no clock, no threads.
+"""Reactive avoidance over a short-lived local map: detections in, ``Command`` out. Pure:
+no I/O, no clock, no threads.
 
-Time comes only from the detections' ``t_s``, so the same detections always give the same
+Time comes only from the detections' ``t_s``, and the pose from the caller (the
+simulator's true pose, the base's odometry) or, when none is given, from the policy's own
+commands integrated over time, so the same detections (and poses) always give the same
 commands (``replay --check`` relies on it).
 
 How it decides:
 
-- **Hysteresis per sensor.** A sensor is *blocked* once ``enter_k`` of its last
-  ``enter_n`` frames deviate (the detector's frame-level decision, which holds the target
-  false-positive rate); it is released after ``clear_m`` clear frames in a row.
-- **Where.** Each zone of a blocked sensor has a direction in the robot's frame (the
-  mount's yaw, pitch and roll through the one zone table, ``drivers.tmf8820.zones``).
-  Zones whose deviation probability reaches ``zone_threshold`` mark their sector: *left*
-  (azimuth above ``side_deg``), *centre*, or *right*. A blocked sensor with no zone over
-  the threshold marks the sector of its most deviating zone, so a frame-level deviation is
-  never ignored.
-- **What.** Nothing blocked: cruise straight. Only one side blocked: creep forward
-  (``slow_mps``) turning away from it. Centre blocked, or both sides: stop and turn in
-  place, away from the side with more evidence (the direction is kept until the way is
-  clear, so it does not dither). Boxed in (all three sectors, or the centre blocked for
-  ``boxed_s``): back off straight for ``backoff_s``, then keep turning. It never drives
-  forward while the centre sector deviates.
-- **Memory of the turn.** Within ``turn_memory_s`` (1.5 s) of an avoidance, a block on
-  the other side does not swing the robot back toward what it just avoided (which has
-  left the field of view, not the room): it keeps turning the same way, in place. Once
-  clear it may turn ``clear_turn_s`` further (off by default: on the tuning seeds it
-  halved the distance covered for one incident fewer in eight runs).
+- **Blocked per sensor.** Each sensor has one *blocker* (``Policy._make_blocker``; today
+  a hysteresis: blocked once ``enter_k`` of its last ``enter_n`` frames deviate, released
+  after ``clear_m`` clear frames in a row). Its ``.blocked`` is what lets a sensor's
+  deviations into the map: nothing a sensor reports counts before it is blocked.
+- **Where.** A blocked sensor's located zones (``Detection.located``: the kind and range
+  read from the histogram, ``robot_app.detection.locate``) become points in the robot's
+  frame through the zone's centre ray and the mount (``Mount.zone_directions``). In a
+  deviating frame, a marked zone (``zone_threshold``, else the most deviating one) with
+  no located range is put where its centre ray meets the floor, within the range (kind
+  ``unknown``).
+- **Memory.** The points go into a ``LocalMap`` in the odometry frame; each sensor's frame
+  first drops the older points inside its own view (it looks there now; not while the
+  sensor is still blocked and this frame is clear: the blocker holds), and points are
+  forgotten after ``map_object_s`` (objects), ``map_missing_s`` (missing returns: cliffs,
+  divots).
+- **The path check** (Nav2's collision monitor, with a round footprint of
+  ``robot_radius_m``): the *stop lane* is the footprint swept straight ahead, widened by
+  ``stop_margin_m``; the *slow lane* ``slow_margin_m`` more on each side. A point in the
+  stop lane whose gap to the footprint's front edge is under ``stop_gap_m`` (missing
+  returns count ``missing_margin_m`` nearer: the edge lies before where the floor went
+  missing) stops the robot and turns it in place; a point further ahead in the lane
+  bounds the speed so that it is reached no sooner than ``approach_s`` (not below
+  ``slow_mps``); a point in the slow lane beside the robot bounds it to ``beside_mps``
+  and does not turn it.
+- **Turning.** The side is picked once per turn from the map (away from the side with
+  more points ahead) and kept until the stop lane is clear. An in-place turn lasts at
+  most ``max_turn_s``; then the robot backs off straight for ``backoff_s`` and picks the
+  freer side again (boxed in).
 - **How fast.** ``max_cruise_mps`` bounds the cruise speed so that the stopping distance
   - the frames the hysteresis waits, the loop's latency, and braking - is shorter than
   how far ahead the detection range reaches. The runner applies it.
@@ -40,10 +51,12 @@ import numpy as np
 
 from drivers.tmf8820.zones import zone_centres_deg
 from robot_app.config import PolicyConfig
+from robot_app.local_map import LocalMap, MapPoint, View
 from robot_app.records import Command, Detection
 
 LEFT, CENTRE, RIGHT = "left", "centre", "right"
 STOP_MARGIN_M = 0.05
+HALF_FOV_DEG = 16.8  # the 3x3 zones' outer edge (drivers.tmf8820.zones.H_EDGES_DEG)
 
 
 @dataclass(frozen=True)
@@ -56,6 +69,47 @@ class Mount:
     pitch_deg: float
     roll_deg: float
     range_m: float
+
+    def zone_directions(self) -> np.ndarray:
+        """``(9, 3)`` unit direction of each zone's centre ray in the robot frame."""
+        c = np.radians(zone_centres_deg(self.roll_deg))
+        d = np.stack(
+            [np.cos(c[:, 1]) * np.cos(c[:, 0]), np.cos(c[:, 1]) * np.sin(c[:, 0]), np.sin(c[:, 1])],
+            axis=1,
+        )
+        p, y = math.radians(self.pitch_deg), math.radians(self.yaw_deg)
+        x1 = d[:, 0] * math.cos(p) + d[:, 2] * math.sin(p)
+        z1 = -d[:, 0] * math.sin(p) + d[:, 2] * math.cos(p)
+        return np.stack(
+            [
+                x1 * math.cos(y) - d[:, 1] * math.sin(y),
+                x1 * math.sin(y) + d[:, 1] * math.cos(y),
+                z1,
+            ],
+            axis=1,
+        )
+
+    def zone_points(self, ranges_m: np.ndarray, zones: np.ndarray) -> np.ndarray:
+        """``(n, 3)`` robot-frame points at one-way ``ranges_m`` along ``zones``' rays."""
+        d = self.zone_directions()[np.asarray(zones, int)]
+        return np.asarray(self.position_m) + np.asarray(ranges_m, float)[:, None] * d
+
+    def floor_ranges_m(self) -> np.ndarray:
+        """``(9,)`` one-way range at which each zone's centre ray meets the floor, capped
+        at the detection range (a ray that never meets it within range: the range)."""
+        dz = self.zone_directions()[:, 2]
+        h = self.position_m[2]
+        with np.errstate(divide="ignore"):
+            r = np.where(dz < 0, h / np.maximum(-dz, 1e-9), np.inf)
+        return np.minimum(r, self.range_m)
+
+    def view(self) -> View:
+        """The floor this sensor sees, robot frame (``local_map.View``)."""
+        h = self.position_m[2]
+        lowest = math.radians(min(self.pitch_deg + HALF_FOV_DEG, 89.0))  # the view's bottom
+        near = h / math.tan(lowest) if lowest > 0 else 0.0
+        far = math.sqrt(max(self.range_m**2 - h**2, 0.0))
+        return View(tuple(self.position_m[:2]), self.yaw_deg, HALF_FOV_DEG, near, far)
 
     def zone_azimuths_deg(self) -> np.ndarray:
         """``(9,)`` azimuth (left +) of each zone's centre ray in the robot frame."""
@@ -107,13 +161,17 @@ def max_cruise_mps(
 
 
 class _Hysteresis:
+    """``enter_k`` of the last ``enter_n`` frames deviate: blocked; ``clear_m`` clear in a
+    row: released. ``update(det)`` takes a ``Detection``; ``.blocked`` is the state."""
+
     def __init__(self, k: int, n: int, m: int) -> None:
         self.k, self.m = k, m
         self.recent: deque[bool] = deque(maxlen=n)
         self.clear_run = 0
         self.blocked = False
 
-    def update(self, deviating: bool) -> None:
+    def update(self, det: Detection) -> None:
+        deviating = bool(det.is_deviation)
         self.recent.append(deviating)
         self.clear_run = 0 if deviating else self.clear_run + 1
         if not self.blocked and sum(self.recent) >= self.k:
@@ -123,11 +181,15 @@ class _Hysteresis:
             self.recent.clear()
 
 
-class Policy:
-    """Reactive avoidance over named sensors; see the module docstring.
+Pose = tuple[float, float, float]
 
-    ``step(detection)`` takes the newest detection of one sensor and returns the command
-    for now. ``cruise_mps`` is the (already bounded) cruise speed.
+
+class Policy:
+    """Avoidance over named sensors and a local map; see the module docstring.
+
+    ``step(detection, pose=None)`` takes the newest detection of one sensor (and the
+    robot's pose, odometry frame, when known) and returns the command for now.
+    ``cruise_mps`` is the (already bounded) cruise speed.
     """
 
     def __init__(self, mounts: list[Mount], cfg: PolicyConfig, *, cruise_mps: float) -> None:
@@ -140,120 +202,166 @@ class Policy:
             self._sector[m.name] = np.where(
                 az > cfg.side_deg, LEFT, np.where(az < -cfg.side_deg, RIGHT, CENTRE)
             )
-        self._az = {m.name: m.zone_azimuths_deg() for m in mounts}
-        self._hyst = {m.name: _Hysteresis(cfg.enter_k, cfg.enter_n, cfg.clear_m) for m in mounts}
+        self._floor_r = {m.name: m.floor_ranges_m() for m in mounts}
+        self._views = {m.name: m.view() for m in mounts}
+        self._blockers = {m.name: self._make_blocker(m.name) for m in mounts}
+        self.map = LocalMap(cfg.map_object_s, cfg.map_missing_s)
         self.latest: dict[str, Detection] = {}
-        self._turn = 1.0  # +1 left, -1 right: kept while avoiding
-        self._centre_since: float | None = None
+        self.pose: Pose = (0.0, 0.0, 0.0)
+        self._last_t: float | None = None
+        self._last_cmd = Command(0.0, 0.0, "driving", "start")
+        self._turn = 1.0  # +1 left, -1 right: kept while turning
+        self._turn_since: float | None = None
         self._backoff_until: float | None = None
-        self._backed_off = False
-        self._last_avoid_t: float | None = None
-        self._clear_until: float | None = None
+
+    def _make_blocker(self, name: str):
+        """The per-sensor blocked state: an object with ``update(det)`` and ``.blocked``."""
+        del name
+        return _Hysteresis(self.cfg.enter_k, self.cfg.enter_n, self.cfg.clear_m)
+
+    def is_blocked(self, name: str) -> bool:
+        return bool(self._blockers[name].blocked)
 
     def blocked_sectors(self) -> dict[str, float]:
         """Sector -> strongest zone evidence among blocked sensors (only blocked sectors)."""
         out: dict[str, float] = {}
-        thr = self.cfg.zone_threshold
-        for name, h in self._hyst.items():
+        for name, b in self._blockers.items():
             d = self.latest.get(name)
-            if not h.blocked or d is None:
+            if not b.blocked or d is None:
                 continue
             zp = np.asarray(d.zone_probability)
-            marks = np.flatnonzero(zp >= thr)
-            if marks.size == 0:
-                marks = np.array([int(np.argmax(zp))])
-            for z in marks:
-                s = str(self._sector[name][z])
-                out[s] = max(out.get(s, 0.0), float(zp[z]))
+            for z in self._marked(zp):
+                sec = str(self._sector[name][z])
+                out[sec] = max(out.get(sec, 0.0), float(zp[z]))
         return out
 
-    def _side_evidence(self) -> tuple[float, float]:
-        """Mean deviation probability of the zones left and right of straight ahead."""
-        left, right = [], []
-        for name, d in self.latest.items():
-            az, zp = self._az[name], np.asarray(d.zone_probability)
-            left.extend(zp[az > 1.0])
-            right.extend(zp[az < -1.0])
-        return (float(np.mean(left)) if left else 0.0, float(np.mean(right)) if right else 0.0)
+    def _marked(self, zp: np.ndarray) -> np.ndarray:
+        marks = np.flatnonzero(zp >= self.cfg.zone_threshold)
+        if marks.size == 0 and zp.size and np.isfinite(zp).any():
+            marks = np.array([int(np.nanargmax(zp))])
+        return marks
 
-    def step(self, det: Detection) -> Command:
-        if det.sensor not in self._hyst:
+    def points_of(self, det: Detection) -> list[MapPoint]:
+        """The robot-frame points of one (blocked) sensor's detection."""
+        m = self.mounts[det.sensor]
+        loc = {g.zone: g for g in det.located}
+        zones = sorted(loc)
+        kinds = [loc[z].kind for z in zones]
+        ranges = [min(loc[z].range_m, m.range_m) for z in zones]
+        sig = [loc[z].sigma_m for z in zones]
+        for z in self._marked(np.asarray(det.zone_probability)) if det.is_deviation else ():
+            if int(z) not in loc:
+                zones.append(int(z))
+                kinds.append("unknown")
+                ranges.append(float(self._floor_r[det.sensor][z]))
+                sig.append(float("nan"))
+        if not zones:
+            return []
+        xyz = m.zone_points(np.array(ranges), np.array(zones))
+        return [
+            MapPoint(float(p[0]), float(p[1]), k, float(s_), det.sensor, int(z), det.t_s)
+            for p, k, s_, z in zip(xyz, kinds, sig, zones, strict=True)
+        ]
+
+    def _advance(self, t_s: float, pose: Pose | None) -> None:
+        if pose is not None:
+            self.pose = (float(pose[0]), float(pose[1]), float(pose[2]))
+        elif self._last_t is not None:
+            dt = max(0.0, t_s - self._last_t)
+            x, y, th = self.pose
+            v, w = self._last_cmd.v_mps, self._last_cmd.omega_radps
+            mid = th + 0.5 * w * dt
+            self.pose = (x + v * dt * math.cos(mid), y + v * dt * math.sin(mid), th + w * dt)
+        self._last_t = t_s
+
+    def step(self, det: Detection, pose: Pose | None = None) -> Command:
+        if det.sensor not in self._blockers:
             raise KeyError(f"policy has no sensor {det.sensor!r}")
+        self._advance(det.t_s, pose)
         self.latest[det.sensor] = det
-        self._hyst[det.sensor].update(det.is_deviation)
+        blocker = self._blockers[det.sensor]
+        blocker.update(det)
+        if not blocker.blocked:  # the sensor sees the clear floor: what it sees goes
+            self.map.observe(det.t_s, self.pose, [], self._views[det.sensor])
+        elif det.is_deviation or det.located:  # seen again: where it is now
+            self.map.observe(det.t_s, self.pose, self.points_of(det), self._views[det.sensor])
+        else:  # blocked, this frame clear: the blocker holds, and so does the map
+            self.map.forget(det.t_s)
         cmd = self._decide(det.t_s)
-        if cmd.state == "avoiding":
-            self._last_avoid_t = det.t_s
+        self._last_cmd = cmd
         return cmd
 
-    def _recent(self, now: float) -> bool:
-        """Whether the last avoidance ended less than ``turn_memory_s`` ago."""
-        return self._last_avoid_t is not None and now - self._last_avoid_t < self.cfg.turn_memory_s
+    # -- the path check ------------------------------------------------------------------
+    def lanes(self, now: float):
+        """The map's points in the robot frame split by lane: ``(gap_stop, beside)``:
+        the gaps (m) from the footprint's front edge to each point ahead in the stop lane
+        (missing returns ``missing_margin_m`` nearer), and the points in the slow lane
+        beside the robot (count)."""
+        cfg = self.cfg
+        x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
+        r = cfg.robot_radius_m
+        if x.size == 0:
+            return np.zeros(0), 0
+        edge = np.sqrt(np.maximum(r * r - y * y, 0.0))
+        gap = x - edge - np.where(np.array(kinds) == "missing", cfg.missing_margin_m, 0.0)
+        ahead = x > -r
+        stop_lane = ahead & (np.abs(y) <= r + cfg.stop_margin_m)
+        slow_lane = (
+            ahead
+            & ~stop_lane
+            & (np.abs(y) <= r + cfg.slow_margin_m)
+            & (x <= r + cfg.approach_s * self.cruise_mps + cfg.stop_gap_m)
+        )
+        return gap[stop_lane], int(slow_lane.sum())
+
+    def _freer_turn(self, now: float) -> float:
+        """+1 (left) or -1 (right): away from the side with more remembered points ahead."""
+        x, y, _, _ = self.map.in_robot_frame(self.pose, now)
+        near = x > -self.cfg.robot_radius_m
+        left, right = int(((y > 0) & near).sum()), int(((y < 0) & near).sum())
+        if left == right:
+            return self._turn
+        return -1.0 if left > right else 1.0
 
     def _decide(self, now: float) -> Command:
         cfg = self.cfg
-        blocked = self.blocked_sectors()
-        turn = cfg.turn_radps
-
         if self._backoff_until is not None:
             if now < self._backoff_until:
                 return Command(-cfg.backoff_mps, 0.0, "avoiding", "boxed in: backing off")
             self._backoff_until = None
+            self._turn = self._freer_turn(now)
+            self._turn_since = now
 
-        if not blocked:
-            self._centre_since = None
-            self._backed_off = False
-            if self._clear_until is None and self._last_avoid_t is not None:
-                if now - self._last_avoid_t < cfg.clear_turn_s:
-                    self._clear_until = self._last_avoid_t + cfg.clear_turn_s
-            if self._clear_until is not None and now < self._clear_until:
-                # turn a little further, so the obstacle is not left at the edge of the view
-                return Command(
-                    0.0, self._turn * turn, "avoiding", "clear: turning a little further"
-                )
-            self._clear_until = None
-            return Command(self.cruise_mps, 0.0, "driving", "clear")
-        self._clear_until = None
-
-        names = "+".join(sorted(blocked))
-        if CENTRE in blocked or (LEFT in blocked and RIGHT in blocked):
-            if self._centre_since is None:
-                self._centre_since = now
-                if not self._recent(now):
-                    ev_left, ev_right = self._side_evidence()
-                    if LEFT in blocked and RIGHT not in blocked:
-                        self._turn = -1.0
-                    elif RIGHT in blocked and LEFT not in blocked:
-                        self._turn = 1.0
-                    elif ev_left != ev_right:
-                        self._turn = -1.0 if ev_left > ev_right else 1.0
-            boxed = len(blocked) == 3 or now - self._centre_since >= cfg.boxed_s
-            if boxed and not self._backed_off and cfg.backoff_s > 0 and cfg.backoff_mps > 0:
-                self._backed_off = True
+        gaps, beside = self.lanes(now)
+        if gaps.size and float(gaps.min()) < cfg.stop_gap_m:
+            if self._turn_since is None:
+                self._turn_since = now
+                self._turn = self._freer_turn(now)
+            elif (
+                now - self._turn_since >= cfg.max_turn_s
+                and cfg.backoff_s > 0
+                and cfg.backoff_mps > 0
+            ):
                 self._backoff_until = now + cfg.backoff_s
+                self._turn_since = None
                 return Command(-cfg.backoff_mps, 0.0, "avoiding", "boxed in: backing off")
             side = "left" if self._turn > 0 else "right"
             return Command(
-                0.0, self._turn * turn, "avoiding", f"{names} blocked: turning {side} in place"
-            )
-
-        self._centre_since = None
-        away = -1.0 if LEFT in blocked else 1.0
-        if self._recent(now) and away != self._turn:
-            # an obstacle was just avoided the other way: keep turning that way, in place,
-            # rather than swing back toward what was just left behind
-            side = "left" if self._turn > 0 else "right"
-            return Command(
                 0.0,
-                self._turn * turn,
+                self._turn * cfg.turn_radps,
                 "avoiding",
-                f"{names} blocked: still turning {side} in place",
+                f"in the path {float(gaps.min()):.2f} m ahead: turning {side} in place",
             )
-        self._turn = away
-        side = "left" if away > 0 else "right"
-        return Command(
-            min(cfg.slow_mps, self.cruise_mps),
-            away * turn,
-            "avoiding",
-            f"{names} blocked: turning {side}",
-        )
+        self._turn_since = None
+        v, why = self.cruise_mps, "clear"
+        if gaps.size:
+            room = float(gaps.min()) - cfg.stop_gap_m
+            v = min(v, max(min(cfg.slow_mps, v), room / cfg.approach_s))
+            why = f"approaching: in the path {float(gaps.min()):.2f} m ahead"
+        if beside:
+            if min(v, cfg.beside_mps) < v:
+                v = cfg.beside_mps
+                why = "slow: a deviation beside the path" if not gaps.size else why
+            elif not gaps.size:
+                why = "beside the path"
+        return Command(v, 0.0, "driving", why)

@@ -34,6 +34,7 @@ _KINDS = {  # what a record's JSON form may hold in a field (``from_dict`` check
     "string": lambda v: isinstance(v, str),
     "boolean": lambda v: isinstance(v, bool),
     "object": lambda v: isinstance(v, dict),
+    "list of objects": lambda v: isinstance(v, list) and all(isinstance(x, dict) for x in v),
     "list of numbers": lambda v: (
         isinstance(v, list) and all(x is None or _KINDS["number"](x) for x in v)
     ),
@@ -97,6 +98,10 @@ class Detection:
         SHA-256 (hex, first 16 characters) of the model that scored the frame.
     range_m : float
         The detection range (one-way, along each zone's line of sight) of that model.
+    located : tuple of ``robot_app.detection.locate.Located``
+        Each zone whose histogram departs from the floor template: its kind (``object``,
+        ``missing``), one-way range and uncertainty. Empty when the detector has no
+        template (a loaded model) or nothing departs. Optional in the log (older logs).
     """
 
     sensor: str
@@ -109,8 +114,10 @@ class Detection:
     zone_log_likelihood: np.ndarray
     model_hash: str
     range_m: float
+    located: tuple = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "located", tuple(self.located))
         object.__setattr__(self, "zone_probability", _ro(self.zone_probability))
         object.__setattr__(self, "zone_log_likelihood", _ro(self.zone_log_likelihood))
 
@@ -126,10 +133,13 @@ class Detection:
             "zone_log_likelihood": self.zone_log_likelihood.tolist(),
             "model_hash": self.model_hash,
             "range_m": self.range_m,
+            "located": [loc.to_dict() for loc in self.located],
         }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Detection:
+        from robot_app.detection.locate import Located
+
         d = dict(
             _checked(
                 d,
@@ -144,10 +154,17 @@ class Detection:
                     "zone_log_likelihood": "list of numbers",
                     "model_hash": "string",
                     "range_m": "number",
+                    "located": "-list of objects",
                 },
                 exact=True,
             )
         )
+        try:
+            d["located"] = tuple(Located.from_dict(x) for x in d.get("located", []))
+        except (KeyError, TypeError, ValueError) as err:
+            raise FrameLogError(
+                f"located: expected zone, kind, range_m, sigma_m, bin, z: {err}"
+            ) from err
         return cls(**_nan_for_null(d, ("probability", "log_likelihood")))
 
 

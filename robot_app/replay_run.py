@@ -234,6 +234,8 @@ def run_replay(
         },
     )
     rec_pose = {d.seq: d.pose for d in recorded if d.pose is not None}
+    if run.get("mode") == "sim":  # the policy's map moved with the true pose (sim_run)
+        core.pose_fn = lambda: rec_pose.get(core.seq - 1)
     base = NullBase()
     runner = Runner(
         core,

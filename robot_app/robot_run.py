@@ -27,6 +27,7 @@ from robot_app.calibration import (
 )
 from robot_app.config import AppConfig
 from robot_app.core import Core
+from robot_app.progress import ProgressSink
 from robot_app.records import Event
 from robot_app.runner import Runner, ThreadedSource
 from robot_app.session import (
@@ -156,8 +157,8 @@ def run_robot(
         except ModelError:
             frames_used = {}
         save_models(session.models_dir, detectors, frames_used)
-    counter = Counter()
-    all_sinks = [session, counter, *(sinks or [])]
+    counter, prog = Counter(), ProgressSink()
+    all_sinks = [session, counter, prog, *(sinks or [])]
 
     def fitted(dets) -> None:
         frames = core.calibration_frames()
@@ -218,6 +219,7 @@ def run_robot(
                 "distance_from": counter.distance_from,
                 "avoidance_entries": counter.avoid_entries,
                 "stops": counter.stops,
+                **prog.summary(),
                 "frames_dropped": {
                     n: source.dropped.get(n, 0) + _driver_drops(sensors, n) for n in names
                 },

@@ -21,6 +21,7 @@ from drivers.errors import ModelError
 from drivers.tmf8820.frame import Frame, stack_distances, stack_histograms
 from robot_app import detection as det
 from robot_app.config import DetectorConfig
+from robot_app.detection.locate import FloorTemplate, locate
 from robot_app.records import Detection
 
 log = logging.getLogger(__name__)
@@ -75,6 +76,9 @@ class SensorDetector:
     range_m: float
     model: object
     hash: str = ""
+    # the calibration frames' floor template for locating deviations (computed at fit,
+    # not stored in the model file: a loaded detector has none and locates nothing)
+    template: FloorTemplate | None = None
 
     def __post_init__(self) -> None:
         if not self.hash:
@@ -100,7 +104,12 @@ class SensorDetector:
             model.fit(x)
         except ModelError as err:
             raise ModelError(f"sensor {sensor!r}: cannot fit a {kind} model: {err}") from err
-        return cls(sensor, kind, range_m, model)
+        template = None
+        if len(frames) >= 2:
+            template = FloorTemplate.fit(
+                stack_histograms(frames), det.zone_trims_for_range(range_m), sigma=cfg.sigma
+            )
+        return cls(sensor, kind, range_m, model, template=template)
 
     def detect(self, frame: Frame, seq: int) -> Detection:
         s = self.model.score(model_input(self.kind, frame, self.range_m))
@@ -115,6 +124,7 @@ class SensorDetector:
             zone_log_likelihood=s["zone_log_likelihood"][0],
             model_hash=self.hash,
             range_m=self.range_m,
+            located=() if self.template is None else tuple(locate(frame.histograms, self.template)),
         )
 
     def summary(self) -> dict:

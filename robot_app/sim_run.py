@@ -17,6 +17,7 @@ from drivers.errors import ConfigError
 from robot_app.calibration import save_models
 from robot_app.config import AppConfig
 from robot_app.core import Core
+from robot_app.progress import ProgressSink
 from robot_app.runner import Runner, SimSource
 from robot_app.session import (
     Counter,
@@ -140,12 +141,13 @@ def run_sim(
         rays_per_zone=rays_per_zone,
     )
     hub, core = su.hub, su.core
+    core.pose_fn = hub.pose  # the policy's map moves with the true pose
     base = SimBase(hub)
     session = make_log(
         su.cfg, "sim", log_dir, extra_config={"sim_run": su.run_block(world_path, seed, duration_s)}
     )
-    counter = Counter()
-    all_sinks = [session, counter, *(sinks or [])]
+    counter, prog = Counter(), ProgressSink()
+    all_sinks = [session, counter, prog, *(sinks or [])]
     start_sinks(all_sinks, su.info("sim", session))
     runner = Runner(
         core,
@@ -176,6 +178,7 @@ def run_sim(
             "sim_time_s": hub.env.t_s,
             **su.incidents(),
             **counter.summary(su.cfg, su.cruise_mps, session),
+            **prog.summary(),
         },
     )
     if hub.incident is not None and result.exit_code == 0:

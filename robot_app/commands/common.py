@@ -158,6 +158,10 @@ def print_summary(summary: dict[str, Any], out: TextIO) -> None:
         f"  {summary.get('duration_s', 0):.1f} s, {summary.get('distance_m', 0):.2f} m driven"
         + (f" at up to {summary['cruise_mps']:.2f} m/s" if "cruise_mps" in summary else "")
     )
+    if "net_displacement_m" in summary:
+        from robot_app.progress import format_progress
+
+        lines.append("  " + format_progress(summary))
     frames = summary.get("frames", {})
     dropped = summary.get("frames_dropped", {})
     lines.append(

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from drivers.tmf8820.zones import zone_centres_deg
 from robot_app.config import PolicyConfig
+from robot_app.detection.locate import MISSING, OBJECT, Located
 from robot_app.policy import CENTRE, LEFT, RIGHT, Mount, Policy, max_cruise_mps
 from robot_app.records import Detection
 
@@ -20,12 +21,23 @@ MOUNTS = [
     Mount("left", (0.139, 0.08, 0.10), 30.0, 17.1, 0.0, 0.5),
 ]
 CFG = PolicyConfig()
+HOT = np.full(9, 0.99)
 
 
-def det(sensor, t, deviating=False, zones=None):
+def det(sensor, t, deviating=False, zones=None, located=()):
     zp = np.zeros(9) if zones is None else np.asarray(zones, float)
     return Detection(
-        sensor, t, 0, 0.99 if deviating else 0.1, deviating, zp, 0.0, np.zeros(9), "h", 0.5
+        sensor,
+        t,
+        0,
+        0.99 if deviating else 0.1,
+        deviating,
+        zp,
+        0.0,
+        np.zeros(9),
+        "h",
+        0.5,
+        located=located,
     )
 
 
@@ -47,93 +59,188 @@ def test_clear_floor_cruises_straight():
     assert all(c.state == "driving" and c.v_mps == 0.15 and c.omega_radps == 0.0 for c in cmds)
 
 
+def located_at(mount, zones, ranges_m, kind=OBJECT):
+    return tuple(Located(int(z), kind, float(r), 0.01, 30.0, 9.0) for z, r in zip(zones, ranges_m))
+
+
+def ranges_to_line(mount, y_line_m, zones=range(9)):
+    """Per zone, the one-way range at which its centre ray meets the vertical plane
+    y = y_line_m (a wall along the path), or None beyond the range."""
+    d = mount.zone_directions()
+    out = {}
+    for z in zones:
+        if abs(d[z, 1]) < 1e-9:
+            continue
+        r = (y_line_m - mount.position_m[1]) / d[z, 1]
+        if 0 < r <= mount.range_m:
+            out[z] = r
+    return out
+
+
 def test_one_deviating_frame_is_not_enough_two_of_three_are():
     p = Policy(MOUNTS, CFG, cruise_mps=0.15)
-    hot = np.full(9, 0.99)
-    c1 = p.step(det("centre", 0.0, True, hot))
+    near = located_at(MOUNTS[1], [3, 4, 5], [0.08] * 3)
+    c1 = p.step(det("centre", 0.0, True, HOT, near))
     assert c1.state == "driving"
     c2 = p.step(det("centre", 0.25, False, None))
     assert c2.state == "driving"
-    c3 = p.step(det("centre", 0.5, True, hot))
+    c3 = p.step(det("centre", 0.5, True, HOT, near))
     assert c3.state == "avoiding" and c3.v_mps == 0.0 and c3.omega_radps != 0.0
 
 
-@pytest.mark.parametrize("side, sign", [("left", -1.0), ("right", 1.0)])
-def test_a_blocked_side_turns_away_while_creeping(side, sign):
+@pytest.mark.parametrize("y_wall", [0.30, -0.30, 0.36, -0.40])
+def test_a_wall_beside_the_path_does_not_turn_the_robot(y_wall):
+    side = MOUNTS[2] if y_wall > 0 else MOUNTS[0]
+    hit = ranges_to_line(side, y_wall)
+    assert hit, "the side sensor must see the wall"
+    loc = located_at(side, list(hit), list(hit.values()))
     p = Policy(MOUNTS, CFG, cruise_mps=0.15)
-    hot = np.full(9, 0.99)
-    cmds = [p.step(det(side, t, True, hot)) for t in (0.0, 0.25)]
-    c = cmds[-1]
-    assert c.state == "avoiding"
-    assert math.copysign(1.0, c.omega_radps) == sign
-    assert 0 < c.v_mps <= CFG.slow_mps
-
-
-def test_centre_blocked_stops_and_turns_toward_the_clearer_side():
+    for t in np.arange(0.0, 3.0, 0.25):
+        c = p.step(det(side.name, float(t), True, HOT, loc), pose=(0.15 * t, 0.0, 0.0))
+        assert c.omega_radps == 0.0 and c.v_mps > 0.0 and c.state == "driving", c
+    # within the slow lane it slows, still without turning
+    near_wall = y_wall / abs(y_wall) * 0.24
+    hit = ranges_to_line(side, near_wall)
+    loc = located_at(side, list(hit), list(hit.values()))
     p = Policy(MOUNTS, CFG, cruise_mps=0.15)
-    # the left sensor sees a little, the right nothing: turn right
-    p.step(det("left", 0.0, False, np.full(9, 0.6)))
-    p.step(det("right", 0.0, False, np.zeros(9)))
-    hot = np.full(9, 0.99)
-    c = [p.step(det("centre", t, True, hot)) for t in (0.1, 0.35)][-1]
-    assert c.v_mps == 0.0 and c.omega_radps < 0
+    cs = [p.step(det(side.name, t, True, HOT, loc)) for t in (0.0, 0.25, 0.5)]
+    assert cs[-1].omega_radps == 0.0 and 0 < cs[-1].v_mps <= CFG.beside_mps
 
 
-def test_turn_direction_is_kept_until_clear():
+@pytest.mark.parametrize("lateral_m", [-0.06, 0.0, 0.06])
+def test_a_ball_in_the_path_is_approached_then_stops_and_turns_the_robot(lateral_m):
+    """A ball 0.5 m ahead of the robot's centre: the robot slows as it nears it, the
+    ball leaves the view below, the map keeps it, and the robot stops and turns in place
+    before its footprint reaches it. Each sensor that has the ball in its view locates it
+    in its bottom-row zone nearest in azimuth."""
     p = Policy(MOUNTS, CFG, cruise_mps=0.15)
-    hot = np.full(9, 0.99)
-    first = [p.step(det("centre", t, True, hot)) for t in (0.0, 0.25)][-1]
-    # evidence now favours the other side, but the robot keeps turning the same way
-    p.step(det("right", 0.3, False, np.full(9, 0.7)))
-    again = p.step(det("centre", 0.5, True, hot))
-    assert math.copysign(1, again.omega_radps) == math.copysign(1, first.omega_radps)
+    ball = np.array([0.5, lateral_m])
+    x, t, cmds = 0.0, 0.0, []
+    for _ in range(120):
+        m = MOUNTS[len(cmds) % 3]
+        rel = ball - np.array([x, 0.0]) - np.array(m.position_m[:2])
+        rng_m = float(np.hypot(np.hypot(*rel), m.position_m[2] - 0.03))
+        az = np.degrees(np.arctan2(rel[1], rel[0]))
+        seen = bool(m.view().contains(np.array([ball[0] - x]), np.array([ball[1]]))[0])
+        bottom = np.argsort(m.zone_directions()[:, 2])[:3]
+        z = int(bottom[np.argmin(np.abs(m.zone_azimuths_deg()[bottom] - az))])
+        loc = located_at(m, [z], [rng_m]) if seen else ()
+        c = p.step(det(m.name, t, seen, HOT if seen else None, loc), pose=(x, 0.0, 0.0))
+        cmds.append(c)
+        x += c.v_mps / 12.0
+        t += 1.0 / 12.0
+        assert np.hypot(ball[0] - x, ball[1]) > CFG.robot_radius_m, "drove into the ball"
+        if c.omega_radps != 0.0:
+            break
+    assert cmds[-1].v_mps == 0.0 and cmds[-1].state == "avoiding"
+    speeds = [c.v_mps for c in cmds if c.v_mps > 0]
+    assert min(speeds) < 0.15  # it slowed on the way
 
 
-def test_release_needs_m_clear_frames():
-    cfg = PolicyConfig(clear_turn_s=0.5)
-    p = Policy(MOUNTS, cfg, cruise_mps=0.15)
-    hot = np.full(9, 0.99)
+def test_an_object_that_leaves_the_view_as_the_robot_turns_is_remembered():
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    loc = located_at(MOUNTS[1], [3], [0.09])
+    zp = np.where(np.arange(9) == 3, 0.99, 0.0)
     for t in (0.0, 0.25):
-        p.step(det("centre", t, True, hot))
-    blocked = []
-    for k in range(CFG.clear_m):
-        p.step(det("centre", 0.5 + 0.25 * k, False, None))
-        blocked.append(bool(p.blocked_sectors()))
-    assert blocked == [True] * (CFG.clear_m - 1) + [False]
-    t_clear = 0.5 + 0.25 * (CFG.clear_m - 1)
-    # once clear it turns a little further, then drives on
-    c = p.step(det("centre", t_clear + 0.01, False, None))
-    assert c.state == "avoiding" and c.v_mps == 0.0 and "further" in c.reason
-    c = p.step(det("centre", t_clear + cfg.clear_turn_s + 0.01, False, None))
-    assert c.state == "driving" and c.v_mps > 0
-
-
-def test_boxed_in_backs_off_then_turns():
-    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
-    hot = np.full(9, 0.99)
-    cmds = []
-    for _ in range(3):
+        p.step(det("centre", t, True, zp, loc), pose=(0.0, 0.0, 0.0))
+    # turned 40 deg: out of the centre sensor's view, still in the map (robot frame)
+    for t in (0.5, 0.75, 1.0):
         for s in ("right", "centre", "left"):
-            cmds.append(p.step(det(s, 0.1 * len(cmds), True, hot)))
+            p.step(det(s, t, False, None), pose=(0.0, 0.0, math.radians(40)))
+    _, y, kinds, _ = p.map.in_robot_frame(p.pose, 1.0)
+    assert kinds == ["object"] and float(np.min(y)) < -0.1
+    # and forgotten after map_object_s
+    c = p.step(det("centre", 0.3 + CFG.map_object_s, False, None), pose=(0.0, 0.0, 0.7))
+    assert p.map.in_robot_frame(p.pose, 0.3 + CFG.map_object_s)[2] == [] and c.v_mps > 0
+
+
+def test_cliffs_are_remembered_longer_than_objects():
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    cliff = located_at(MOUNTS[1], [4], [0.34], kind=MISSING)
+    for t in (0.0, 0.25):
+        p.step(det("centre", t, True, HOT, cliff), pose=(0.0, 0.0, 0.0))
+    t = 0.25 + CFG.map_object_s + 1.0
+    p.step(det("left", t, False, None), pose=(0.0, 0.0, 0.0))
+    assert p.map.in_robot_frame(p.pose, t)[2] == ["missing"]
+
+
+def test_the_turn_goes_to_the_freer_side_of_the_map():
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    # the left sensor saw a lot ahead-left (out of the lanes), then a ball dead ahead
+    wall = ranges_to_line(MOUNTS[2], 0.5)
+    for t in (0.0, 0.25):
+        p.step(det("left", t, True, HOT, located_at(MOUNTS[2], list(wall), list(wall.values()))))
+    ahead = located_at(MOUNTS[1], [4], [0.09])
+    c = [p.step(det("centre", t, True, HOT, ahead)) for t in (0.3, 0.55)][-1]
+    assert c.v_mps == 0.0 and c.omega_radps < 0  # right, away from the remembered wall
+
+
+def test_in_place_turns_are_bounded_then_it_backs_off():
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    ahead = located_at(MOUNTS[1], [3, 4, 5], [0.09] * 3)
+    cmds = []
+    t = 0.0
+    while t < CFG.max_turn_s + CFG.backoff_s + 1.0:
+        cmds.append(p.step(det("centre", t, True, HOT, ahead), pose=(0.0, 0.0, 0.0)))
+        t += 0.25
+    turning = [c for c in cmds if c.v_mps == 0.0 and c.omega_radps != 0.0]
     back = [c for c in cmds if c.v_mps < 0]
-    assert back and "boxed" in back[0].reason
-    # after the back-off time the robot turns in place again
-    later = p.step(det("centre", 0.1 * len(cmds) + CFG.backoff_s + 0.1, True, hot))
-    assert later.v_mps == 0.0 and later.omega_radps != 0.0
+    assert turning and back and "boxed" in back[0].reason
+    first_back = next(i for i, c in enumerate(cmds) if c.v_mps < 0)
+    assert first_back * 0.25 <= CFG.max_turn_s + 0.25 + 1e-9
+    assert cmds[-1].omega_radps != 0.0  # after backing off: turning again
+
+
+def test_an_unlocated_deviation_is_put_where_its_zone_meets_the_floor():
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    zp = np.zeros(9)
+    zp[4] = 0.99
+    for t in (0.0, 0.25):
+        p.step(det("centre", t, True, zp))
+    x, y, kinds, _ = p.map.in_robot_frame(p.pose, 0.25)
+    m = MOUNTS[1]
+    want = m.zone_points(np.array([m.floor_ranges_m()[4]]), np.array([4]))[0]
+    assert kinds == ["unknown"] and x[0] == pytest.approx(want[0], abs=0.02)
+    assert abs(y[0]) < 0.02 and want[2] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_zone_columns_follow_the_roll():
-    """The same physical scene (a deviation on the robot's left) seen by a centre sensor
-    mounted with two different rolls lands in different zone indices, and the policy
-    turns right both times."""
+    """The same physical scene (something near on the robot's left, in the path) seen by
+    a centre sensor mounted with different rolls lands in different zone indices, and
+    the policy turns right every time."""
     for roll in (0.0, -90.0, 90.0, 180.0):
         m = [Mount("centre", (0.16, 0.0, 0.1), 0.0, 17.1, roll, 0.5)]
         p = Policy(m, PolicyConfig(side_deg=5.0), cruise_mps=0.15)
         az = zone_centres_deg(roll)[:, 0]
-        zp = np.where(az > 5.0, 0.99, 0.0)  # the zones looking left
-        c = [p.step(det("centre", t, True, zp)) for t in (0.0, 0.25)][-1]
+        left = np.flatnonzero(az > 5.0)
+        zp = np.where(az > 5.0, 0.99, 0.0)
+        loc = located_at(m[0], left, [0.09] * len(left))
+        c = [p.step(det("centre", t, True, zp, loc)) for t in (0.0, 0.25)][-1]
         assert c.omega_radps < 0, roll
         assert set(p.blocked_sectors()) == {LEFT}
+
+
+def test_the_blocker_is_one_factory_method():
+    class Always:
+        blocked = True
+
+        def update(self, det):
+            self.last = det
+
+    class P(Policy):
+        def _make_blocker(self, name):
+            return Always()
+
+    p = P(MOUNTS, CFG, cruise_mps=0.15)
+    c = p.step(det("centre", 0.0, False, None, located_at(MOUNTS[1], [4], [0.09])))
+    assert c.state == "avoiding" and p.is_blocked("centre")
+
+
+def test_without_a_pose_the_policy_integrates_its_own_commands():
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    for k in range(9):
+        p.step(det("centre", 0.5 * k, False, None))
+    assert p.pose[0] == pytest.approx(0.15 * 4.0) and p.pose[1] == pytest.approx(0.0)
 
 
 def test_sector_of_each_default_sensor():
@@ -168,44 +275,44 @@ def test_cruise_bound_stops_within_the_range():
             st.sampled_from(["right", "centre", "left"]),
             st.booleans(),
             st.lists(st.floats(0, 1), min_size=9, max_size=9),
+            st.lists(st.tuples(st.integers(0, 8), st.floats(0.02, 0.5)), max_size=4),
         ),
         min_size=1,
         max_size=60,
     )
 )
-def test_never_drives_forward_into_a_deviating_centre(frames):
+def test_never_drives_forward_into_what_is_in_the_stop_lane(frames):
     p = Policy(MOUNTS, CFG, cruise_mps=0.15)
-    for i, (s, dev, zp) in enumerate(frames):
-        c = p.step(det(s, i * 0.1, dev, zp))
-        if CENTRE in p.blocked_sectors():
+    for i, (s, dev, zp, locs) in enumerate(frames):
+        loc = tuple(Located(z, OBJECT, r, 0.01, 30.0, 9.0) for z, r in dict(locs).items())
+        c = p.step(det(s, i * 0.1, dev, zp, loc))
+        gaps, _ = p.lanes(i * 0.1)
+        if gaps.size and gaps.min() < CFG.stop_gap_m:
             assert c.v_mps <= 0.0
         assert abs(c.v_mps) <= 0.15 + 1e-12
 
 
 def test_the_policy_is_deterministic():
     rng = np.random.default_rng(3)
-    seq = [
-        (str(rng.choice(["right", "centre", "left"])), bool(rng.random() < 0.3), rng.random(9))
-        for _ in range(200)
-    ]
-    a = [c for c in feed(Policy(MOUNTS, CFG, cruise_mps=0.15), seq)]
-    b = [c for c in feed(Policy(MOUNTS, CFG, cruise_mps=0.15), seq)]
+    seq = []
+    for _ in range(200):
+        z = rng.integers(0, 9, 3)
+        loc = tuple(
+            Located(int(k), OBJECT, float(rng.uniform(0.05, 0.5)), 0.01, 30.0, 9.0) for k in set(z)
+        )
+        seq.append(
+            (
+                str(rng.choice(["right", "centre", "left"])),
+                bool(rng.random() < 0.3),
+                rng.random(9),
+                loc,
+            )
+        )
+
+    def run():
+        p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+        return [p.step(det(s, i / 12.0, d, zp, loc)) for i, (s, d, zp, loc) in enumerate(seq)]
+
+    a, b = run(), run()
     assert a == b
-
-
-def test_a_block_on_the_other_side_soon_after_does_not_swing_back():
-    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
-    hot = np.full(9, 0.99)
-    first = [p.step(det("left", t, True, hot)) for t in (0.0, 0.25)][-1]
-    assert first.omega_radps < 0  # away from the left
-    for k in range(CFG.clear_m):
-        p.step(det("left", 0.5 + 0.25 * k, False, None))
-    t = 0.5 + 0.25 * (CFG.clear_m - 1) + 0.1
-    c = [p.step(det("right", t + dt, True, hot)) for dt in (0.0, 0.25)][-1]
-    # within turn_memory_s: keep turning right, in place, not back toward the left obstacle
-    assert c.omega_radps < 0 and c.v_mps == 0.0
-    # long after, a block on the right turns the robot left as usual
-    late = t + CFG.turn_memory_s + 5.0
-    p2 = Policy(MOUNTS, CFG, cruise_mps=0.15)
-    c2 = [p2.step(det("right", late + dt, True, hot)) for dt in (0.0, 0.25)][-1]
-    assert c2.omega_radps > 0 and c2.v_mps > 0
+    assert {c.state for c in a} == {"driving", "avoiding"}

@@ -1,0 +1,117 @@
+"""A short-lived local map of located deviations, moved with odometry. Pure: no clock.
+
+Points are kept in the odometry frame (the frame of the poses given: the simulator's
+true pose, the base's wheel odometry, or the policy's own integrated commands) and read
+back in the robot's frame at the current pose, so an object that leaves the field of
+view as the robot turns is still there. Time comes only from the callers' ``t_s``.
+
+- ``observe(sensor, t_s, pose, points, view)``: one sensor's frame. ``points`` are
+  ``MapPoint``s in the robot frame (empty when the sensor sees the clear floor); first
+  every older point inside that sensor's current view (``View``: the annulus of floor it
+  sees, within its azimuth span) is dropped, since the sensor looks there now and would
+  report it again, then the new points are added.
+- Points are forgotten after ``object_s`` (objects, walls, deviations of unknown
+  range), or ``missing_s`` (missing returns: cliffs and divots stay longer; an edge that
+  has gone out of view is still an edge).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+MISSING = "missing"
+
+
+@dataclass(frozen=True)
+class MapPoint:
+    """A located deviation: ``x_m``, ``y_m`` (robot frame when given, odometry frame when
+    stored), ``kind`` (``object``, ``missing``, ``unknown``), ``sigma_m``, the sensor
+    and zone that saw it, and ``t_s`` when it was seen."""
+
+    x_m: float
+    y_m: float
+    kind: str
+    sigma_m: float = 0.0
+    sensor: str = ""
+    zone: int = -1
+    t_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class View:
+    """Where a sensor sees the floor, robot frame: from ``origin`` (x, y) toward
+    ``yaw_deg`` +- ``half_width_deg``, horizontally from ``near_m`` to ``far_m``."""
+
+    origin: tuple[float, float]
+    yaw_deg: float
+    half_width_deg: float
+    near_m: float
+    far_m: float
+
+    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        dx, dy = np.asarray(x) - self.origin[0], np.asarray(y) - self.origin[1]
+        r = np.hypot(dx, dy)
+        az = np.degrees(np.arctan2(dy, dx)) - self.yaw_deg
+        az = (az + 180.0) % 360.0 - 180.0
+        return (r >= self.near_m) & (r <= self.far_m) & (np.abs(az) <= self.half_width_deg)
+
+
+def to_odom(pose: tuple[float, float, float], x: float, y: float) -> tuple[float, float]:
+    px, py, th = pose
+    c, s = math.cos(th), math.sin(th)
+    return px + c * x - s * y, py + s * x + c * y
+
+
+def to_robot(pose: tuple[float, float, float], x: np.ndarray, y: np.ndarray):
+    px, py, th = pose
+    c, s = math.cos(th), math.sin(th)
+    dx, dy = np.asarray(x) - px, np.asarray(y) - py
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+class LocalMap:
+    """See the module docstring."""
+
+    def __init__(self, object_s: float = 3.0, missing_s: float = 8.0, max_points: int = 400):
+        self.object_s, self.missing_s, self.max_points = object_s, missing_s, max_points
+        self.points: list[MapPoint] = []  # odometry frame
+
+    def _ttl(self, p: MapPoint) -> float:
+        return self.missing_s if p.kind == MISSING else self.object_s
+
+    def forget(self, now_s: float) -> None:
+        self.points = [p for p in self.points if now_s - p.t_s < self._ttl(p)]
+
+    def observe(
+        self,
+        t_s: float,
+        pose: tuple[float, float, float],
+        points: list[MapPoint],
+        view: View | None = None,
+    ) -> None:
+        self.forget(t_s)
+        if view is not None and self.points:
+            xs = np.array([p.x_m for p in self.points])
+            ys = np.array([p.y_m for p in self.points])
+            rx, ry = to_robot(pose, xs, ys)
+            seen = view.contains(rx, ry)
+            self.points = [p for p, s in zip(self.points, seen, strict=True) if not s]
+        for p in points:
+            ox, oy = to_odom(pose, p.x_m, p.y_m)
+            self.points.append(MapPoint(ox, oy, p.kind, p.sigma_m, p.sensor, p.zone, t_s))
+        if len(self.points) > self.max_points:
+            self.points = self.points[-self.max_points :]
+
+    def in_robot_frame(
+        self, pose: tuple[float, float, float], now_s: float
+    ) -> tuple[np.ndarray, np.ndarray, list[str], np.ndarray]:
+        """``(x, y, kinds, age_s)`` of every point still remembered, robot frame."""
+        keep = [p for p in self.points if now_s - p.t_s < self._ttl(p)]
+        if not keep:
+            e = np.zeros(0)
+            return e, e, [], e
+        x, y = to_robot(pose, np.array([p.x_m for p in keep]), np.array([p.y_m for p in keep]))
+        return x, y, [p.kind for p in keep], np.array([now_s - p.t_s for p in keep])
