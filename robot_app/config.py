@@ -114,7 +114,7 @@ class PolicyConfig:
     missing_margin_m: float = 0.06
     approach_s: float = 1.5
     beside_mps: float = 0.12
-    max_turn_s: float = 4.0
+    max_turn_s: float = 3.0
 
 
 @dataclass(frozen=True)

@@ -32,10 +32,12 @@ How it decides:
   bounds the speed so that it is reached no sooner than ``approach_s`` (not below
   ``slow_mps``); a point in the slow lane beside the robot bounds it to ``beside_mps``
   and does not turn it.
-- **Turning.** The side is picked once per turn from the map (away from the side with
-  more points ahead) and kept until the stop lane is clear. An in-place turn lasts at
-  most ``max_turn_s``; then the robot backs off straight for ``backoff_s`` and picks the
-  freer side again (boxed in).
+- **Turning.** The side is picked once per turn from the map: the one whose smaller
+  in-place turn frees the stop lane of every remembered point (a wall met at an angle:
+  the short way round, along it), else away from the side with more points ahead; it is
+  kept until the stop lane is clear by ``RELEASE_GAP_M`` more than the stop gap. An
+  in-place turn lasts at most ``max_turn_s``; then the robot backs off straight for
+  ``backoff_s`` and picks the freer side again (boxed in).
 - **How fast.** ``max_cruise_mps`` bounds the cruise speed so that the stopping distance
   - the frames the hysteresis waits, the loop's latency, and braking - is shorter than
   how far ahead the detection range reaches. The runner applies it.
@@ -56,6 +58,8 @@ from robot_app.records import Command, Detection
 
 LEFT, CENTRE, RIGHT = "left", "centre", "right"
 STOP_MARGIN_M = 0.05
+RELEASE_GAP_M = 0.05  # once turning: the stop lane must be clear by this much more
+TURN_STEP_DEG = 10.0  # the candidate turns when picking a side
 HALF_FOV_DEG = 16.8  # the 3x3 zones' outer edge (drivers.tmf8820.zones.H_EDGES_DEG)
 
 
@@ -292,13 +296,9 @@ class Policy:
         return cmd
 
     # -- the path check ------------------------------------------------------------------
-    def lanes(self, now: float):
-        """The map's points in the robot frame split by lane: ``(gap_stop, beside)``:
-        the gaps (m) from the footprint's front edge to each point ahead in the stop lane
-        (missing returns ``missing_margin_m`` nearer), and the points in the slow lane
-        beside the robot (count)."""
+    def _lane_gaps(self, x: np.ndarray, y: np.ndarray, kinds: list[str]):
+        """Gaps ahead in the stop lane and the count in the slow lane of robot-frame points."""
         cfg = self.cfg
-        x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
         r = cfg.robot_radius_m
         if x.size == 0:
             return np.zeros(0), 0
@@ -313,6 +313,35 @@ class Policy:
             & (x <= r + cfg.approach_s * self.cruise_mps + cfg.stop_gap_m)
         )
         return gap[stop_lane], int(slow_lane.sum())
+
+    def lanes(self, now: float):
+        """The map's points in the robot frame by lane: ``(gaps, beside)``: the gaps (m)
+        from the footprint's front edge to each point ahead in the stop lane (missing
+        returns ``missing_margin_m`` nearer), and how many are in the slow lane beside."""
+        x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
+        return self._lane_gaps(x, y, kinds)
+
+    def _turn_needed_rad(self, now: float, sign: float) -> float:
+        """The smallest in-place turn (rad, in steps of ``TURN_STEP_DEG``, up to half a
+        turn) toward ``sign`` (+1 left) after which no remembered point is within the
+        release gap in the stop lane; inf when none frees it."""
+        x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
+        need = self.cfg.stop_gap_m + RELEASE_GAP_M
+        for k in range(1, int(180 / TURN_STEP_DEG) + 1):
+            a = -sign * math.radians(k * TURN_STEP_DEG)  # the points turn the other way
+            c, s_ = math.cos(a), math.sin(a)
+            gaps, _ = self._lane_gaps(c * x - s_ * y, s_ * x + c * y, kinds)
+            if not gaps.size or float(gaps.min()) >= need:
+                return math.radians(k * TURN_STEP_DEG)
+        return math.inf
+
+    def _pick_turn(self, now: float) -> float:
+        """+1 (left) or -1 (right): the side that frees the path with the smaller turn;
+        if neither does (or both the same), away from the side with more points ahead."""
+        left, right = self._turn_needed_rad(now, 1.0), self._turn_needed_rad(now, -1.0)
+        if left != right:
+            return 1.0 if left < right else -1.0
+        return self._freer_turn(now)
 
     def _freer_turn(self, now: float) -> float:
         """+1 (left) or -1 (right): away from the side with more remembered points ahead."""
@@ -333,10 +362,13 @@ class Policy:
             self._turn_since = now
 
         gaps, beside = self.lanes(now)
-        if gaps.size and float(gaps.min()) < cfg.stop_gap_m:
+        # once turning, the path must be clear by a little more than the stop gap before
+        # the robot drives on (no dithering at the boundary)
+        limit = cfg.stop_gap_m + (RELEASE_GAP_M if self._turn_since is not None else 0.0)
+        if gaps.size and float(gaps.min()) < limit:
             if self._turn_since is None:
                 self._turn_since = now
-                self._turn = self._freer_turn(now)
+                self._turn = self._pick_turn(now)
             elif (
                 now - self._turn_since >= cfg.max_turn_s
                 and cfg.backoff_s > 0
