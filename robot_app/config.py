@@ -115,6 +115,8 @@ class PolicyConfig:
     approach_s: float = 1.5
     beside_mps: float = 0.12
     max_turn_s: float = 3.0
+    heading_radps: float = 0.25
+    heading_weight: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -331,6 +333,8 @@ def _policy(r: Reader | None) -> PolicyConfig:
         approach_s=r.number("approach_s", d.approach_s, min=0.1, max=20.0),
         beside_mps=r.number("beside_mps", d.beside_mps, min=0.0, max=0.5),
         max_turn_s=r.number("max_turn_s", d.max_turn_s, min=0.5, max=60.0),
+        heading_radps=r.number("heading_radps", d.heading_radps, min=0.0, max=2.0),
+        heading_weight=r.number("heading_weight", d.heading_weight, min=0.0, max=10.0),
     )
     if p.enter_k > p.enter_n:
         raise r.fail("enter_k", f"must be <= enter_n ({p.enter_n}), got {p.enter_k}")

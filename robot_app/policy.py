@@ -38,6 +38,11 @@ How it decides:
   kept until the stop lane is clear by ``RELEASE_GAP_M`` more than the stop gap. An
   in-place turn lasts at most ``max_turn_s``; then the robot backs off straight for
   ``backoff_s`` and picks the freer side again (boxed in).
+- **Going places.** The robot keeps a preferred heading: its heading when it first
+  drives, and again whenever an avoidance left it more than 90 deg from it (that way is
+  blocked). With both lanes clear it steers back toward it (at most ``heading_radps``),
+  and a turn's side counts ``heading_weight`` times how far it leaves the robot from it,
+  so it passes an obstacle and goes on rather than wander back where it came from.
 - **How fast.** ``max_cruise_mps`` bounds the cruise speed so that the stopping distance
   - the frames the hysteresis waits, the loop's latency, and braking - is shorter than
   how far ahead the detection range reaches. The runner applies it.
@@ -217,6 +222,7 @@ class Policy:
         self._turn = 1.0  # +1 left, -1 right: kept while turning
         self._turn_since: float | None = None
         self._backoff_until: float | None = None
+        self._heading: float | None = None  # the preferred heading (odometry frame)
 
     def _make_blocker(self, name: str):
         """The per-sensor blocked state: an object with ``update(det)`` and ``.blocked``."""
@@ -335,13 +341,35 @@ class Policy:
                 return math.radians(k * TURN_STEP_DEG)
         return math.inf
 
+    def _off_heading(self, turn_rad: float = 0.0) -> float:
+        """How far (rad, 0..pi) the heading after turning ``turn_rad`` is from the
+        preferred one."""
+        if self._heading is None:
+            return 0.0
+        d = self.pose[2] + turn_rad - self._heading
+        return abs((d + math.pi) % (2 * math.pi) - math.pi)
+
     def _pick_turn(self, now: float) -> float:
-        """+1 (left) or -1 (right): the side that frees the path with the smaller turn;
-        if neither does (or both the same), away from the side with more points ahead."""
-        left, right = self._turn_needed_rad(now, 1.0), self._turn_needed_rad(now, -1.0)
-        if left != right:
-            return 1.0 if left < right else -1.0
+        """+1 (left) or -1 (right): the side that frees the path with the smaller turn,
+        counting also how far that leaves the robot from its preferred heading; if
+        neither frees it, away from the side with more points ahead."""
+        cost = {}
+        for sign in (1.0, -1.0):
+            need = self._turn_needed_rad(now, sign)
+            cost[sign] = need + self.cfg.heading_weight * self._off_heading(sign * need)
+        if cost[1.0] != cost[-1.0] and math.isfinite(min(cost.values())):
+            return 1.0 if cost[1.0] < cost[-1.0] else -1.0
         return self._freer_turn(now)
+
+    def _steer_home(self, beside: int, gaps: np.ndarray) -> float:
+        """The turn rate that brings the robot back to its preferred heading while the
+        lanes are clear (0 with anything in them)."""
+        if self._heading is None or beside or gaps.size:
+            return 0.0
+        d = self.pose[2] - self._heading
+        d = (d + math.pi) % (2 * math.pi) - math.pi
+        lim = self.cfg.heading_radps
+        return float(min(lim, max(-lim, -2.0 * d)))
 
     def _freer_turn(self, now: float) -> float:
         """+1 (left) or -1 (right): away from the side with more remembered points ahead."""
@@ -384,7 +412,11 @@ class Policy:
                 "avoiding",
                 f"in the path {float(gaps.min()):.2f} m ahead: turning {side} in place",
             )
+        if self._turn_since is not None and self._off_heading() > math.pi / 2:
+            self._heading = self.pose[2]  # turned far from it: that way is blocked
         self._turn_since = None
+        if self._heading is None:
+            self._heading = self.pose[2]
         v, why = self.cruise_mps, "clear"
         if gaps.size:
             room = float(gaps.min()) - cfg.stop_gap_m
@@ -396,4 +428,7 @@ class Policy:
                 why = "slow: a deviation beside the path" if not gaps.size else why
             elif not gaps.size:
                 why = "beside the path"
-        return Command(v, 0.0, "driving", why)
+        w = self._steer_home(beside, gaps)
+        if w != 0.0 and why == "clear":
+            why = "clear: back toward the heading"
+        return Command(v, w, "driving", why)

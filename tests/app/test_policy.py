@@ -316,3 +316,19 @@ def test_the_policy_is_deterministic():
     a, b = run(), run()
     assert a == b
     assert {c.state for c in a} == {"driving", "avoiding"}
+
+
+def test_once_past_an_obstacle_the_robot_steers_back_to_its_heading():
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    c = p.step(det("centre", 0.0, False, None), pose=(0.0, 0.0, 0.0))
+    assert c.omega_radps == 0.0
+    # an avoidance left it 40 deg to the left; with the lanes clear it turns back right,
+    # gently, while driving
+    p._turn_since = 0.5
+    c = p.step(det("centre", 1.0, False, None), pose=(0.3, 0.0, math.radians(40)))
+    assert c.state == "driving" and c.v_mps > 0
+    assert -CFG.heading_radps - 1e-12 <= c.omega_radps < 0
+    # one that left it 120 deg away gives that heading up: it drives straight on
+    p._turn_since = 1.5
+    c = p.step(det("centre", 2.0, False, None), pose=(0.3, 0.0, math.radians(120)))
+    assert c.omega_radps == 0.0 and c.v_mps > 0
