@@ -14,15 +14,15 @@ How it decides:
   deviations into the map: nothing a sensor reports counts before it is blocked.
 - **Where.** A blocked sensor's located zones (``Detection.located``: the kind and range
   read from the histogram, ``robot_app.detection.locate``) become points in the robot's
-  frame through the zone's centre ray and the mount (``Mount.zone_directions``). In a
-  deviating frame, a marked zone (``zone_threshold``, else the most deviating one) with
-  no located range is put where its centre ray meets the floor, within the range (kind
-  ``unknown``).
-- **Memory.** The points go into a ``LocalMap`` in the odometry frame; each sensor's frame
-  first drops the older points inside its own view (it looks there now; not while the
-  sensor is still blocked and this frame is clear: the blocker holds), and points are
-  forgotten after ``map_object_s`` (objects), ``map_missing_s`` (missing returns: cliffs,
-  divots).
+  frame through the zone's centre ray and the mount (``Mount.zone_directions``). A
+  deviating frame with no zone located (a loaded model has no floor template; or nothing
+  departs clearly) puts its marked zones (``zone_threshold``, else the most deviating
+  one) where their centre rays meet the floor, within the range (kind ``unknown``).
+- **Memory.** The points go into a ``LocalMap`` in the odometry frame and are forgotten
+  after ``map_object_s`` (objects), ``map_missing_s`` (missing returns: cliffs, divots).
+  (The map can also drop the older points inside a sensor's view at each of its frames,
+  ``CLEAR_VIEW``; off: small objects the detector sees only now and then were dropped
+  while still there.)
 - **The path check** (Nav2's collision monitor, with a round footprint of
   ``robot_radius_m``): the *stop lane* is the footprint swept straight ahead, widened by
   ``stop_margin_m``; the *slow lane* ``slow_margin_m`` more on each side. A point in the
@@ -63,6 +63,7 @@ from robot_app.records import Command, Detection
 
 LEFT, CENTRE, RIGHT = "left", "centre", "right"
 STOP_MARGIN_M = 0.05
+CLEAR_VIEW = False  # whether a sensor's frame drops the older points in its view
 RELEASE_GAP_M = 0.05  # once turning: the stop lane must be clear by this much more
 TURN_STEP_DEG = 10.0  # the candidate turns when picking a side
 HALF_FOV_DEG = 16.8  # the 3x3 zones' outer edge (drivers.tmf8820.zones.H_EDGES_DEG)
@@ -224,6 +225,12 @@ class Policy:
         self._backoff_until: float | None = None
         self._heading: float | None = None  # the preferred heading (odometry frame)
 
+    def _view_of(self, name: str) -> View | None:
+        """The view whose older points a sensor's frame clears: None while
+        ``CLEAR_VIEW`` is off (points live their time; in simulation, with the true pose,
+        that kept small objects that the detector sees only now and then)."""
+        return self._views[name] if CLEAR_VIEW else None
+
     def _make_blocker(self, name: str):
         """The per-sensor blocked state: an object with ``update(det)`` and ``.blocked``."""
         del name
@@ -259,7 +266,8 @@ class Policy:
         kinds = [loc[z].kind for z in zones]
         ranges = [min(loc[z].range_m, m.range_m) for z in zones]
         sig = [loc[z].sigma_m for z in zones]
-        for z in self._marked(np.asarray(det.zone_probability)) if det.is_deviation else ():
+        guess = det.is_deviation and not loc  # nothing located: a deviation is not ignored
+        for z in self._marked(np.asarray(det.zone_probability)) if guess else ():
             if int(z) not in loc:
                 zones.append(int(z))
                 kinds.append("unknown")
@@ -291,11 +299,9 @@ class Policy:
         self.latest[det.sensor] = det
         blocker = self._blockers[det.sensor]
         blocker.update(det)
-        if not blocker.blocked:  # the sensor sees the clear floor: what it sees goes
-            self.map.observe(det.t_s, self.pose, [], self._views[det.sensor])
-        elif det.is_deviation or det.located:  # seen again: where it is now
-            self.map.observe(det.t_s, self.pose, self.points_of(det), self._views[det.sensor])
-        else:  # blocked, this frame clear: the blocker holds, and so does the map
+        if blocker.blocked and (det.is_deviation or det.located):
+            self.map.observe(det.t_s, self.pose, self.points_of(det), self._view_of(det.sensor))
+        else:
             self.map.forget(det.t_s)
         cmd = self._decide(det.t_s)
         self._last_cmd = cmd
