@@ -113,6 +113,12 @@ class SensorDetector:
 
     def detect(self, frame: Frame, seq: int) -> Detection:
         s = self.model.score(model_input(self.kind, frame, self.range_m))
+        deviating = bool(s["is_deviation"][0])
+        # located only in a deviating frame (what the policy reads; it costs about as
+        # much as scoring)
+        located = ()
+        if deviating and self.template is not None:
+            located = tuple(locate(frame.histograms, self.template))
         return Detection(
             sensor=self.sensor,
             t_s=float(frame.t_s),
@@ -124,7 +130,7 @@ class SensorDetector:
             zone_log_likelihood=s["zone_log_likelihood"][0],
             model_hash=self.hash,
             range_m=self.range_m,
-            located=() if self.template is None else tuple(locate(frame.histograms, self.template)),
+            located=located,
         )
 
     def summary(self) -> dict:
