@@ -100,8 +100,9 @@ class Detection:
         The detection range (one-way, along each zone's line of sight) of that model.
     located : tuple of ``robot_app.detection.locate.Located``
         Each zone whose histogram departs from the floor template: its kind (``object``,
-        ``missing``), one-way range and uncertainty. Empty when the detector has no
-        template (a loaded model) or nothing departs. Optional in the log (older logs).
+        ``missing``), one-way range and uncertainty. Empty when the frame is not a
+        deviation, the detector has no template (a loaded model) or nothing departs.
+        Optional in the log (older logs).
     """
 
     sensor: str
