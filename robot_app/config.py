@@ -122,6 +122,19 @@ class PolicyConfig:
     decision: str = "budget"  # budget | k_of_n (enter_k of enter_n, an expert setting)
     false_stops_per_hour: float = 1.0  # the robot's budget of false stops on clear floor
     learn_new_floors: bool = True  # a plane where the floor is, of another material: learn it
+    # the local map and the path check (robot_app.local_map, Policy): see policy.py
+    map_object_s: float = 3.0
+    map_missing_s: float = 8.0
+    robot_radius_m: float = 0.17
+    stop_margin_m: float = 0.03
+    slow_margin_m: float = 0.10
+    stop_gap_m: float = 0.08
+    missing_margin_m: float = 0.06
+    approach_s: float = 1.5
+    beside_mps: float = 0.12
+    max_turn_s: float = 3.0
+    heading_radps: float = 0.25
+    heading_weight: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -367,6 +380,18 @@ def _policy(r: Reader | None) -> PolicyConfig:
             "false_stops_per_hour", d.false_stops_per_hour, min=1e-3, max=3600.0
         ),
         learn_new_floors=r.boolean("learn_new_floors", d.learn_new_floors),
+        map_object_s=r.number("map_object_s", d.map_object_s, min=0.0, max=60.0),
+        map_missing_s=r.number("map_missing_s", d.map_missing_s, min=0.0, max=120.0),
+        robot_radius_m=r.number("robot_radius_m", d.robot_radius_m, min=0.01, max=1.0),
+        stop_margin_m=r.number("stop_margin_m", d.stop_margin_m, min=0.0, max=0.5),
+        slow_margin_m=r.number("slow_margin_m", d.slow_margin_m, min=0.0, max=1.0),
+        stop_gap_m=r.number("stop_gap_m", d.stop_gap_m, min=0.0, max=1.0),
+        missing_margin_m=r.number("missing_margin_m", d.missing_margin_m, min=0.0, max=0.5),
+        approach_s=r.number("approach_s", d.approach_s, min=0.1, max=20.0),
+        beside_mps=r.number("beside_mps", d.beside_mps, min=0.0, max=0.5),
+        max_turn_s=r.number("max_turn_s", d.max_turn_s, min=0.5, max=60.0),
+        heading_radps=r.number("heading_radps", d.heading_radps, min=0.0, max=2.0),
+        heading_weight=r.number("heading_weight", d.heading_weight, min=0.0, max=10.0),
     )
     if p.enter_k > p.enter_n:
         raise r.fail("enter_k", f"must be <= enter_n ({p.enter_n}), got {p.enter_k}")

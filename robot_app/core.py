@@ -116,6 +116,10 @@ class Core:
         self._learn_cooldown_until = -math.inf
         self._plane_like: dict[str, bool] = {}
         self.floors_learned = 0
+        # the robot's pose for the policy's local map, called at each frame: the true pose
+        # in simulation (and in its replay, the recorded one); None: the policy integrates
+        # its own commands
+        self.pose_fn: Callable[[], tuple[float, float, float] | None] | None = None
         if detectors is not None:
             self.detectors = dict(detectors)
             self.state = "driving"
@@ -227,7 +231,7 @@ class Core:
 
         det = self.detectors[frame.sensor].detect(frame, seq)
         self.latest[frame.sensor] = det
-        cmd = self.policy.step(det)
+        cmd = self.policy.step(det, self.pose_fn() if self.pose_fn is not None else None)
         if self.cfg.policy.learn_new_floors and self.floors:
             cmd = self._floor_step(frame, det, cmd, t)
         stale = self._stale(t)

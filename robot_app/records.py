@@ -34,6 +34,7 @@ _KINDS = {  # what a record's JSON form may hold in a field (``from_dict`` check
     "string": lambda v: isinstance(v, str),
     "boolean": lambda v: isinstance(v, bool),
     "object": lambda v: isinstance(v, dict),
+    "list of objects": lambda v: isinstance(v, list) and all(isinstance(x, dict) for x in v),
     "list of numbers": lambda v: (
         isinstance(v, list) and all(x is None or _KINDS["number"](x) for x in v)
     ),
@@ -101,6 +102,11 @@ class Detection:
         Natural log of the frame's planar p-value with its lower tail modelled (below
         ``1/(n+1)``; ``robot_app.detection.tail``): what the budgeted decision
         accumulates. NaN in logs written before it existed.
+    located : tuple of ``robot_app.detection.locate.Located``
+        Each zone whose histogram departs from the floor template: its kind (``object``,
+        ``missing``), one-way range and uncertainty. Empty when the frame is not a
+        deviation, the detector has no template (a loaded model) or nothing departs.
+        Optional in the log (older logs).
     """
 
     sensor: str
@@ -114,8 +120,10 @@ class Detection:
     model_hash: str
     range_m: float
     log_p_value: float = float("nan")
+    located: tuple = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "located", tuple(self.located))
         object.__setattr__(self, "zone_probability", _ro(self.zone_probability))
         object.__setattr__(self, "zone_log_likelihood", _ro(self.zone_log_likelihood))
 
@@ -132,10 +140,13 @@ class Detection:
             "model_hash": self.model_hash,
             "range_m": self.range_m,
             "log_p_value": self.log_p_value,
+            "located": [loc.to_dict() for loc in self.located],
         }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Detection:
+        from robot_app.detection.locate import Located
+
         d = dict(
             _checked(
                 d,
@@ -151,10 +162,17 @@ class Detection:
                     "model_hash": "string",
                     "range_m": "number",
                     "log_p_value": "-number?",
+                    "located": "-list of objects",
                 },
                 exact=True,
             )
         )
+        try:
+            d["located"] = tuple(Located.from_dict(x) for x in d.get("located", []))
+        except (KeyError, TypeError, ValueError) as err:
+            raise FrameLogError(
+                f"located: expected zone, kind, range_m, sigma_m, bin, z: {err}"
+            ) from err
         return cls(**_nan_for_null(d, ("probability", "log_likelihood", "log_p_value")))
 
 

@@ -21,6 +21,7 @@ from drivers.errors import ModelError
 from drivers.tmf8820.frame import Frame, stack_distances, stack_histograms
 from robot_app import detection as det
 from robot_app.config import DetectorConfig
+from robot_app.detection.locate import FloorTemplate, locate
 from robot_app.records import Detection
 
 log = logging.getLogger(__name__)
@@ -75,6 +76,9 @@ class SensorDetector:
     range_m: float
     model: object
     hash: str = ""
+    # the calibration frames' floor template for locating deviations (computed at fit,
+    # not stored in the model file: a loaded detector has none and locates nothing)
+    template: FloorTemplate | None = None
 
     def __post_init__(self) -> None:
         if not self.hash:
@@ -100,10 +104,21 @@ class SensorDetector:
             model.fit(x)
         except ModelError as err:
             raise ModelError(f"sensor {sensor!r}: cannot fit a {kind} model: {err}") from err
-        return cls(sensor, kind, range_m, model)
+        template = None
+        if len(frames) >= 2:
+            template = FloorTemplate.fit(
+                stack_histograms(frames), det.zone_trims_for_range(range_m), sigma=cfg.sigma
+            )
+        return cls(sensor, kind, range_m, model, template=template)
 
     def detect(self, frame: Frame, seq: int) -> Detection:
         s = self.model.score(model_input(self.kind, frame, self.range_m))
+        deviating = bool(s["is_deviation"][0])
+        # located only in a deviating frame (what the policy reads; it costs about as
+        # much as scoring)
+        located = ()
+        if deviating and self.template is not None:
+            located = tuple(locate(frame.histograms, self.template))
         return Detection(
             sensor=self.sensor,
             t_s=float(frame.t_s),
@@ -116,6 +131,7 @@ class SensorDetector:
             model_hash=self.hash,
             range_m=self.range_m,
             log_p_value=float(s["log_p_value"][0]),
+            located=located,
         )
 
     def summary(self) -> dict:
