@@ -313,7 +313,7 @@ class Core:
             # two frames in a row of one sensor (1.5 cm apart at the slow speed): one noisy
             # frame does not end it, anything real does before the robot gets there
             lr.odd[frame.sensor] = lr.odd[frame.sensor] + 1 if why else 0
-            if lr.odd[frame.sensor] >= 2:
+            if lr.odd[frame.sensor] >= 2 or (why and det.is_deviation):
                 return self._stop_learning(t, f"{frame.sensor}: {why[0]}", cmd)
             if why:
                 return Command(0.0, 0.0, "learning", f"{frame.sensor}: checking ({why[0]})")
@@ -337,6 +337,12 @@ class Core:
                 f"a new floor ahead: driving onto it to learn it ({lr.progress(LEARN_FRAMES)})",
             )
         self._plane_like[frame.sensor] = not why
+        if why and (det.is_deviation or self.policy.is_blocked(frame.sensor)):
+            # something that is not a floor was seen: the policy's map may remember it
+            # after it left the view (under the near edge), so no learning until the map
+            # has forgotten it
+            memory = max(self.cfg.policy.map_object_s, self.cfg.policy.map_missing_s)
+            self._learn_cooldown_until = max(self._learn_cooldown_until, t + memory)
         if cmd.state != "avoiding" or t < self._learn_cooldown_until:
             return cmd
         if not all(self._plane_like.get(s, False) for s in self.sensors):
