@@ -9,8 +9,8 @@ stopped by ``close``). ``tests/drivers/contract.py`` checks all of this on a bac
 What a backend provides: ``drive(v_mps, omega_radps)`` (required; refuse non-finite
 values with ``DriverError`` before sending anything: ``check_velocities``; raise
 ``DriverError`` once closed), and optionally ``_close()`` (release resources; the wheels
-are already stopped), ``hazards()`` and ``odometry()`` (below). A base reports what its
-own sensors see; it decides no policy.
+are already stopped), ``hazards()``, ``odometry()`` and ``check()`` (below). A base
+reports what its own sensors see; it decides no policy.
 """
 
 from __future__ import annotations
@@ -106,6 +106,12 @@ class DriveBase(abc.ABC):
         opened (x forward at the start, y to the left, yaw counter-clockwise), or None if
         the base has no encoders."""
         return None
+
+    def check(self) -> None:  # noqa: B027 - optional hook
+        """Raise ``DriverError`` (naming the device) if the base can no longer be trusted:
+        its link takes no commands, or its own sensors went silent so that a bump or a
+        cliff would go unseen. The runner calls it after every command; a base without
+        such failure modes has nothing to check."""
 
     def _close(self) -> None:  # noqa: B027 - optional hook
         """Release resources after the wheels were stopped."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 import errno
 import os
 import select
+import termios
 import threading
 import time
 import tty
@@ -34,6 +35,7 @@ class PtyDevice:
         self._poll = select.poll()
         self._poll.register(self._master, select.POLLHUP | select.POLLOUT)
         self.unplugged = False
+        self._held: int | None = None  # a slave descriptor kept while writes are blocked
 
     def reader_present(self) -> bool:
         if self.unplugged:
@@ -93,12 +95,33 @@ class PtyDevice:
             time.sleep(timeout_s)  # EIO: nobody has the port open yet
             return b""
 
+    def block_writes(self) -> None:
+        """From now on the code under test cannot write to the device: its writes block
+        (a device that stopped taking bytes, a full adapter buffer). Suspends the slave's
+        output (``tcflow TCOOFF``); the slave is held open for that, so a reader looks
+        present from then on."""
+        with self._lock:
+            if self._held is None and not self.unplugged:
+                self._held = os.open(self.port, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+                termios.tcflow(self._held, termios.TCOOFF)
+
+    def unblock_writes(self) -> None:
+        """Undo ``block_writes``: the code under test's writes go through again."""
+        with self._lock:
+            if self._held is not None:
+                termios.tcflow(self._held, termios.TCOON)
+                os.close(self._held)
+                self._held = None
+
     def unplug(self) -> None:
         """Close the master side: the reader's next read fails like a pulled cable."""
         with self._lock:
             if not self.unplugged:
                 self.unplugged = True
                 os.close(self._master)
+            if self._held is not None:
+                os.close(self._held)
+                self._held = None
 
     def close(self) -> None:
         self.unplug()

@@ -12,11 +12,22 @@ spin the watchdog: ``DriverError``); ``drive`` refuses non-finite velocities wit
 ``DriverError`` and sends nothing. ``close()`` sends zero speeds, then Stop, and closes
 the port, on every path.
 
+No call blocks for long on a link that stopped taking bytes (a robot switched off
+behind its USB adapter, a full buffer): every write has ``write_timeout_s`` (default
+0.1 s; a Drive Direct takes 0.4 ms at 115200 baud), and a write that times out, or any
+error of the port (an unplugged cable: pyserial's ``SerialException``, ``OSError``,
+``termios.error``), is a ``DriverError`` naming the port. The port is never drained
+(``tcdrain`` has no timeout). Once a write failed, the link is ``failed`` and
+``check()`` says so; the stop on close still tries, each write bounded the same way.
+
 A reader thread parses the stream (``protocol.StreamParser``): ``hazards()`` gives the
 bumpers, wheel drops and cliff sensors of the latest frame, ``odometry()`` the pose
 integrated from the encoder counts (wrap-safe), ``stream_age_s()`` how old the latest
-frame is. The driver reports; what to do about a hazard is the caller's policy. (In
-Safe mode the robot itself also stops and drops to Passive on a cliff or wheel drop.)
+frame is, and ``check()`` raises ``DriverError`` when the stream is gone silent for
+``stream_timeout_s`` (default 0.5 s, 33 frames; bumpers and cliff sensors unseen) or
+lost, or the link failed. The driver reports; what to do about it is the caller's
+policy. (In Safe mode the robot itself also stops and drops to Passive on a cliff or
+wheel drop.)
 
 Time: the deadline is measured on ``clock`` (``drivers.clock``; default the host's
 monotonic clock, in simulation the simulated one), and the mode pauses are
@@ -29,7 +40,9 @@ from __future__ import annotations
 
 import logging
 import math
+import termios
 import threading
+import time
 
 import serial
 
@@ -43,6 +56,10 @@ log = logging.getLogger(__name__)
 MIN_DEADLINE_S = 0.05  # below this the serial write itself takes a good part of it
 MAX_DEADLINE_S = 2.0  # at 0.5 m/s, a metre unwatched
 MAX_MODE_PAUSE_S = 2.0
+# Errors of a port that vanished or stopped: pyserial's own, the OS's, and termios.error
+# (not an OSError) from the ioctls pyserial makes.
+PORT_ERRORS = (serial.SerialException, OSError, termios.error)
+STOP = bytes([oi.STOP])
 
 
 class Odometry:
@@ -89,6 +106,9 @@ class Create2(DriveBase):
         mode_pause_s: float = 0.1,
         full_mode: bool = False,
         stream: bool = True,
+        stream_timeout_s: float = 0.5,
+        write_timeout_s: float = 0.1,
+        close_retry_s: float = 1.0,
         transport: serial.SerialBase | None = None,
         clock: Clock | None = None,
     ) -> None:
@@ -97,7 +117,11 @@ class Create2(DriveBase):
         self.wheel_base_m = finite_in("wheel_base_m", wheel_base_m, 0.0, 10.0, lo_open=True)
         self.deadline_s = finite_in("deadline_s", deadline_s, MIN_DEADLINE_S, MAX_DEADLINE_S)
         mode_pause_s = finite_in("mode_pause_s", mode_pause_s, 0.0, MAX_MODE_PAUSE_S)
+        self.stream_timeout_s = finite_in("stream_timeout_s", stream_timeout_s, 0.05, 10.0)
+        self.write_timeout_s = finite_in("write_timeout_s", write_timeout_s, 0.001, 1.0)
+        self.close_retry_s = finite_in("close_retry_s", close_retry_s, 0.0, 60.0)
         self.port = port
+        self.failed: str | None = None  # why the link failed (a write), None while it works
         self._lock = threading.Lock()  # one writer at a time on the port
         self._cmd_lock = threading.Lock()  # a command and its bookkeeping, vs the watchdog
         self._state_lock = threading.Lock()  # what the reader thread last parsed
@@ -108,9 +132,12 @@ class Create2(DriveBase):
         self._latest_t: float | None = None
         self.stream_error: str | None = None
         try:
-            self._serial = transport or serial.serial_for_url(port, baudrate=baudrate, timeout=0.1)
-        except (serial.SerialException, OSError, ValueError) as err:
+            self._serial = transport or serial.serial_for_url(
+                port, baudrate=baudrate, timeout=0.1, write_timeout=self.write_timeout_s
+            )
+        except (*PORT_ERRORS, ValueError) as err:
             raise DriverError(f"Create 2: cannot open {port}: {err}") from err
+        self._stream = stream
         self._write(bytes([oi.START]))
         self._clock.sleep(mode_pause_s)
         self._write(bytes([oi.FULL if full_mode else oi.SAFE]))
@@ -126,14 +153,34 @@ class Create2(DriveBase):
             self._reader = threading.Thread(target=self._read, name="create2-stream", daemon=True)
             self._reader.start()
             self._write(oi.stream_command(oi.STREAM_IDS))
+        self._stream_asked_t = self._clock.now()
 
     def _write(self, data: bytes) -> None:
+        """All of ``data`` to the port within ``write_timeout_s``, or ``DriverError``.
+        Not drained (``flush`` is ``tcdrain``, which has no timeout): the OS sends it."""
         try:
             with self._lock:
-                self._serial.write(data)
-                self._serial.flush()
-        except (serial.SerialException, OSError) as err:
-            raise DriverError(f"Create 2: write to {self.port} failed: {err}") from err
+                n = self._serial.write(data)
+            if n is not None and n != len(data):
+                raise serial.SerialTimeoutException(f"wrote {n} of {len(data)} bytes")
+        except serial.SerialTimeoutException as err:
+            self.failed = (
+                f"Create 2 on {self.port}: a write timed out after {self.write_timeout_s:g} s "
+                "(the link takes no bytes: robot off, or the adapter stalled)"
+            )
+            self._discard_output()
+            raise DriverError(self.failed) from err
+        except PORT_ERRORS as err:
+            self.failed = f"Create 2 on {self.port}: write failed (unplugged?): {err}"
+            raise DriverError(self.failed) from err
+
+    def _discard_output(self) -> None:
+        """Drop bytes the OS still holds for the port (they would leave late, or keep
+        close() waiting for a link that takes nothing)."""
+        try:
+            self._serial.reset_output_buffer()
+        except (*PORT_ERRORS, AttributeError, NotImplementedError):
+            pass
 
     def drive(self, v_mps: float, omega_radps: float) -> None:
         if self._closed:
@@ -154,11 +201,11 @@ class Create2(DriveBase):
                 if self._zeroed or not late:
                     continue
                 log.warning("Create 2: no command for %.2f s, stopping the wheels", self.deadline_s)
-                self._zeroed = True
                 self.deadline_stops += 1
                 try:
                     self._write(oi.drive_direct(0, 0))
-                except DriverError as err:
+                    self._zeroed = True
+                except DriverError as err:  # not zeroed: the next look tries again
                     log.error("%s", err)
 
     # -- the sensor stream -------------------------------------------------------------
@@ -166,9 +213,9 @@ class Create2(DriveBase):
         while not self._stop_threads.is_set():
             try:
                 data = self._serial.read(max(1, min(self._serial.in_waiting, 4096)))
-            except (serial.SerialException, OSError, TypeError, AttributeError) as err:
+            except (*PORT_ERRORS, TypeError, AttributeError) as err:
                 if not self._stop_threads.is_set():
-                    self.stream_error = f"{self.port}: sensor stream lost: {err}"
+                    self.stream_error = f"Create 2 on {self.port}: sensor stream lost: {err}"
                     log.error("Create 2: %s", self.stream_error)
                 return
             if not data:
@@ -202,21 +249,54 @@ class Create2(DriveBase):
             t = self._latest_t
         return None if t is None else self._clock.now() - t
 
+    def check(self) -> None:
+        """``DriverError`` if the link failed, the sensor stream was lost, or no stream
+        frame came for ``stream_timeout_s`` (then bumps and cliffs go unseen)."""
+        if self.failed:
+            raise DriverError(self.failed)
+        if not self._stream:
+            return
+        if self.stream_error:
+            raise DriverError(self.stream_error)
+        age = self.stream_age_s()
+        silent = self._clock.now() - self._stream_asked_t if age is None else age
+        if silent > self.stream_timeout_s:
+            what = "since it was asked for" if age is None else f"for {age:.2f} s"
+            raise DriverError(
+                f"Create 2 on {self.port}: no sensor stream frame {what} (limit "
+                f"{self.stream_timeout_s:g} s): bumpers and cliff sensors unseen"
+            )
+
     def _stop_for_close(self) -> None:
+        """Zero speeds, then Stop. On a failed link both are tried again (each write
+        bounded by ``write_timeout_s``) for up to ``close_retry_s`` of host time: a link
+        that takes bytes again in that time still gets the stop."""
         self._stop_threads.set()
-        try:
-            with self._cmd_lock:
-                self._write(oi.drive_direct(0, 0))
-                self._zeroed = True
-            self._write(bytes([oi.STOP]))
-        except DriverError as err:
-            log.error("Create 2: could not stop the wheels on close: %s", err)
+        end = time.monotonic() + (self.close_retry_s if self.failed else 0.0)
+        pending = [("stop the wheels", oi.drive_direct(0, 0)), ("send Stop", STOP)]
+        with self._cmd_lock:
+            while pending:
+                what, data = pending[0]
+                try:
+                    self._write(data)
+                    pending.pop(0)
+                    continue
+                except DriverError as err:
+                    timed_out = isinstance(err.__cause__, serial.SerialTimeoutException)
+                    if timed_out and time.monotonic() < end:  # an unplugged port: no retry
+                        time.sleep(0.01)
+                        continue
+                    log.error("Create 2: could not %s on close: %s", what, err)
+                    pending.pop(0)
+            self._zeroed = True
 
     def _close(self) -> None:
         for thread in (self._watchdog, self._reader):
             if thread is not None and thread.is_alive():
                 thread.join(timeout=1.0)
+        if self.failed:
+            self._discard_output()
         try:
             self._serial.close()
-        except (serial.SerialException, OSError):
+        except PORT_ERRORS:
             pass

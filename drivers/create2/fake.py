@@ -7,6 +7,11 @@ Once asked (Stream, opcode 148) it sends a stream frame of the requested packets
 the same clock (508.8 counts a revolution of a 72 mm wheel, signed 16-bit, wrapping).
 Like the real robot in Safe mode, a cliff or a wheel drop stops the motors and drops to
 Passive, where Drive Direct is ignored until Safe or Full again (``safe_mode_reacts``).
+
+Faults on demand: ``stop_reading()`` (the robot takes no more bytes: the driver's writes
+block, as when the robot is off behind its USB adapter; ``resume_reading()`` ends it),
+``silence_stream()`` (no more
+stream frames, the link otherwise fine), ``unplug()`` (the cable is pulled).
 """
 
 from __future__ import annotations
@@ -95,6 +100,8 @@ class FakeCreate2:
         self._decoder = oi.OIDecoder()
         self._stop = threading.Event()
         self._cond = threading.Condition()
+        self._reading = True
+        self.stream_silent = False
         self._t_motion = self._clock.now()
         self._threads = [
             threading.Thread(target=self._run, name="fake-create2", daemon=True),
@@ -127,6 +134,26 @@ class FakeCreate2:
             self.state.cliff = (bool(left), bool(front_left), bool(front_right), bool(right))
             self._safety()
 
+    # -- faults ------------------------------------------------------------------------
+    def stop_reading(self) -> None:
+        """Take no more bytes: what was received stays the last command, and the driver's
+        next write blocks (until its write timeout)."""
+        self._reading = False
+        self._pty.block_writes()
+
+    def resume_reading(self) -> None:
+        """Take bytes again (what the driver wrote meanwhile and gave up on is gone)."""
+        self._pty.unblock_writes()
+        self._reading = True
+
+    def silence_stream(self) -> None:
+        """Send no more stream frames (the motors and the command link go on)."""
+        self.stream_silent = True
+
+    def unplug(self) -> None:
+        """Pull the cable: the driver's next read or write fails."""
+        self._pty.unplug()
+
     # -- the robot ---------------------------------------------------------------------
     def _safety(self) -> None:
         """Safe mode: a cliff or a wheel drop stops the motors, the OI goes Passive."""
@@ -147,6 +174,9 @@ class FakeCreate2:
 
     def _run(self) -> None:
         while not self._stop.is_set():
+            if not self._reading or self._pty.unplugged:
+                self._stop.wait(0.02)
+                continue
             data = self._pty.read(0.02)
             if not data:
                 continue
@@ -188,7 +218,7 @@ class FakeCreate2:
                 continue
             next_t = max(next_t + oi.STREAM_PERIOD_S, now)
             with self._cond:
-                if not self.state.streaming:
+                if not self.state.streaming or self.stream_silent or self._pty.unplugged:
                     continue
                 self._integrate()
                 frame = oi.encode_stream_frame(self.state.values())
