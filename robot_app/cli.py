@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
+import threading
 
 from drivers.errors import ConfigError, DriverError, FrameLogError, ModelError, RobotError
 from robot_app import __version__
@@ -87,6 +89,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    if threading.current_thread() is threading.main_thread():
+        # started in the background by a script, the process inherits SIGINT ignored:
+        # Ctrl-C (or kill -INT) must still stop the motors, like SIGTERM
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return int(args.run(args) or 0)
     except (ConfigError, ModelError, FrameLogError) as err:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,7 @@ from robot_app.calibration import (
 from robot_app.config import AppConfig
 from robot_app.core import Core
 from robot_app.records import Event
-from robot_app.runner import Runner, ThreadedSource
+from robot_app.runner import Runner, ThreadedSource, drop_summary
 from robot_app.session import (
     Counter,
     build_policy,
@@ -48,7 +49,11 @@ def open_base(cfg: AppConfig) -> DriveBase:
         from drivers.create2.device import Create2
 
         return Create2(
-            cfg.base.port, wheel_base_m=cfg.base.wheel_base_m, deadline_s=cfg.base.deadline_s
+            cfg.base.port,
+            wheel_base_m=cfg.base.wheel_base_m,
+            deadline_s=cfg.base.deadline_s,
+            # the bumpers and cliff sensors go stale no later than a range sensor does
+            stream_timeout_s=min(0.5, cfg.timeouts.sensor_timeout_s),
         )
     if cfg.base.type == "null":
         return NullBase()
@@ -75,10 +80,28 @@ def check_ports(cfg: AppConfig) -> None:
         )
 
 
-def open_sensors(cfg: AppConfig, stack: contextlib.ExitStack) -> list:
+def open_hardware(cfg: AppConfig, stack: contextlib.ExitStack) -> tuple[DriveBase, list]:
+    """The base and every sensor, entered on ``stack``. If any cannot be opened, one
+    ``DriverError`` names every one that could not (the ones that did close with the
+    stack)."""
     from drivers.tmf8820.device import TMF8820
 
-    return [stack.enter_context(TMF8820(s.port, name=s.name)) for s in cfg.sensors]
+    errors: list[str] = []
+    base = None
+    try:
+        base = stack.enter_context(open_base(cfg))
+    except DriverError as err:
+        errors.append(str(err))
+    sensors = []
+    for s in cfg.sensors:
+        try:
+            sensors.append(stack.enter_context(TMF8820(s.port, name=s.name)))
+        except DriverError as err:
+            errors.append(str(err))
+    if errors:
+        n = len(cfg.sensors) + 1
+        raise DriverError(f"{len(errors)} of {n} devices cannot be opened: " + "; ".join(errors))
+    return base, sensors
 
 
 def run_robot(
@@ -91,8 +114,10 @@ def run_robot(
     log_dir: str | None = None,
     sinks: list[Any] | None = None,
     progress: Callable[[str], None] | None = None,
+    stop: threading.Event | None = None,
 ) -> dict[str, Any]:
-    """One session on the robot; returns its summary."""
+    """One session on the robot; returns its summary. ``stop`` set ends it (like the
+    end of ``duration_s``)."""
     if not cfg.sensors:
         raise ConfigError(f"{cfg.source}: sensors: the robot needs at least one sensor")
     check_ranges(list(cfg.sensors))
@@ -168,8 +193,7 @@ def run_robot(
     with contextlib.ExitStack() as stack:
         stack.callback(close_sinks, all_sinks)  # runs last: logs close after the motors stop
         try:
-            base = stack.enter_context(open_base(cfg))
-            sensors = open_sensors(cfg, stack)
+            base, sensors = open_hardware(cfg, stack)
         except DriverError as err:  # the folder says why the session never started
             session.event(Event(clock.now(), "fault", f"hardware error: {err}", {}))
             session.write_summary(
@@ -181,6 +205,7 @@ def run_robot(
             clock,
             reconnect_min_s=cfg.timeouts.reconnect_min_s,
             reconnect_max_s=cfg.timeouts.reconnect_max_s,
+            max_age_s=cfg.timeouts.sensor_timeout_s,
         )
         stack.callback(source.close)
         info = {
@@ -205,6 +230,7 @@ def run_robot(
             duration_s=duration_s,
             on_fitted=fitted,
             progress=progress,
+            stop=stop,
         )
         result = runner.run()
         summary = summarise(
@@ -218,9 +244,8 @@ def run_robot(
                 "distance_from": counter.distance_from,
                 "avoidance_entries": counter.avoid_entries,
                 "stops": counter.stops,
-                "frames_dropped": {
-                    n: source.dropped.get(n, 0) + _driver_drops(sensors, n) for n in names
-                },
+                **drop_summary(source),
+                "frame_age_s": runner.age_summary(),
                 "models_dir": str(session.models_dir),
                 "log_dir": str(session.dir),
             },
@@ -229,10 +254,3 @@ def run_robot(
             summary["exit_code"] = 3
         session.write_summary(summary)
     return summary
-
-
-def _driver_drops(sensors, name: str) -> int:
-    for s in sensors:
-        if s.name == name:
-            return int(getattr(s.stats, "frames_dropped", 0))
-    return 0

@@ -10,7 +10,6 @@ the motors are stopped first and the logs closed second.
 from __future__ import annotations
 
 import logging
-import queue
 import signal
 import threading
 import time
@@ -93,10 +92,33 @@ class ReplaySource(FrameSource):
         return frame
 
 
+DROP_REASONS = {
+    "repeated": "the sensor repeated its last frame (same result number, systick, counts)",
+    "superseded": "a newer frame of the sensor came before the loop took this one",
+    "too old": "older than sensor_timeout_s by the host's clock when the loop took it",
+    "piled up while fitting": "came while the models were fitted",
+    "garbled": "lost to bad or missing lines on the serial link (the parser's count)",
+}
+"""Why a frame of a hardware sensor never reached the core (``ThreadedSource.drops``)."""
+
+_INFO_NOTICES = ("repeating", "fresh")  # a sensor's word about its frames, not its link
+
+
 class ThreadedSource(FrameSource):
     """One reader thread per hardware sensor (like python-can's Notifier): a slow port
     never delays the others. A disconnected sensor is announced, then reopened with
-    exponential backoff between ``reconnect_min_s`` and ``reconnect_max_s``."""
+    exponential backoff between ``reconnect_min_s`` and ``reconnect_max_s``.
+
+    What reaches the loop is the freshest of each sensor's frames: a frame still waiting
+    when a newer one of its sensor arrives is dropped ("superseded": the loop is behind,
+    a sensor floods), so at most one frame per sensor waits, and none that the loop takes
+    is older than ``max_age_s`` on the clock (its ``t_s`` is the host's receive time):
+    older ones are dropped ("too old"). A frame identical to its sensor's previous one
+    (``Frame.same_measurement``: result number, systick, counts) is a hung sensor
+    repeating itself, not a measurement: it is dropped ("repeated"), so the core's
+    staleness rule stops the robot, and the first repeat and the first fresh frame after
+    are announced (notices ``repeating`` and ``fresh``). ``drops`` counts per sensor and
+    reason (``DROP_REASONS``); ``dropped`` is the total per sensor."""
 
     def __init__(
         self,
@@ -106,14 +128,18 @@ class ThreadedSource(FrameSource):
         reconnect_min_s: float = 0.5,
         reconnect_max_s: float = 8.0,
         read_timeout_s: float = 0.5,
-        max_queue: int = 256,
+        max_age_s: float | None = None,
     ) -> None:
         self.sensors = sensors
         self.clock = clock
         self.min_s, self.max_s = reconnect_min_s, reconnect_max_s
         self.read_timeout_s = read_timeout_s
-        self.q: queue.Queue = queue.Queue(maxsize=max_queue)
-        self.dropped: dict[str, int] = {s.name: 0 for s in sensors}
+        self.max_age_s = max_age_s
+        self._items: deque = deque()
+        self._cond = threading.Condition()
+        self.drops: dict[str, dict[str, int]] = {
+            s.name: dict.fromkeys(DROP_REASONS, 0) for s in sensors
+        }
         self._stop = threading.Event()
         self._threads = [
             threading.Thread(target=self._read, args=(s,), name=f"reader-{s.name}", daemon=True)
@@ -122,28 +148,85 @@ class ThreadedSource(FrameSource):
         for t in self._threads:
             t.start()
 
-    def _put(self, item, sensor: str) -> None:
-        try:
-            self.q.put_nowait(item)
-        except queue.Full:
-            self.dropped[sensor] += 1
+    @property
+    def dropped(self) -> dict[str, int]:
+        with self._cond:
+            return {n: sum(d.values()) for n, d in self.drops.items()}
+
+    def drop_report(self) -> dict[str, dict[str, int]]:
+        """Per sensor, how many frames were dropped for each reason (the parser's count of
+        frames lost to bad input as ``garbled``)."""
+        with self._cond:
+            out = {n: dict(d) for n, d in self.drops.items()}
+        for s in self.sensors:
+            out[s.name]["garbled"] = int(getattr(s.stats, "frames_dropped", 0))
+        return out
+
+    def _put(self, item) -> None:
+        """Queue ``item``; a frame replaces its sensor's waiting frame, an info notice
+        its sensor's waiting info notice (so the queue is bounded by the sensors)."""
+        with self._cond:
+            sensor = item.sensor
+            for i, old in enumerate(self._items):
+                if old.sensor != sensor:
+                    continue
+                if isinstance(item, Frame) and isinstance(old, Frame):
+                    del self._items[i]
+                    self.drops[sensor]["superseded"] += 1
+                    break
+                if _is_info(item) and _is_info(old):
+                    del self._items[i]
+                    break
+            self._items.append(item)
+            self._cond.notify()
+
+    def _count(self, sensor: str, reason: str) -> None:
+        with self._cond:
+            self.drops[sensor][reason] += 1
 
     def _read(self, s: RangeSensor) -> None:
+        last: Frame | None = None
+        repeats = 0
         while not self._stop.is_set():
             try:
                 frame = s.read_frame(timeout_s=self.read_timeout_s)
             except SensorTimeout:
                 continue
             except EndOfStream:
-                self._put(SensorNotice(s.name, "down", self.clock.now(), "end of stream"), s.name)
+                self._put(SensorNotice(s.name, "down", self.clock.now(), "end of stream"))
                 return
             except (SensorDisconnected, DriverError) as err:
-                self._put(SensorNotice(s.name, "down", self.clock.now(), str(err)), s.name)
+                self._put(SensorNotice(s.name, "down", self.clock.now(), str(err)))
                 if not self._reconnect(s):
                     return
-                self._put(SensorNotice(s.name, "up", self.clock.now()), s.name)
+                self._put(SensorNotice(s.name, "up", self.clock.now()))
                 continue
-            self._put(frame, s.name)
+            if last is not None and frame.same_measurement(last):
+                self._count(s.name, "repeated")
+                repeats += 1
+                if repeats == 1:
+                    self._put(
+                        SensorNotice(
+                            s.name,
+                            "repeating",
+                            frame.t_s,
+                            f"{s.name}: the sensor repeats its last frame (result "
+                            f"{frame.measurement_num}, systick {frame.systick}): not fresh",
+                        )
+                    )
+                continue
+            if repeats:
+                self._put(
+                    SensorNotice(
+                        s.name,
+                        "fresh",
+                        frame.t_s,
+                        f"{s.name}: a new frame after {repeats} repeated ones",
+                    )
+                )
+                repeats = 0
+            last = frame
+            self._put(frame)
 
     def _reconnect(self, s: RangeSensor) -> bool:
         wait = self.min_s
@@ -162,27 +245,29 @@ class ThreadedSource(FrameSource):
         return False
 
     def next(self, timeout_s: float) -> Frame | SensorNotice | None:
-        try:
-            return self.q.get(timeout=timeout_s)
-        except queue.Empty:
-            return None
+        end = time.monotonic() + max(timeout_s, 0.0)
+        with self._cond:
+            while True:
+                while self._items:
+                    item = self._items.popleft()
+                    if isinstance(item, Frame) and self.max_age_s is not None:
+                        if self.clock.now() - item.t_s > self.max_age_s:
+                            self.drops[item.sensor]["too old"] += 1
+                            continue
+                    return item
+                left = end - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cond.wait(left)
 
     def drain_older_than(self, t_s: float) -> int:
-        """Drop queued frames older than ``t_s`` (they piled up while fitting)."""
-        kept, n = [], 0
-        while True:
-            try:
-                item = self.q.get_nowait()
-            except queue.Empty:
-                break
-            if isinstance(item, Frame) and item.t_s < t_s:
-                self.dropped[item.sensor] += 1
-                n += 1
-            else:
-                kept.append(item)
-        for item in kept:
-            self.q.put_nowait(item)
-        return n
+        """Drop waiting frames older than ``t_s`` (they came while fitting)."""
+        with self._cond:
+            old = [x for x in self._items if isinstance(x, Frame) and x.t_s < t_s]
+            for frame in old:
+                self._items.remove(frame)
+                self.drops[frame.sensor]["piled up while fitting"] += 1
+            return len(old)
 
     def close(self) -> None:
         self._stop.set()
@@ -192,10 +277,28 @@ class ThreadedSource(FrameSource):
             s.close()
 
 
+def drop_summary(source: ThreadedSource) -> dict[str, Any]:
+    """The summary's ``frames_dropped`` (per sensor) and ``frames_dropped_by_reason``
+    (per sensor, each reason of ``DROP_REASONS`` that dropped any)."""
+    report = source.drop_report()
+    return {
+        "frames_dropped": {n: sum(d.values()) for n, d in report.items()},
+        "frames_dropped_by_reason": {
+            n: {k: v for k, v in d.items() if v} for n, d in report.items()
+        },
+    }
+
+
+def _is_info(item) -> bool:
+    return isinstance(item, SensorNotice) and item.kind in _INFO_NOTICES
+
+
 # -- the loop --------------------------------------------------------------------------
 @dataclass
 class RunResult:
-    reason: str  # "duration", "end of stream", "fault", "calibrated", "interrupted"
+    # "duration", "end of stream", "fault", "hardware error", "calibrated", "interrupted",
+    # "stop requested"
+    reason: str
     decisions: list[Decision] = field(default_factory=list)
     faults: list[str] = field(default_factory=list)
     frames: dict[str, int] = field(default_factory=dict)
@@ -209,7 +312,8 @@ class Runner:
     ``pose`` (optional) returns the true pose for decisions (simulation); ``odometry`` the
     base's integrated pose; ``on_fitted(detectors)`` is called after the models are fitted
     (the session saves them); ``realtime`` paces a simulated clock to the wall clock;
-    ``keep_decisions`` keeps them in memory (tests, replay's comparison).
+    ``keep_decisions`` keeps them in memory (tests, replay's comparison); ``stop`` (an
+    event) ends the run at the next frame or wakeup once set (reason "stop requested").
 
     Waiting for a frame: until the first sensor could go stale (``Core.next_tick_s``,
     plus ``TICK_SLACK_S``), the end of ``duration_s``, or at most ``poll_s``, whichever
@@ -233,6 +337,7 @@ class Runner:
         realtime: bool = False,
         keep_decisions: bool = False,
         poll_s: float = 0.5,
+        stop: threading.Event | None = None,
     ) -> None:
         self.core, self.source, self.base, self.clock = core, source, base, clock
         self.sinks = sinks
@@ -243,12 +348,20 @@ class Runner:
         self.realtime = realtime
         self.keep = keep_decisions
         self.poll_s = poll_s
+        self.stop = stop
         self.frames: dict[str, int] = {}
         self.last_command = Command(0.0, 0.0, core.state, "start")
         self._t0_s: float | None = None  # the run's start on its clock (for progress lines)
         # the latest frames' timings, bounded so that a long run does not grow
         self.latency_s: deque[float] = deque(maxlen=LATENCY_WINDOW)  # frame in -> command sent
         self.age_s: deque[float] = deque(maxlen=LATENCY_WINDOW)  # frame's age at its command
+
+    def age_summary(self) -> dict[str, float]:
+        """How old frames were, on the clock, when their command was sent (seconds)."""
+        ages = sorted(self.age_s)
+        if not ages:
+            return {"median": 0.0, "max": 0.0}
+        return {"median": ages[len(ages) // 2], "max": ages[-1]}
 
     def _emit(self, what: str, *args) -> None:
         for s in self.sinks:
@@ -288,18 +401,37 @@ class Runner:
                 self.progress(f"[{t:8.2f} s] {ev.message}")
 
     def _send(self, cmd: Command) -> None:
+        """Send ``cmd``, then ask the base whether it can still be trusted (a link that
+        takes no bytes, a silent bumper stream): ``DriverError`` ends the run."""
         self.base.drive(cmd.v_mps, cmd.omega_radps)
         self.last_command = cmd
+        self._check_base()
+
+    def _check_base(self) -> None:
+        check = getattr(self.base, "check", None)
+        if check is not None:
+            check()
+
+    def _tick(self) -> None:
+        """No frame for the core: judge staleness now, and check the base."""
+        cmd = self.core.tick(self.clock.now())
+        if cmd is not None:
+            self._send(cmd)
+        else:
+            self._check_base()
+        self._events()
 
     def run(self) -> RunResult:
         result = RunResult(reason="end of stream")
-        prev_term = None
+        prev_term = prev_int = None
         if threading.current_thread() is threading.main_thread():
 
             def _term(signum, frame):
                 raise Shutdown()
 
             prev_term = signal.signal(signal.SIGTERM, _term)
+            # a process started in the background by a script inherits SIGINT ignored
+            prev_int = signal.signal(signal.SIGINT, signal.default_int_handler)
         t0 = self.clock.now()
         self._t0_s = t0
         wall0 = time.monotonic()
@@ -316,6 +448,14 @@ class Runner:
                 {"signal": type(err).__name__},
             )
             self._emit("event", ev)
+        except DriverError as err:
+            # the drive base failed (a sensor's errors come as notices): motors first
+            self._stop_motors()
+            result.reason = "hardware error"
+            result.exit_code = 3
+            result.faults.append(str(err))
+            self.core.fault(self.clock.now(), f"hardware error: {err}")
+            self._events()
         except BaseException as err:
             self._stop_motors()
             msg = f"{type(err).__name__}: {err}"
@@ -326,9 +466,12 @@ class Runner:
             self._stop_motors()
             if prev_term is not None:
                 signal.signal(signal.SIGTERM, prev_term)
+            if prev_int is not None:
+                signal.signal(signal.SIGINT, prev_int)
             result.frames = dict(self.frames)
             result.duration_s = self.clock.now() - t0
-            if self.core.fault_reason and self.core.fault_reason not in result.faults:
+            known = [*result.faults, *(f"hardware error: {f}" for f in result.faults)]
+            if self.core.fault_reason and self.core.fault_reason not in known:
                 result.faults.append(self.core.fault_reason)
         return result
 
@@ -355,16 +498,23 @@ class Runner:
             if self.duration_s is not None and now - t0 >= self.duration_s:
                 result.reason = "duration"
                 return result
+            if self.stop is not None and self.stop.is_set():
+                result.reason = "stop requested"
+                return result
             try:
                 item = self.source.next(self._wait_s(now, t0))
             except EndOfStream:
                 result.reason = "end of stream"
                 return result
             if item is None:
-                cmd = core.tick(self.clock.now())
-                if cmd is not None:
-                    self._send(cmd)
-                self._events()
+                self._tick()
+                continue
+            if isinstance(item, SensorNotice) and item.kind in _INFO_NOTICES:
+                # the core never saw those frames: staleness does the rest
+                self._emit("event", Event(item.t_s, "stale", item.message, {"sensor": item.sensor}))
+                if self.progress:
+                    self.progress(f"[{item.t_s - t0:8.2f} s] {item.message}")
+                self._tick()
                 continue
             if isinstance(item, SensorNotice):
                 if item.kind == "down":

@@ -21,7 +21,7 @@ from drivers.clock import MonotonicClock
 from drivers.errors import EndOfStream
 from robot_app.calibration import save_models
 from robot_app.config import AppConfig
-from robot_app.runner import Runner, ThreadedSource
+from robot_app.runner import Runner, ThreadedSource, drop_summary
 from robot_app.session import Counter, close_sinks, make_log, start_sinks, summarise
 from robot_app.sim_run import prepare_sim
 
@@ -156,6 +156,7 @@ def run_sim_serial(
             clock,
             reconnect_min_s=su.cfg.timeouts.reconnect_min_s,
             reconnect_max_s=su.cfg.timeouts.reconnect_max_s,
+            max_age_s=su.cfg.timeouts.sensor_timeout_s,
         )
         stack.callback(source.close)
         start_sinks(all_sinks, su.info("sim-serial", session))
@@ -172,10 +173,6 @@ def run_sim_serial(
         )
         result = runner.run()
         stopped = fake_base.wait_for(lambda st: st.left_mmps == 0 and st.right_mmps == 0, 1.0)
-        drops = {
-            n: source.dropped.get(n, 0) + d.stats.frames_dropped
-            for n, d in zip(names, devices, strict=True)
-        }
         summary = summarise(
             result,
             runner,
@@ -187,7 +184,8 @@ def run_sim_serial(
                 **su.incidents(),
                 **counter.summary(su.cfg, su.cruise_mps, session),
                 "wheels_stopped_at_end": stopped,
-                "frames_dropped": drops,
+                **drop_summary(source),
+                "frame_age_s": runner.age_summary(),
             },
         )
         if rt.error is not None:

@@ -3,11 +3,14 @@
 Frames come from a list (a log, an import) or a callable ``frame_source(i) -> Frame``
 (for example the simulator's emulator). Fault knobs, seeded and counted:
 ``garbage_rate`` (random bytes between lines), ``truncate_rate`` (a line cut short),
-``drop_subpacket_rate`` (a sub-packet left out); and on demand ``stall(seconds)``,
-``inject(bytes)``, ``unplug()``. ``baud`` paces the bytes like the real 1 Mbaud link
-(``None``: as fast as the reader takes them). With ``wait_for_reader`` (default) the
-firmware starts when a reader opens the port, so tests see every byte; without it, it
-starts at once, like a board that was already running (the reader then resyncs).
+``drop_subpacket_rate`` (a sub-packet left out); and on demand ``stall(seconds)``
+(``None``: until ``resume()``), ``repeat_last()`` (a hung sensor that sends its last
+frame again and again, byte for byte, until ``resume()``), ``flood(factor)`` (``factor``
+times the frame rate), ``inject(bytes)``, ``unplug()``. ``baud`` paces the bytes like
+the real 1 Mbaud link (``None``: as fast as the reader takes them). With
+``wait_for_reader`` (default) the firmware starts when a reader opens the port, so tests
+see every byte; without it, it starts at once, like a board that was already running (the
+reader then resyncs).
 
 Pacing (``fps``) and ``stall`` run on ``clock`` (``drivers.clock``; default the host's
 monotonic clock). The fake only reads the clock, never moves it: it waits (on host time,
@@ -70,6 +73,8 @@ class FakeTMF8820:
         self.port = self._pty.port
         self._stop = threading.Event()
         self._stall_until = 0.0
+        self._repeating = False
+        self._last_bytes: bytes | None = None
         self._inject: list[bytes] = []
         self._lock = threading.Lock()
         self.frames_sent = 0
@@ -84,9 +89,25 @@ class FakeTMF8820:
         self._thread.start()
         return self
 
-    def stall(self, seconds: float) -> None:
-        """Send nothing for ``seconds`` on the fake's clock (a hung microcontroller)."""
-        self._stall_until = self._clock.now() + seconds
+    def stall(self, seconds: float | None) -> None:
+        """Send nothing for ``seconds`` on the fake's clock (a hung microcontroller);
+        ``None``: until ``resume()``."""
+        self._stall_until = float("inf") if seconds is None else self._clock.now() + seconds
+
+    def repeat_last(self) -> None:
+        """From the next frame on, send the last frame sent again, byte for byte (same
+        result number, systick and counts), at the same rate, until ``resume()``."""
+        self._repeating = True
+
+    def resume(self) -> None:
+        """End a ``stall`` or ``repeat_last``: fresh frames again."""
+        self._stall_until = 0.0
+        self._repeating = False
+
+    def flood(self, factor: float) -> None:
+        """Send ``factor`` times as many frames a second (new ones, as fast as paced)."""
+        if self.fps:
+            self.fps *= factor
 
     def inject(self, data: bytes) -> None:
         """Send ``data`` before the next frame."""
@@ -164,19 +185,23 @@ class FakeTMF8820:
             i = 0
             next_t = self._clock.now()
             while not self._stop.is_set():
-                self._wait_until(self._stall_until)
+                self._wait_until(None)
                 with self._lock:
                     pending, self._inject = self._inject, []
                 for data in pending:
                     if not self._send(data):
                         return
-                frame = self._frame(i)
-                if frame is None:
-                    break
-                if not self._send(b"".join(self._lines(frame))):
+                if self._repeating and self._last_bytes is not None:
+                    data = self._last_bytes
+                else:
+                    frame = self._frame(i)
+                    if frame is None:
+                        break
+                    data = self._last_bytes = b"".join(self._lines(frame))
+                    i += 1
+                if not self._send(data):
                     return
                 self.frames_sent += 1
-                i += 1
                 if self.fps:
                     next_t += 1.0 / self.fps
                     if next_t > self._clock.now():
@@ -186,11 +211,12 @@ class FakeTMF8820:
         finally:
             self.finished.set()
 
-    def _wait_until(self, t: float) -> None:
-        """Wait until the clock reads ``t``; host-time slices, so ``stop()`` is never held
-        up and a manual clock is only ever moved by its owner."""
+    def _wait_until(self, t: float | None) -> None:
+        """Wait until the clock reads ``t`` (None: the end of the stall, which ``resume``
+        may bring forward); host-time slices, so ``stop()`` is never held up and a manual
+        clock is only ever moved by its owner."""
         while not self._stop.is_set():
-            left = t - self._clock.now()
+            left = (self._stall_until if t is None else t) - self._clock.now()
             if left <= 0:
                 return
             self._stop.wait(min(left, 0.01))
