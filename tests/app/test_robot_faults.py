@@ -88,6 +88,65 @@ def rig(frames):
     r.close()
 
 
+class Watch:
+    """A sink that follows the run as it goes, for tests that act on what the robot does
+    (never on how long it took): ``states`` (each new state, in order), ``events``,
+    ``decisions``; ``when(predicate, action)`` runs ``action(watch)`` once, the first
+    time ``predicate(watch)`` holds after a record; ``stop`` (for ``run_robot(stop=)``)
+    ends the run once set."""
+
+    critical = False
+
+    def __init__(self):
+        self.stop = threading.Event()
+        self.states: list[str] = []
+        self.events = []
+        self.decisions = []
+        self._rules: list = []
+
+    def when(self, predicate, action):
+        self._rules.append([predicate, action])
+        return self
+
+    def stop_when(self, predicate):
+        return self.when(predicate, lambda w: w.stop.set())
+
+    def _check(self):
+        for rule in list(self._rules):
+            if rule in self._rules and rule[0](self):
+                self._rules.remove(rule)
+                rule[1](self)
+
+    def event(self, ev):
+        self.events.append(ev)
+        if ev.kind == "state":
+            self.states.append(ev.data.get("new"))
+        self._check()
+
+    def decision(self, dec):
+        self.decisions.append(dec)
+        self._check()
+
+    def driving(self, n=1):
+        """At least ``n`` decisions to drive or avoid."""
+        return sum(d.command.state in ("driving", "avoiding") for d in self.decisions) >= n
+
+    def since(self, kind):
+        """Decisions after the first event of ``kind`` (None before it)."""
+        marks = [e for e in self.events if e.kind == kind]
+        if not marks:
+            return None
+        return [d for d in self.decisions if d.t_s > marks[0].t_s]
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return lambda *a, **k: None
+
+
+CAP_S = 60.0  # a run's duration cap: it ends on a condition long before, or the test fails
+
+
 def moved(rig):
     return any(op == 145 and args != (0, 0) for _, op, args in rig.base.state.history)
 
@@ -95,8 +154,9 @@ def moved(rig):
 def test_calibrate_then_drive_on_the_fakes(rig, tmp_path):
     cfg = write_config(tmp_path, rig.sensors, rig.base.port)
     said: list[str] = []
-    s = run_robot(cfg, duration_s=3.0, progress=said.append)
-    assert s["exit_code"] == 0 and s["reason"] == "duration", s
+    watch = Watch().stop_when(lambda w: w.driving(60))
+    s = run_robot(cfg, duration_s=CAP_S, progress=said.append, sinks=[watch], stop=watch.stop)
+    assert s["exit_code"] == 0 and s["reason"] == "stop requested", s
     # event lines carry run time, not the host's monotonic clock
     times = [float(x.split("]")[0].strip("[ s")) for x in said if x.startswith("[")]
     assert times and all(0.0 <= t < 60.0 for t in times), said
@@ -112,7 +172,8 @@ def test_calibrate_then_drive_on_the_fakes(rig, tmp_path):
     assert rep["check"], rep["check_message"]
     assert rep["path_from"] == "odometry" and rep["distance_m"] > 0.05  # the Create 2's encoders
     # the saved models drive again without calibrating
-    s2 = run_robot(cfg, models=models, duration_s=1.5)
+    watch = Watch().stop_when(lambda w: w.driving(20))
+    s2 = run_robot(cfg, models=models, duration_s=CAP_S, sinks=[watch], stop=watch.stop)
     ev = read_events(Path(s2["log_dir"]))
     assert not any(e.kind == "calibration" for e in ev)
     assert rig.stopped()
@@ -131,8 +192,10 @@ def test_calibrate_then_drive_on_the_fakes(rig, tmp_path):
 
 def test_an_unplugged_sensor_stops_the_robot(rig, tmp_path):
     cfg = write_config(tmp_path, rig.sensors, rig.base.port)
-    threading.Timer(2.0, rig.sensors["left"].unplug).start()
-    s = run_robot(cfg, duration_s=4.0)
+    watch = Watch().when(lambda w: w.driving(), lambda w: rig.sensors["left"].unplug())
+    watch.stop_when(lambda w: len(w.since("disconnect") or ()) >= 10)
+    s = run_robot(cfg, duration_s=CAP_S, sinks=[watch], stop=watch.stop)
+    assert s["reason"] == "stop requested", s
     ev = read_events(Path(s["log_dir"]))
     down = [e for e in ev if e.kind == "disconnect"]
     assert down and down[0].data["sensor"] == "left"
@@ -153,14 +216,28 @@ def test_an_unplugged_sensor_stops_the_robot(rig, tmp_path):
 
 
 def test_a_stalled_sensor_stops_the_robot_until_it_is_fresh(rig, tmp_path):
+    """Event-driven, not timed: the sensor stalls once the robot drives, and stays stalled
+    until the robot has stopped for it; the run ends once the robot drives on. (Before:
+    a 1.5 s stall on a 2 s timer, which under load fell into calibration.)"""
     cfg = write_config(tmp_path, rig.sensors, rig.base.port)
-    threading.Timer(2.0, lambda: rig.sensors["centre"].stall(1.5)).start()
-    s = run_robot(cfg, duration_s=5.0)
+    centre = rig.sensors["centre"]
+    watch = Watch().when(lambda w: w.driving(), lambda w: centre.stall(None))
+    watch.when(lambda w: "stopped" in w.states, lambda w: centre.resume())
+
+    def went_on(w):
+        return "stopped" in w.states and any(
+            x in ("driving", "avoiding") for x in w.states[w.states.index("stopped") + 1 :]
+        )
+
+    watch.stop_when(went_on)
+    s = run_robot(cfg, duration_s=CAP_S, sinks=[watch], stop=watch.stop)
+    assert s["reason"] == "stop requested", s
     ev = read_events(Path(s["log_dir"]))
     st = [e.data.get("new") for e in ev if e.kind == "state"]
-    assert "stopped" in st
     i = st.index("stopped")
     assert any(x in ("driving", "avoiding") for x in st[i + 1 :])  # it went on when fresh
+    (why,) = [e.message for e in ev if e.kind == "state" and e.data.get("new") == "stopped"]
+    assert "no frame for 0.6 s: centre" in why
     assert rig.stopped()
 
 
@@ -175,7 +252,7 @@ def test_unusable_calibration_frames_are_refused(tmp_path, frames):
     r = Rig(bad)
     try:
         cfg = write_config(tmp_path, r.sensors, r.base.port)
-        s = run_robot(cfg, duration_s=10.0)
+        s = run_robot(cfg, duration_s=CAP_S)
         assert s["exit_code"] == 3 and s["reason"] == "fault"
         assert any("centre" in f for f in s["faults"]), s["faults"]
         assert r.stopped()
@@ -201,7 +278,7 @@ def test_an_exception_in_the_loop_stops_the_motors_first(rig, tmp_path):
             order.append(("close", rig.stopped()))
 
     with pytest.raises(RuntimeError, match="broken sink"):
-        run_robot(cfg, duration_s=10.0, sinks=[Boom()])
+        run_robot(cfg, duration_s=CAP_S, sinks=[Boom()])
     assert rig.stopped()
     assert order and order[0][1] is True  # the motors were stopped before the logs closed
 
@@ -214,25 +291,44 @@ SIGINT_SCRIPT = textwrap.dedent("""
     from robot_app.cli import main
     rig = Rig(sim_frames(30))
     cfg = write_config(Path({tmp!r}), rig.sensors, rig.base.port)
-    threading.Timer(3.0, lambda: os.kill(os.getpid(), signal.SIGINT)).start()
-    code = main(["calibrate-then-drive", "--config", str(Path({tmp!r}) / "robot.yaml")])
-    time.sleep(0.3)
+    def interrupt():  # once the wheels turn (not after a time that load can stretch)
+        if rig.base.wait_for(lambda st: st.left_mmps != 0, 60.0):
+            os.kill(os.getpid(), signal.SIGINT)
+    threading.Thread(target=interrupt, daemon=True).start()
+    code = main(["calibrate-then-drive", "--config", str(Path({tmp!r}) / "robot.yaml"),
+                 "--duration", "30"])
     print(json.dumps({{"code": code, "stopped": rig.stopped(), "moved": any(op == 145 and a != (0, 0) for _, op, a in rig.base.state.history)}}))
     rig.close()
 """)
 
 
-@pytest.mark.parametrize("sig", ["SIGINT"])
-def test_ctrl_c_exits_130_with_the_motors_stopped(tmp_path, sig):
+@pytest.mark.slow  # a whole CLI run in a subprocess: ~18 s on the 2-core VM
+@pytest.mark.parametrize("inherited", ["default", "ignored"])
+def test_ctrl_c_exits_130_with_the_motors_stopped(tmp_path, inherited):
+    """``ignored``: started in the background by a script, the process inherits SIGINT
+    ignored (SIG_IGN); the run must still stop on it (before: it drove on to the end of
+    --duration and exited 0)."""
+    import signal
+
     script = SIGINT_SCRIPT.format(root=str(ROOT), tmp=str(tmp_path))
+
+    def ignore_sigint():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
     out = subprocess.run(
-        [sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, timeout=120
+        [sys.executable, "-c", script],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        preexec_fn=ignore_sigint if inherited == "ignored" else None,
     )
     last = out.stdout.strip().splitlines()[-1]
     res = json.loads(last)
     assert res == {"code": 130, "stopped": True, "moved": True}, out.stderr[-2000:]
 
 
+@pytest.mark.slow  # two calibrations: ~17 s on the 2-core VM
 def test_calibrate_append_builds_one_model_over_two_floors(tmp_path):
     """The paper's "All" model: calibrate on one floor into DIR, then on another floor
     with --append DIR; the models in DIR are fitted on both floors' frames."""
@@ -275,7 +371,10 @@ def test_a_base_that_cannot_open_leaves_a_session_folder_that_says_why(tmp_path,
     (d,) = (tmp_path / "logs").glob("*-robot")
     summary = json.loads((d / "summary.json").read_text())
     assert summary["exit_code"] == 3 and summary["reason"] == "hardware error"
-    assert "no-such-create2" in summary["faults"][0]
+    # every device that cannot open is named, not only the first (before: the base only)
+    for port in ("no-such-create2", *(f"no-such-{n}" for n in NAMES)):
+        assert port in summary["faults"][0], summary["faults"]
+    assert "4 of 4 devices cannot be opened" in summary["faults"][0]
     ev = read_events(d)
     assert ev and ev[0].kind == "fault" and "hardware error" in ev[0].message
     from drivers.errors import FrameLogError
