@@ -164,7 +164,8 @@ class ThreadedSource(FrameSource):
 
     def _put(self, item) -> None:
         """Queue ``item``; a frame replaces its sensor's waiting frame, an info notice
-        its sensor's waiting info notice (so the queue is bounded by the sensors)."""
+        its sensor's waiting one of the same kind (so the queue is bounded by the
+        sensors: a sensor alternating between repeats and fresh frames cannot fill it)."""
         with self._cond:
             sensor = item.sensor
             for i, old in enumerate(self._items):
@@ -174,7 +175,7 @@ class ThreadedSource(FrameSource):
                     del self._items[i]
                     self.drops[sensor]["superseded"] += 1
                     break
-                if _is_info(item) and _is_info(old):
+                if _is_info(item) and _is_info(old) and item.kind == old.kind:
                     del self._items[i]
                     break
             self._items.append(item)

@@ -40,11 +40,18 @@ from __future__ import annotations
 
 import logging
 import math
+import os
+import select
 import termios
 import threading
 import time
 
 import serial
+
+try:
+    from serial.serialposix import Serial as _PosixSerial
+except ImportError:  # not a POSIX host: pyserial's own timed write
+    _PosixSerial = None
 
 from drivers.base import DriveBase, check_velocities, finite_in, wheel_speeds
 from drivers.clock import Clock, MonotonicClock
@@ -60,6 +67,30 @@ MAX_MODE_PAUSE_S = 2.0
 # (not an OSError) from the ioctls pyserial makes.
 PORT_ERRORS = (serial.SerialException, OSError, termios.error)
 STOP = bytes([oi.STOP])
+
+
+def _write_posix(fd: int | None, data: bytes, timeout_s: float) -> None:
+    """All of ``data`` to a POSIX port's (non-blocking) descriptor, or
+    ``SerialTimeoutException`` if some of it is still unwritten after ``timeout_s``.
+    pyserial's own timed write also gives up when the time ran out *after* the bytes
+    were written (a thread that lost the CPU for a moment): a false fault."""
+    if fd is None:
+        raise serial.SerialException("port not open")
+    view = memoryview(data)
+    end = time.monotonic() + timeout_s
+    while True:
+        try:
+            view = view[os.write(fd, view) :]
+        except BlockingIOError:
+            pass
+        if not view:
+            return
+        left = end - time.monotonic()
+        if left <= 0:
+            raise serial.SerialTimeoutException(
+                f"{len(data) - len(view)} of {len(data)} bytes written in {timeout_s:g} s"
+            )
+        select.select([], [fd], [], left)
 
 
 class Odometry:
@@ -160,9 +191,13 @@ class Create2(DriveBase):
         Not drained (``flush`` is ``tcdrain``, which has no timeout): the OS sends it."""
         try:
             with self._lock:
-                n = self._serial.write(data)
-            if n is not None and n != len(data):
-                raise serial.SerialTimeoutException(f"wrote {n} of {len(data)} bytes")
+                fd = getattr(self._serial, "fd", None)
+                if _PosixSerial is not None and isinstance(self._serial, _PosixSerial):
+                    _write_posix(fd, data, self.write_timeout_s)
+                else:
+                    n = self._serial.write(data)
+                    if n is not None and n != len(data):
+                        raise serial.SerialTimeoutException(f"wrote {n} of {len(data)} bytes")
         except serial.SerialTimeoutException as err:
             self.failed = (
                 f"Create 2 on {self.port}: a write timed out after {self.write_timeout_s:g} s "

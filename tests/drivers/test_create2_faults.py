@@ -26,13 +26,24 @@ def returns(fn, *args):
     def call():
         try:
             out["value"] = fn(*args)
-        except BaseException as err:  # noqa: BLE001 - handed back to the test
+        except BaseException as err:  # handed back to the test
             out["value"] = err
 
     t = threading.Thread(target=call, daemon=True)
     t.start()
     t.join(RETURNS_S)
     return not t.is_alive(), out.get("value")
+
+
+def until(predicate, limit_s=RETURNS_S):
+    """Poll for a condition another thread brings about (the limit only ends a failing
+    test)."""
+    pause = threading.Event()
+    for _ in range(int(limit_s / 0.005)):
+        if predicate():
+            return True
+        pause.wait(0.005)
+    return predicate()
 
 
 def drives(fake):
@@ -102,9 +113,11 @@ def test_a_silent_sensor_stream_is_a_driver_error_naming_the_port():
         base.check()  # fresh
         fake.silence_stream()
         n = fake.state.frames_sent
-        clock.advance(0.49)
-        base.check()  # not yet past the limit
-        clock.advance(0.02)
+        # every frame sent has been parsed (one in flight would be stamped later)
+        assert until(lambda: base.stream_stats.frames == n)
+        clock.advance(0.3)
+        base.check()  # not yet past the limit (the last frame is at most a step older)
+        clock.advance(0.25)
         fake.wait_for(lambda s: False, 0.05)  # a frame would have been due many times
         assert fake.state.frames_sent == n
         with pytest.raises(DriverError, match=rf"{fake.port}: no sensor stream frame for"):
