@@ -137,6 +137,7 @@ class ThreadedSource(FrameSource):
         self.max_age_s = max_age_s
         self._items: deque = deque()
         self._cond = threading.Condition()
+        self.busy: str | None = None  # why the loop takes no frames now (a drop reason)
         self.drops: dict[str, dict[str, int]] = {
             s.name: dict.fromkeys(DROP_REASONS, 0) for s in sensors
         }
@@ -173,7 +174,7 @@ class ThreadedSource(FrameSource):
                     continue
                 if isinstance(item, Frame) and isinstance(old, Frame):
                     del self._items[i]
-                    self.drops[sensor]["superseded"] += 1
+                    self.drops[sensor][self.busy or "superseded"] += 1
                     break
                 if _is_info(item) and _is_info(old) and item.kind == old.kind:
                     del self._items[i]
@@ -554,7 +555,13 @@ class Runner:
 
             if cmd.state == "fitting":
                 self._stop_motors()
-                dets = core.fit(frame.t_s, progress=self.progress)
+                if hasattr(self.source, "busy"):  # the frames meanwhile: counted as such
+                    self.source.busy = "piled up while fitting"
+                try:
+                    dets = core.fit(frame.t_s, progress=self.progress)
+                finally:
+                    if hasattr(self.source, "busy"):
+                        self.source.busy = None
                 self._events()
                 if dets is not None:
                     for name, d in dets.items():
