@@ -32,11 +32,14 @@ def test_open_drive_deadline_and_close_through_a_pty():
         base = Create2(fake.port, deadline_s=0.3, mode_pause_s=0.01)
         assert fake.wait_for(lambda s: s.mode == "safe")
         assert fake.state.left_mmps == 0 and fake.state.right_mmps == 0  # nothing moved yet
+        t = time.monotonic()  # before the command: the deadline counts from after it
         base.drive(0.2, 0.5)  # wheels 0.2 -+ 0.5 * 0.235 / 2
         assert fake.wait_for(lambda s: (s.left_mmps, s.right_mmps) == (141, 259))
-        t = time.monotonic()
-        assert fake.wait_for(lambda s: s.left_mmps == 0 and s.right_mmps == 0, timeout_s=1.0)
-        assert 0.25 < time.monotonic() - t < 1.0  # not before the deadline; slack for a loaded CI
+        assert fake.wait_for(lambda s: s.left_mmps == 0 and s.right_mmps == 0, timeout_s=20.0)
+        # not before the deadline (a lower bound holds under any load; how much later is
+        # the scheduler's business: tests/drivers/test_clock_injection.py pins it down on
+        # a manual clock)
+        assert time.monotonic() - t >= 0.3
         assert base.deadline_stops == 1
         base.drive(0.1, 0.0)
         assert fake.wait_for(lambda s: s.left_mmps == 100)
