@@ -16,6 +16,7 @@ stream frames, the link otherwise fine), ``unplug()`` (the cable is pulled).
 
 from __future__ import annotations
 
+import math
 import threading
 from dataclasses import dataclass, field
 
@@ -177,7 +178,7 @@ class FakeCreate2:
             if not self._reading or self._pty.unplugged:
                 self._stop.wait(0.02)
                 continue
-            data = self._pty.read(0.02)
+            data = self._pty.read(0.1)
             if not data:
                 continue
             with self._cond:
@@ -211,10 +212,13 @@ class FakeCreate2:
 
     def _emit(self) -> None:
         next_t = self._clock.now() + oi.STREAM_PERIOD_S
+        # the host's clock: sleep to the due time (one wakeup a frame); any other clock
+        # is looked at every 5 ms
+        slice_s = math.inf if isinstance(self._clock, MonotonicClock) else 0.005
         while not self._stop.is_set():
             now = self._clock.now()
             if now < next_t:
-                self._stop.wait(min(next_t - now, 0.005))
+                self._stop.wait(min(next_t - now, slice_s))
                 continue
             next_t = max(next_t + oi.STREAM_PERIOD_S, now)
             with self._cond:

@@ -215,8 +215,11 @@ class FakeTMF8820:
         """Wait until the clock reads ``t`` (None: the end of the stall, which ``resume``
         may bring forward); host-time slices, so ``stop()`` is never held up and a manual
         clock is only ever moved by its owner."""
+        # the host's clock moves by itself: sleep to the due time (a stall in slices, so
+        # that resume() ends it); any other clock is looked at in 10 ms slices
+        whole = t is not None and isinstance(self._clock, MonotonicClock)
         while not self._stop.is_set():
             left = (self._stall_until if t is None else t) - self._clock.now()
             if left <= 0:
                 return
-            self._stop.wait(min(left, 0.01))
+            self._stop.wait(left if whole else min(left, 0.01))
