@@ -273,3 +273,31 @@ def test_an_unplugged_create2_is_a_hardware_error_with_a_summary(rig, tmp_path, 
     assert summary["exit_code"] == 3 and summary["reason"] == "hardware error"
     assert rig.base.port in summary["faults"][0]
     assert f"fault: Create 2 on {rig.base.port}" in err.out, err.out
+
+
+# -- sim --serial: why frames were dropped ---------------------------------------------------
+@pytest.mark.slow  # a real-time run: ~15 s on the 2-core VM
+def test_sim_serial_says_why_frames_were_dropped(tmp_path):
+    """Profiled (tests/benchmarks/bench_serial_sim.py): nearly all of sim --serial's
+    drops are the frames that came while the models were fitted (the loop is in the fit
+    for seconds; the robot stands). The summary now says so, per sensor and reason."""
+    from robot_app.config import load_config
+    from robot_app.runner import DROP_REASONS
+    from robot_app.serial_sim import run_sim_serial
+    from tests.app.test_robot_faults import ROOT
+
+    cfg = load_config(ROOT / "configs/sim.yaml")
+    s = run_sim_serial(
+        cfg,
+        world_path=ROOT / "configs/worlds/default.yaml",
+        seed=0,
+        duration_s=8.0,
+        log_dir=str(tmp_path),
+        rays_per_zone=16,
+    )
+    by_reason = s["frames_dropped_by_reason"]
+    assert set(by_reason) == set(s["frames"])
+    for name, reasons in by_reason.items():
+        assert set(reasons) <= set(DROP_REASONS)
+        assert s["frames_dropped"][name] == sum(reasons.values())
+    assert summary_file(s)["frames_dropped_by_reason"] == by_reason
