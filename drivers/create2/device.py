@@ -17,8 +17,10 @@ behind its USB adapter, a full buffer): every write has ``write_timeout_s`` (def
 0.1 s; a Drive Direct takes 0.4 ms at 115200 baud), and a write that times out, or any
 error of the port (an unplugged cable: pyserial's ``SerialException``, ``OSError``,
 ``termios.error``), is a ``DriverError`` naming the port. The port is never drained
-(``tcdrain`` has no timeout). Once a write failed, the link is ``failed`` and
-``check()`` says so; the stop on close still tries, each write bounded the same way.
+(``tcdrain`` has no timeout) nor flushed (that would drop a stop still queued). Once a
+write failed, the link is ``failed`` and ``check()`` says so; the stop on close still
+tries, each write bounded the same way (a real port's close may then wait the kernel's
+``closing_wait`` for bytes that cannot leave: bounded, 30 s by default).
 
 A reader thread parses the stream (``protocol.StreamParser``): ``hazards()`` gives the
 bumpers, wheel drops and cliff sensors of the latest frame, ``odometry()`` the pose
@@ -203,19 +205,10 @@ class Create2(DriveBase):
                 f"Create 2 on {self.port}: a write timed out after {self.write_timeout_s:g} s "
                 "(the link takes no bytes: robot off, or the adapter stalled)"
             )
-            self._discard_output()
             raise DriverError(self.failed) from err
         except PORT_ERRORS as err:
             self.failed = f"Create 2 on {self.port}: write failed (unplugged?): {err}"
             raise DriverError(self.failed) from err
-
-    def _discard_output(self) -> None:
-        """Drop bytes the OS still holds for the port (they would leave late, or keep
-        close() waiting for a link that takes nothing)."""
-        try:
-            self._serial.reset_output_buffer()
-        except (*PORT_ERRORS, AttributeError, NotImplementedError):
-            pass
 
     def drive(self, v_mps: float, omega_radps: float) -> None:
         if self._closed:
@@ -329,8 +322,9 @@ class Create2(DriveBase):
         for thread in (self._watchdog, self._reader):
             if thread is not None and thread.is_alive():
                 thread.join(timeout=1.0)
-        if self.failed:
-            self._discard_output()
+        # Never flush the port's output: on a pty that throws away what the other side
+        # has not read yet (our Stop), on a real port bytes not yet sent (an earlier stop);
+        # what is queued leaves in order, the last command last.
         try:
             self._serial.close()
         except PORT_ERRORS:

@@ -77,8 +77,9 @@ def test_a_sensor_repeating_its_last_frame_is_stale_and_stops_the_robot(rig, tmp
     s = run_robot(cfg, duration_s=CAP_S, sinks=[watch], stop=watch.stop)
     assert s["reason"] == "stop requested", s
     ev = read_events(Path(s["log_dir"]))
-    (why,) = [e.message for e in ev if e.kind == "state" and e.data.get("new") == "stopped"]
-    assert "no frame for 0.6 s" in why and all(n in why for n in frozen), why
+    why = next(e.message for e in ev if e.kind == "state" and e.data.get("new") == "stopped")
+    # the first frozen sensor to go stale stops it (they freeze one after the other)
+    assert "no frame for 0.6 s" in why and any(n in why for n in frozen), why
     said = [e for e in ev if e.kind == "stale"]
     for n in frozen:
         assert any(e.data["sensor"] == n and "repeats its last frame" in e.message for e in said)
