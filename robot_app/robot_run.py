@@ -52,8 +52,8 @@ def open_base(cfg: AppConfig) -> DriveBase:
             cfg.base.port,
             wheel_base_m=cfg.base.wheel_base_m,
             deadline_s=cfg.base.deadline_s,
-            # the bumpers and cliff sensors go stale no later than a range sensor does
-            stream_timeout_s=min(0.5, cfg.timeouts.sensor_timeout_s),
+            # the bumpers and cliff sensors go stale like a range sensor does
+            stream_timeout_s=cfg.timeouts.sensor_timeout_s,
         )
     if cfg.base.type == "null":
         return NullBase()

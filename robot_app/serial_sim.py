@@ -145,7 +145,13 @@ def run_sim_serial(
         fake_base = stack.enter_context(FakeCreate2())
         rt = RealtimeWorld(hub, fake_base, world.robot.wheel_base_m)
         fakes = [stack.enter_context(FakeTMF8820(rt.source(n), fps=None)) for n in names]
-        base = stack.enter_context(Create2(fake_base.port, wheel_base_m=world.robot.wheel_base_m))
+        base = stack.enter_context(
+            Create2(
+                fake_base.port,
+                wheel_base_m=world.robot.wheel_base_m,
+                stream_timeout_s=su.cfg.timeouts.sensor_timeout_s,
+            )
+        )
         devices = [
             stack.enter_context(TMF8820(f.port, name=n)) for f, n in zip(fakes, names, strict=True)
         ]

@@ -26,7 +26,7 @@ A reader thread parses the stream (``protocol.StreamParser``): ``hazards()`` giv
 bumpers, wheel drops and cliff sensors of the latest frame, ``odometry()`` the pose
 integrated from the encoder counts (wrap-safe), ``stream_age_s()`` how old the latest
 frame is, and ``check()`` raises ``DriverError`` when the stream is gone silent for
-``stream_timeout_s`` (default 0.5 s, 33 frames; bumpers and cliff sensors unseen) or
+``stream_timeout_s`` (default 1 s, 66 frames; bumpers and cliff sensors unseen) or
 lost, or the link failed. The driver reports; what to do about it is the caller's
 policy. (In Safe mode the robot itself also stops and drops to Passive on a cliff or
 wheel drop.)
@@ -139,7 +139,7 @@ class Create2(DriveBase):
         mode_pause_s: float = 0.1,
         full_mode: bool = False,
         stream: bool = True,
-        stream_timeout_s: float = 0.5,
+        stream_timeout_s: float = 1.0,
         write_timeout_s: float = 0.1,
         close_retry_s: float = 1.0,
         transport: serial.SerialBase | None = None,
