@@ -161,11 +161,16 @@ class Geometry:
         yaws = [abs(m.yaw_deg) for m in mounts] or [30.0]
         # the sensors' combined horizontal field of view, about the heading
         self.half_fov_rad = math.radians(max(yaws) + float(max(abs(h) for h in H_EDGES_DEG)))
+        # parts wholly above the sensors cannot be what they saw (a chair's seat): only the
+        # parts starting below the highest sensor count, their outline below that height
+        top_m = max((m.position[2] for m in mounts), default=0.10)
         body = pymunk.Space().static_body
         self.shapes = []
         for ob in self.world.obstacles:
             for p in ob.parts:
-                s = footprint(body, p)
+                if p.bottom_m() >= top_m:
+                    continue
+                s = footprint(body, p, 0.0, top_m)
                 if s is not None:
                     s.cache_bb()
                     self.shapes.append((ob, s))
@@ -211,9 +216,22 @@ class Geometry:
                 bearing = math.atan2(py - fy, px - fx) - yaw
                 bearing = math.atan2(math.sin(bearing), math.cos(bearing))
                 if abs(bearing) > self.half_fov_rad:
-                    continue
+                    # nearest point outside the view: a convex outline that reaches into
+                    # the view is nearest there on one of the view's two edges
+                    d = self._edge_hit(s, fx, fy, yaw, max_m)
+                    if d is None or (best is not None and d >= best[1]):
+                        continue
             best = (ob, d)
         return best
+
+    def _edge_hit(self, shape, fx, fy, yaw, max_m) -> float | None:
+        hits = []
+        for a in (yaw - self.half_fov_rad, yaw + self.half_fov_rad):
+            end = (fx + max_m * math.cos(a), fy + max_m * math.sin(a))
+            q = shape.segment_query((fx, fy), end, 0.0)
+            if q is not None:  # pymunk: None when the segment misses the shape
+                hits.append(q.alpha * max_m)
+        return min(hits) if hits else None
 
 
 def attribute(geo: Geometry, pose) -> dict[str, Any]:
@@ -223,7 +241,10 @@ def attribute(geo: Geometry, pose) -> dict[str, Any]:
     robot's front point, i.e. the centre + radius along the heading, which is where the
     sensors sit) and ``ATTRIBUTE_MAX_M``; else nothing (a false avoidance). The distance
     is the horizontal one from the front point to the footprint's nearest point (the
-    sensors look down at the floor: they see an object's base ~0.1-0.5 m ahead)."""
+    sensors look down at the floor: they see an object's base ~0.1-0.5 m ahead). Only the
+    parts of obstacles that start below the highest sensor count (a chair's legs, not its
+    seat). The true pose of the decision that enters ``avoiding`` is used, so the distance
+    includes the frames the decision rule waited for (enter_k of enter_n)."""
     obj = geo.nearest_object(pose)
     edge = geo.edge_distance(pose)
     if obj is None and edge is None:
