@@ -284,7 +284,8 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
             keep_decisions=True,
         )
     decisions = s.pop("_decisions")
-    out = {k: job[k] for k in ("part", "world", "seed", "detector", "variant", "duration_s")}
+    keys = ("part", "world", "seed", "detector", "variant", "duration_s", "code_commit")
+    out = {k: job.get(k) for k in keys}
     out["world_name"] = s["world"]
     out["reason"] = s["reason"]
     out["sim_time_s"] = float(s["sim_time_s"])
@@ -616,16 +617,16 @@ def plot_tradeoff(rows: list[dict], path: Path) -> None:
 # ---------------------------------------------------------------- main
 
 
-def _commit() -> str:
+def _commit(*paths: str) -> str:
+    """HEAD's short hash, or (``paths``) that of the last commit that changed them."""
+    cmd = ["git", "-C", str(ROOT), "log", "-1", "--format=%h", "--", *paths]
     try:
-        return subprocess.run(
-            ["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
+        return subprocess.run(cmd, capture_output=True, text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
+
+
+CODE_PATHS = ("robot_app", "sim", "drivers", "configs/sim.yaml")
 
 
 def build_jobs(args, configs: dict[str, Path]) -> list[dict]:
@@ -647,6 +648,7 @@ def build_jobs(args, configs: dict[str, Path]) -> list[dict]:
                 "duration_s": dur,
                 "rays": args.rays,
                 "config": str(configs[label]),
+                "code_commit": args.code_commit,
             }
         )
 
@@ -735,10 +737,24 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             configs[label] = write_config(args.config, sets + extra, tmp, label)
         if args.base_label not in configs:
             args.base_label = next(iter(configs))
-    jobs = build_jobs(args, configs)
+    runs: list[dict] = []
+    wall: dict[str, float] = defaultdict(float)
+    if args.from_runs is not None:  # report only
+        jobs = []
+        for path in args.from_runs:
+            runs += [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        for r in runs:
+            wall[r["part"]] += r["wall_s"]
+        labels = sorted({r["variant"] for r in runs})
+        if labels and args.base_label not in labels:
+            args.base_label = labels[0]
+    else:
+        args.code_commit = _commit(*CODE_PATHS)
+        jobs = build_jobs(args, configs)
     meta = {
         "date_utc": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "commit": _commit(),
+        "code_commit": _commit(*CODE_PATHS),  # the last change to the code measured
         "command": " ".join(
             [Path(sys.argv[0]).name, *(argv if argv is not None else sys.argv[1:])]
         ),
@@ -746,22 +762,13 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "sets": args.sets,
     }
     print(
-        f"{len(jobs)} runs on {args.workers} workers; commit {meta['commit']}; {meta['date_utc']}",
+        f"{len(jobs)} runs to do on {args.workers} workers, {len(runs)} read; "
+        f"commit {meta['commit']} (code {meta['code_commit']}); {meta['date_utc']}",
         file=sys.stderr,
         flush=True,
     )
     t0 = time.monotonic()
-    runs: list[dict] = []
-    wall: dict[str, float] = defaultdict(float)
-    if args.from_runs is not None:
-        jobs = []
-        for path in args.from_runs:
-            runs += [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-        for r in runs:
-            wall[r["part"]] += r["wall_s"]
-        if runs and "tradeoff" not in args.only:
-            args.base_label = runs[0]["variant"]
-    jsonl = None if args.out is None else (args.out / "runs.jsonl").open("a")
+    jsonl = None if args.out is None or not jobs else (args.out / "runs.jsonl").open("a")
     with ProcessPoolExecutor(args.workers) as pool:
         futures = [pool.submit(run_one, j) for j in jobs]
         for i, f in enumerate(as_completed(futures), 1):
@@ -809,7 +816,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         f"\n{len(runs)} runs, {meta['wall_s']:.0f} s wall on {args.workers} workers; "
         "worker seconds by part: "
         + ", ".join(f"{k} {v:.0f}" for k, v in wall.items())
-        + f"; commit {meta['commit']}"
+        + f"; commit {meta['commit']} (code {meta['code_commit']})"
     )
     if args.out is not None:
         (args.out / "results.json").write_text(json.dumps({**result, "runs": runs}, default=str))
