@@ -631,7 +631,6 @@ CODE_PATHS = ("robot_app", "sim", "drivers", "configs/sim.yaml")
 
 def build_jobs(args, configs: dict[str, Path]) -> list[dict]:
     parts = args.only
-    seeds = range(args.first_seed, args.first_seed + args.seeds)
     duration = 60.0 * args.minutes
     worlds = args.worlds or sorted(str(p) for p in (ROOT / "configs/worlds").glob("*.yaml"))
     materials = args.materials or list(MATERIALS)
@@ -652,18 +651,27 @@ def build_jobs(args, configs: dict[str, Path]) -> list[dict]:
             }
         )
 
+    def seeds(n):
+        return range(args.first_seed, args.first_seed + (args.seeds if n is None else n))
+
+    # part by part (open floors first: the key figure), and within a part seed by seed,
+    # so that a benchmark cut short has whole seeds, every material and detector alike
     labels = list(configs) if "tradeoff" in parts else [args.base_label]
     for label in labels:
-        for s in seeds:  # interleaved, so that a cut-short run has all detectors alike
-            for det in args.detectors:
-                if "open" in parts or "tradeoff" in parts:
+        if "open" in parts or "tradeoff" in parts:
+            for s in seeds(None):
+                for det in args.detectors:
                     for m in materials:
                         add("open", BENCH / f"open_{m}.yaml", s, det, label, duration)
-                if "worlds" in parts or "tradeoff" in parts:
+        if "floors" in parts and label == args.base_label:
+            for s in seeds(args.floors_seeds):
+                for det in args.detectors:
+                    add("floors", FLOOR_WORLD, s, det, label, args.floors_minutes * 60.0)
+        if "worlds" in parts or "tradeoff" in parts:
+            for s in seeds(args.world_seeds):
+                for det in args.detectors:
                     for w in worlds:
                         add("worlds", w, s, det, label, args.world_minutes * 60.0)
-                if "floors" in parts and label == args.base_label:
-                    add("floors", FLOOR_WORLD, s, det, label, args.floors_minutes * 60.0)
     return jobs
 
 
@@ -673,6 +681,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     )
     ap.add_argument("--seeds", type=int, default=4)
     ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--floors-seeds", type=int, default=None, help="(b)'s seeds (default --seeds)")
+    ap.add_argument("--world-seeds", type=int, default=None, help="(c)'s seeds (default --seeds)")
     ap.add_argument(
         "--minutes", type=float, default=5.0, help="simulated minutes per open-floor run"
     )
@@ -722,6 +732,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     args = ap.parse_args(argv)
     if args.quick:
         args.seeds, args.minutes, args.floors_minutes = 1, 1.0, 1.0
+        args.floors_seeds = args.world_seeds = 1
         args.world_minutes = args.world_minutes or 1.0
     if args.world_minutes is None:
         args.world_minutes = args.minutes
