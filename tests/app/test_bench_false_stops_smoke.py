@@ -3,8 +3,9 @@ worlds, and (slow) a smoke run of its quick mode on one open floor."""
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -14,12 +15,12 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location(
-        "bench_false_stops", ROOT / "tests/benchmarks/bench_false_stops.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """The benchmark as a module importable by name (its process pool pickles its
+    functions by module name)."""
+    path = str(ROOT / "tests/benchmarks")
+    if path not in sys.path:
+        sys.path.insert(0, path)
+    return importlib.import_module("bench_false_stops")
 
 
 def test_floor_regions_match_the_floor_change_world():
@@ -88,15 +89,18 @@ def test_overrides_are_applied_and_unknown_keys_refused(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1200)  # a shared machine: minutes of wall time for 30 simulated s
 def test_quick_open_floor_run_has_the_reported_structure(tmp_path):
-    """``--quick --only open`` on one material: one run of one simulated minute; its
-    record and the summary have the figures the README quotes, consistent with each
-    other."""
+    """``--quick --only open`` on one material: one run (half a simulated minute, of which
+    calibration and fitting take ~8 s); its record and the summary have the figures the
+    README quotes, consistent with each other."""
     b = _bench()
     out = tmp_path / "out"
     result = b.main(
         [
             "--quick",
+            "--minutes",
+            "0.5",
             "--only",
             "open",
             "--materials",
@@ -113,10 +117,10 @@ def test_quick_open_floor_run_has_the_reported_structure(tmp_path):
     assert len(runs) == 1
     r = runs[0]
     assert r["part"] == "open" and r["world_name"] == "open_wood"
-    assert r["detector"] == "histogram" and r["duration_s"] == pytest.approx(60.0)
-    # calibration and fitting take some of the minute; the rest is driving
-    assert 0.0 < r["driving_s"] < 60.0
-    assert r["t_drive_s"] == pytest.approx(60.0 - r["driving_s"], abs=0.5)
+    assert r["detector"] == "histogram" and r["duration_s"] == pytest.approx(30.0)
+    # calibration and fitting take some of the half minute; the rest is driving
+    assert 0.0 < r["driving_s"] < 30.0
+    assert r["t_drive_s"] == pytest.approx(30.0 - r["driving_s"], abs=0.5)
     assert r["false_avoidances"] == r["avoid_entries"] - r["edge_entries"] >= 0
     assert r["edge_entries"] == 0  # the edges are 60 m away
     assert r["avoid_entries"] <= r["summary_avoidance_entries"]

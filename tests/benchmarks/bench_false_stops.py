@@ -684,7 +684,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--floors-seeds", type=int, default=None, help="(b)'s seeds (default --seeds)")
     ap.add_argument("--world-seeds", type=int, default=None, help="(c)'s seeds (default --seeds)")
     ap.add_argument(
-        "--minutes", type=float, default=5.0, help="simulated minutes per open-floor run"
+        "--minutes",
+        type=float,
+        default=None,
+        help="simulated minutes per open-floor run (5; --quick: 1)",
     )
     ap.add_argument(
         "--world-minutes",
@@ -730,10 +733,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         help="report on the runs of earlier runs.jsonl files instead of running",
     )
     args = ap.parse_args(argv)
-    if args.quick:
-        args.seeds, args.minutes, args.floors_minutes = 1, 1.0, 1.0
+    if args.quick:  # one seed, one minute (unless --minutes says otherwise)
+        args.seeds, args.floors_minutes = 1, 1.0
+        args.minutes = args.minutes or 1.0
         args.floors_seeds = args.world_seeds = 1
-        args.world_minutes = args.world_minutes or 1.0
+        args.world_minutes = args.world_minutes or args.minutes
+    args.minutes = args.minutes or 5.0
     if args.world_minutes is None:
         args.world_minutes = args.minutes
     if args.out is not None:
