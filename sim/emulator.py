@@ -27,10 +27,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from drivers.tmf8820.frame import Frame
-from sim import zones
+from sim import footprint, zones
 from sim.geometry import Scene
 from sim.materials import Texture, get_material
 from sim.optics import Optics, default_optics
+
+SAMPLINGS = ("footprint", "jitter", "shared")
+MAX_CELL_STEPS = 128.0  # a cell's range extent at most (fine steps; 32 bins, ~44 cm)
 
 
 @dataclass(frozen=True)
@@ -84,7 +87,11 @@ class TMF8820Emulator:
         seed: int = 0,
         optics: Optics | None = None,
         pileup: bool = True,
+        sampling: str = "footprint",
     ) -> None:
+        if sampling not in SAMPLINGS:
+            raise ValueError(f"sampling must be one of {SAMPLINGS}, got {sampling!r}")
+        self.sampling = sampling
         self.optics = optics if optics is not None else default_optics()
         self.pileup = pileup
         self.scene = scene
@@ -135,9 +142,11 @@ class TMF8820Emulator:
         self.retexture()
         n_s, n_r = len(poses), self.rays_per_zone
         op = self.optics
-        dirs_s, omega = zones.stratified_directions(n_r, self.rng, op.edge_deg)  # jittered
+        cells = self._directions(n_s)
+        dirs_s, omega = cells.dirs, cells.weights  # (s, 9, r, 3), (s, 9, r)
         rot = np.stack([p.rotation for p in poses])  # (s, 3, 3)
-        d = (dirs_s.reshape(-1, 3) @ rot.transpose(0, 2, 1)).reshape(-1, 3)  # (s*9*r, 3)
+        rot_t = rot.transpose(0, 2, 1)
+        d = np.matmul(dirs_s.reshape(n_s, -1, 3), rot_t).reshape(-1, 3)
         o = np.repeat(np.stack([p.position for p in poses]), 9 * n_r, axis=0)
         per_sensor = [slice(k * 9 * n_r, (k + 1) * 9 * n_r) for k in range(n_s)]
         hits = self.scene.cast(o, d, groups=per_sensor)
@@ -164,13 +173,11 @@ class TMF8820Emulator:
                 if tex.m.specular > 0:
                     spec[sel] = tex.m.specular * cos_i[sel] ** tex.m.specular_exp
         c = self._ray_constants(n_s)
-        gain = c["gain"] * (omega.ravel() if n_s == 1 else np.tile(omega.ravel(), n_s))
+        gain = c["gain"] * omega.ravel()
         tz = np.where(hit, t, 1.0)
         tz2 = tz * tz
         alpha2 = np.arccos(np.minimum(np.maximum(dirs_s[..., 0], -1.0), 1.0)).ravel() ** 2
         emit = np.exp(-self._emitter * alpha2)
-        if n_s > 1:
-            emit = np.tile(emit, n_s)
         # gain * solid angle * emitter * (albedo cos + specular) / r^2 * near-field overlap
         w = gain * emit * (albedo * shade + spec) / (tz2 + c["near2"])
         # each return's peak position, in 1/PULSE_STEPS bins, shared linearly between the
@@ -178,17 +185,24 @@ class TMF8820Emulator:
         steps = op.pulse_steps
         n_fine = zones.N_BINS * steps
         b = (c["zero_bin"] + c["bins_per_m"] * tz) * steps
-        ok = hit & (b >= 0) & (b < n_fine - 1)
-        b = np.where(ok, b, 0.0)
-        b0 = b.astype(np.int64)  # floor: b >= 0
-        frac = b - b0
-        w = np.where(ok, w, 0.0)
-        idx = c["row_fine"] + b0
-        size = n_s * 9 * n_fine
-        imp = np.bincount(idx, w - w * frac, minlength=size)
-        imp += np.bincount(idx + 1, w * frac, minlength=size)
+        if cells.across_u is None:
+            ok = hit & (b >= 0) & (b < n_fine - 1)
+            boxes = None
+            b = np.where(ok, b, 0.0)
+            b0 = b.astype(np.int64)  # floor: b >= 0
+            frac = b - b0
+            w = np.where(ok, w, 0.0)
+            idx = c["row_fine"] + b0
+            size = n_s * 9 * n_fine
+            imp = np.bincount(idx, w - w * frac, minlength=size)
+            imp += np.bincount(idx + 1, w * frac, minlength=size)
+        else:
+            ok = hit
+            w = np.where(ok, w, 0.0)
+            imp, boxes = self._footprints(cells, rot_t, d, hits.normal, tz, w, c, n_s)
+            imp = imp.ravel()
         if op.spread > 0:
-            imp = (1.0 - op.spread) * imp + self._spread(w, tz, ok, c, n_s)
+            imp = (1.0 - op.spread) * imp + self._spread(w, tz, ok, c, n_s, boxes)
         # ambient: room light reflected by what the zone sees, shaded near the sensor
         s3 = op.ambient_shade_m**3
         tz3 = tz2 * tz
@@ -197,7 +211,69 @@ class TMF8820Emulator:
         amb = amb * op.ambient * op.ambient_white_counts * self.ambient + 1.0
         return imp.reshape(n_s, 9, n_fine), amb
 
-    def _spread(self, w, tz, ok, c, n_s: int) -> np.ndarray:
+    def _directions(self, n_s: int) -> zones.Cells:
+        """Each sensor's rays, stacked ``(s, 9, r, ...)``: a fresh, independent draw per
+        sensor and per call (``sampling``: ``"footprint"`` and ``"jitter"`` draw alike;
+        ``"shared"``, one draw for all the sensors of a call, is the emulator before issue
+        20, kept to measure against). The cells' extents only for ``"footprint"``."""
+        n_r, edge = self.rays_per_zone, self.optics.edge_deg
+        if self.sampling == "shared":
+            d, w = zones.stratified_directions(n_r, self.rng, edge)
+            d, w = np.broadcast_to(d, (n_s, *d.shape)), np.broadcast_to(w, (n_s, *w.shape))
+            return zones.Cells(d, w, None, None, None)
+        if self.sampling == "jitter":
+            draws = [zones.stratified_directions(n_r, self.rng, edge) for _ in range(n_s)]
+            d = np.stack([x for x, _ in draws])
+            return zones.Cells(d, np.stack([x for _, x in draws]), None, None, None)
+        cells = [zones.stratified_cells(n_r, self.rng, edge) for _ in range(n_s)]
+        d = np.stack([x.dirs for x in cells])
+        w = np.stack([x.weights for x in cells])
+        # the cells themselves are the same for every sensor
+        return zones.Cells(d, w, cells[0].centre, cells[0].across_u, cells[0].across_v)
+
+    def _footprints(self, cells, rot_t, d, normal, tz, w, c, n_s: int) -> np.ndarray:
+        """Each ray's return spread over its cell (``sim.footprint``): the plane the ray
+        hits, met along the cell's centre direction (the return's centre) and along the
+        directions half a cell to either side on each axis (the widths of two boxes)."""
+        steps = self.optics.pulse_steps
+        n_fine = zones.N_BINS * steps
+        per_m = c["bins_per_m"] * steps  # fine steps per metre of range
+        n_d = np.einsum("nk,nk->n", normal, d) * tz  # n . (hit - origin)
+
+        def world(a: np.ndarray) -> np.ndarray:
+            return np.matmul(
+                np.broadcast_to(a, (n_s, *a.shape)).reshape(n_s, -1, 3), rot_t
+            ).reshape(-1, 3)
+
+        def plane_range(direction: np.ndarray) -> np.ndarray:
+            along = np.einsum("nk,nk->n", normal, direction)
+            # the hit's plane along ``direction``: n . (t' dir) = n . (hit - origin); a
+            # direction that meets it behind or hardly at all gets the cap
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = n_d / along * np.sqrt(np.einsum("nk,nk->n", direction, direction))
+            return np.where((r > 0) & np.isfinite(r), r, np.inf)
+
+        centre_dir = world(cells.centre[0] if cells.centre.ndim == 4 else cells.centre)
+        b = (c["zero_bin"] + c["bins_per_m"] * np.minimum(plane_range(centre_dir), 1e3)) * steps
+        lim = 0.5 * MAX_CELL_STEPS
+        b = np.clip(
+            b, c["zero_bin"] * steps + per_m * tz - lim, c["zero_bin"] * steps + per_m * tz + lim
+        )
+        widths = []
+        for across in (cells.across_u, cells.across_v):
+            e = 0.5 * world(across[0] if across.ndim == 4 else across)
+            hi, lo = plane_range(centre_dir + e), plane_range(centre_dir - e)
+            with np.errstate(invalid="ignore"):
+                width = np.abs(hi - lo) * per_m
+            widths.append(
+                np.where(np.isfinite(width), np.minimum(width, MAX_CELL_STEPS), MAX_CELL_STEPS)
+            )
+        widths = np.stack(widths, axis=1)
+        imp = footprint.deposit_boxes(c["zone_index"], b, widths, w, n_s * 9, n_fine)
+        # the same returns in metres, for the optical spread between zones
+        return imp, ((b / steps - c["zero_bin"]) / c["bins_per_m"], widths / per_m[:, None])
+
+    def _spread(self, w, tz, ok, c, n_s: int, boxes=None) -> np.ndarray:
         """The light the optics spread from each zone to the others, on the fine bins of
         the zone that records it (its own time zero and scale): ranges are binned on one
         grid for all zones, mixed by ``spread_matrix`` (without the diagonal), then placed
@@ -207,13 +283,19 @@ class TMF8820Emulator:
         n_fine = zones.N_BINS * steps
         n_r = n_fine
         r_step = self._r_step
-        rr = np.where(ok, tz / r_step, 0.0)
-        r0 = np.minimum(rr.astype(np.int64), n_r - 2)
-        fr = rr - r0
-        ridx = c["row_fine"] + r0  # the range grid has as many steps as the fine bins
-        size = n_s * 9 * n_r
-        by_range = np.bincount(ridx, w - w * fr, minlength=size)
-        by_range += np.bincount(ridx + 1, w * fr, minlength=size)
+        if boxes is not None:  # the rays' footprints (``_footprints``) on the range grid
+            centre_m, widths_m = boxes
+            by_range = footprint.deposit_boxes(
+                c["zone_index"], centre_m / r_step, widths_m / r_step, w, n_s * 9, n_r
+            ).ravel()
+        else:
+            rr = np.where(ok, tz / r_step, 0.0)
+            r0 = np.minimum(rr.astype(np.int64), n_r - 2)
+            fr = rr - r0
+            ridx = c["row_fine"] + r0  # the range grid has as many steps as the fine bins
+            size = n_s * 9 * n_r
+            by_range = np.bincount(ridx, w - w * fr, minlength=size)
+            by_range += np.bincount(ridx + 1, w * fr, minlength=size)
         # spread_matrix without its diagonal: each zone gets spread / 8 of every other's
         by_range = by_range.reshape(n_s, 9, n_r)
         received = (op.spread / 8.0) * (by_range.sum(axis=1, keepdims=True) - by_range)

@@ -73,6 +73,77 @@ def stratified_directions(
     return dirs, ce * plan.daz * plan.delv / (g * g)
 
 
+@dataclass(frozen=True)
+class Cells:
+    """Jittered rays and the cells of the zone they stand for (``stratified_cells``).
+
+    ``dirs (9, r, 3)`` and ``weights (9, r)`` as ``stratified_directions``; per ray, its
+    cell's sensitivity-weighted mean direction ``centre (9, r, 3)``, and ``across_u``,
+    ``across_v (9, r, 3)``: the change of direction across the cell along the grid's two
+    axes (azimuth, elevation), over the width of a uniform box with the variance of the
+    cell's sensitivity in that angle. The cells' values do not depend on the jitter."""
+
+    dirs: np.ndarray
+    weights: np.ndarray
+    centre: np.ndarray | None
+    across_u: np.ndarray | None
+    across_v: np.ndarray | None
+
+    FIELDS = ("dirs", "weights", "centre", "across_u", "across_v")
+
+
+def stratified_cells(
+    rays_per_zone: int, rng: np.random.Generator, edge_deg: float | np.ndarray = 0.0
+) -> Cells:
+    """``stratified_directions`` with what the emulator needs to spread each ray's return
+    over its cell (``sim.emulator``: the surface a ray hits is extended over the ray's
+    cell, so the histogram sees the cell's spread of ranges, not one range)."""
+    g = round(math.sqrt(rays_per_zone))
+    dirs, weights = stratified_directions(rays_per_zone, rng, edge_deg)
+    edge = np.broadcast_to(np.asarray(edge_deg, dtype=np.float64), (N_ZONES,))
+    centre, across_u, across_v = _cell_frame(g, tuple(edge.tolist()))
+    return Cells(dirs, weights, centre, across_u, across_v)
+
+
+@lru_cache(maxsize=16)
+def _cell_frame(g: int, edge_deg: tuple[float, ...]) -> tuple[np.ndarray, ...]:
+    """``Cells.centre``, ``across_u``, ``across_v`` of every cell ``(9, g*g, 3)``."""
+    az, w_az, el, w_el = _cell_moments(g, edge_deg)
+    ce, se, ca, sa = np.cos(el), np.sin(el), np.cos(az), np.sin(az)
+    centre = np.stack([ce * ca, ce * sa, se], axis=-1)
+    # d dir / d az = (-ce sa, ce ca, 0); d dir / d el = (-se ca, -se sa, ce)
+    across_u = np.stack([-ce * sa, ce * ca, np.zeros_like(ce)], axis=-1) * w_az[..., None]
+    across_v = np.stack([-se * ca, -se * sa, ce], axis=-1) * w_el[..., None]
+    for a in (centre, across_u, across_v):
+        a.setflags(write=False)
+    return centre, across_u, across_v
+
+
+@lru_cache(maxsize=16)
+def _cell_moments(g: int, edge_deg: tuple[float, ...]) -> tuple[np.ndarray, ...]:
+    """Per zone and cell ``(9, g*g)``: the mean azimuth and the width of the uniform box
+    with the same variance (``sqrt(12)`` sd) of the sensitivity within the cell, then the
+    same for elevation. A cell in the soft tail spans a wide angle with most of its
+    weight at its inner end; its moments say where its light comes from and how spread."""
+    plan = _plan(g, edge_deg)
+    sub = 64
+    u = (np.arange(g)[:, None] + (np.arange(sub)[None, :] + 0.5) / sub).ravel() / g  # (g*sub,)
+    out = []
+    for lo, width, quantile in (
+        (plan.az_lo, plan.daz, plan.az_quantile),
+        (plan.el_lo, plan.delv, plan.el_quantile),
+    ):
+        x = np.broadcast_to(lo + u[None, :] * width, (N_ZONES, u.size)).copy()
+        if plan.soft.size:
+            x[plan.soft] = quantile(np.broadcast_to(u, (plan.soft.size, u.size)).copy())
+        x = x.reshape(N_ZONES, g, sub)
+        mean, sd = x.mean(axis=2), x.std(axis=2)
+        out.append((mean, np.maximum(np.sqrt(12.0) * sd, 1e-9)))
+    (m_az, w_az), (m_el, w_el) = out
+    col, row = plan.col.astype(np.int64), plan.row.astype(np.int64)
+    return m_az[:, col], w_az[:, col], m_el[:, row], w_el[:, row]
+
+
 _QUANTILE_GRID = 512
 # each zone's nominal (az_lo, az_hi, el_lo, el_hi) in radians, from the zone table
 _NOMINAL_RAD = np.radians(np.array([zone_extent_deg(z) for z in range(N_ZONES)]))
