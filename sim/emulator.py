@@ -129,7 +129,9 @@ class TMF8820Emulator:
         """Noise-free histograms ``(s, 9, 128)`` and the ambient level ``(s, 9)``."""
         imp, amb = self.impulses(poses)
         op = self.optics
-        hist = imp @ self._pulse
+        # einsum, not matmul: a small product that BLAS threads make 10-50x slower on a
+        # loaded machine (measured: 1 ms alone, 50-190 ms beside other work)
+        hist = np.einsum("szf,fb->szb", imp, self._pulse)
         hist += amb[..., None]
         hist += self._crosstalk
         if self.pileup:
@@ -146,14 +148,33 @@ class TMF8820Emulator:
         dirs_s, omega = cells.dirs, cells.weights  # (s, 9, r, 3), (s, 9, r)
         rot = np.stack([p.rotation for p in poses])  # (s, 3, 3)
         rot_t = rot.transpose(0, 2, 1)
-        d = np.matmul(dirs_s.reshape(n_s, -1, 3), rot_t).reshape(-1, 3)
+        d = np.einsum("snk,skj->snj", dirs_s.reshape(n_s, -1, 3), rot_t).reshape(-1, 3)
         o = np.repeat(np.stack([p.position for p in poses]), 9 * n_r, axis=0)
         per_sensor = [slice(k * 9 * n_r, (k + 1) * 9 * n_r) for k in range(n_s)]
         hits = self.scene.cast(o, d, groups=per_sensor)
         t, mat = hits.t, hits.material
         hit = np.isfinite(t) & (mat >= 0)
         p = o + np.where(hit, t, 0.0)[:, None] * d
-        cos_i = np.abs(np.einsum("nk,nk->n", hits.normal, d))
+        tz = np.where(hit, t, 1.0)
+        c = self._ray_constants(n_s)
+        axis_cos = dirs_s[..., 0].ravel()  # the ray's angle to the sensor's axis
+        if cells.across_u is not None:
+            # the ray's surface over its cell: the geometry of its return from the cell's
+            # centre (range, incidence, angle, solid angle); the texture where it hit
+            t_c, widths, cos_i, axis_cos, ce = self._cell_planes(
+                cells, rot, d, hits.normal, tz, c, n_s
+            )
+            omega = omega.ravel() * ce / np.hypot(dirs_s[..., 0], dirs_s[..., 1]).ravel()
+            tw = np.where(hit, t_c, 1.0)
+            centre = _cell_directions(cells)[0]
+            unit = centre[0] / centre[1][..., None]  # (9, r, 3)
+            toward = np.einsum("zrk,sjk->szrj", unit, rot).reshape(-1, 3)
+            p_centre = o + tw[:, None] * toward
+        else:
+            p_centre = None
+        if cells.across_u is None:
+            cos_i = np.abs(np.einsum("nk,nk->n", hits.normal, d))
+            tw = tz
         albedo = np.zeros(t.shape)
         shade = cos_i  # Lambert's cosine unless a material says otherwise (copied then)
         spec = np.zeros(t.shape)
@@ -165,21 +186,21 @@ class TMF8820Emulator:
         for m, tex in enumerate(self._textures):
             sel = by_mat[edges[m] : edges[m + 1]]
             if sel.size:
-                albedo[sel] = tex.albedo(p[sel, :2])
+                albedo[sel] = tex.albedo(
+                    p[sel, :2], None if p_centre is None else p_centre[sel, :2]
+                )
                 if not tex.m.lambertian:
                     if shade is cos_i:
                         shade = cos_i.copy()
                     shade[sel] = tex.m.diffuse(cos_i[sel])
                 if tex.m.specular > 0:
                     spec[sel] = tex.m.specular * cos_i[sel] ** tex.m.specular_exp
-        c = self._ray_constants(n_s)
         gain = c["gain"] * omega.ravel()
-        tz = np.where(hit, t, 1.0)
         tz2 = tz * tz
-        alpha2 = np.arccos(np.minimum(np.maximum(dirs_s[..., 0], -1.0), 1.0)).ravel() ** 2
+        alpha2 = np.arccos(np.minimum(np.maximum(axis_cos, -1.0), 1.0)) ** 2
         emit = np.exp(-self._emitter * alpha2)
         # gain * solid angle * emitter * (albedo cos + specular) / r^2 * near-field overlap
-        w = gain * emit * (albedo * shade + spec) / (tz2 + c["near2"])
+        w = gain * emit * (albedo * shade + spec) / (tw * tw + c["near2"])
         # each return's peak position, in 1/PULSE_STEPS bins, shared linearly between the
         # two nearest steps of the binned-pulse table
         steps = op.pulse_steps
@@ -199,8 +220,9 @@ class TMF8820Emulator:
         else:
             ok = hit
             w = np.where(ok, w, 0.0)
-            imp, boxes = self._footprints(cells, rot_t, d, hits.normal, tz, w, c, n_s)
-            imp = imp.ravel()
+            b = (c["zero_bin"] + c["bins_per_m"] * tw) * steps
+            imp = footprint.deposit_boxes(c["zone_index"], b, widths, w, n_s * 9, n_fine).ravel()
+            boxes = (tw, widths / (c["bins_per_m"] * steps)[:, None])  # metres, for the spread
         if op.spread > 0:
             imp = (1.0 - op.spread) * imp + self._spread(w, tz, ok, c, n_s, boxes)
         # ambient: room light reflected by what the zone sees, shaded near the sensor
@@ -231,47 +253,48 @@ class TMF8820Emulator:
         # the cells themselves are the same for every sensor
         return zones.Cells(d, w, cells[0].centre, cells[0].across_u, cells[0].across_v)
 
-    def _footprints(self, cells, rot_t, d, normal, tz, w, c, n_s: int) -> np.ndarray:
-        """Each ray's return spread over its cell (``sim.footprint``): the plane the ray
-        hits, met along the cell's centre direction (the return's centre) and along the
-        directions half a cell to either side on each axis (the widths of two boxes)."""
+    def _cell_planes(self, cells, rot, d, normal, tz, c, n_s: int):
+        """Each ray's surface over its cell: the plane the ray hits, met along the cell's
+        centre direction (the range ``t_c (n,)`` of the return's centre) and along the
+        directions half a cell to either side on each axis (``widths (n, 2)``, fine
+        steps: the two boxes ``sim.footprint`` spreads the return over); the incidence
+        cosine, the cosine to the sensor's axis and the cosine of the elevation of the
+        cell's centre direction ``(n,)`` each."""
         steps = self.optics.pulse_steps
-        n_fine = zones.N_BINS * steps
         per_m = c["bins_per_m"] * steps  # fine steps per metre of range
-        n_d = np.einsum("nk,nk->n", normal, d) * tz  # n . (hit - origin)
-
-        def world(a: np.ndarray) -> np.ndarray:
-            return np.matmul(
-                np.broadcast_to(a, (n_s, *a.shape)).reshape(n_s, -1, 3), rot_t
-            ).reshape(-1, 3)
-
-        def plane_range(direction: np.ndarray) -> np.ndarray:
-            along = np.einsum("nk,nk->n", normal, direction)
-            # the hit's plane along ``direction``: n . (t' dir) = n . (hit - origin); a
-            # direction that meets it behind or hardly at all gets the cap
-            with np.errstate(divide="ignore", invalid="ignore"):
-                r = n_d / along * np.sqrt(np.einsum("nk,nk->n", direction, direction))
-            return np.where((r > 0) & np.isfinite(r), r, np.inf)
-
-        centre_dir = world(cells.centre[0] if cells.centre.ndim == 4 else cells.centre)
-        b = (c["zero_bin"] + c["bins_per_m"] * np.minimum(plane_range(centre_dir), 1e3)) * steps
-        lim = 0.5 * MAX_CELL_STEPS
-        b = np.clip(
-            b, c["zero_bin"] * steps + per_m * tz - lim, c["zero_bin"] * steps + per_m * tz + lim
+        n_hit = np.einsum("nk,nk->n", normal, d) * tz  # n . (hit - origin)
+        # the normal in each sensor's frame: n . (R x) = (R^T n) . x for the cells' x
+        n_local = np.einsum("snk,skj->snj", normal.reshape(n_s, -1, 3), rot).reshape(
+            n_s, *cells.centre.shape
         )
-        widths = []
-        for across in (cells.across_u, cells.across_v):
-            e = 0.5 * world(across[0] if across.ndim == 4 else across)
-            hi, lo = plane_range(centre_dir + e), plane_range(centre_dir - e)
+        frame = _cell_directions(cells)
+        along_c = None
+
+        def plane_range(k: int) -> np.ndarray:
+            nonlocal along_c
+            x, norm = frame[k]
+            along = np.einsum("szrk,zrk->szr", n_local, x).ravel()
+            if k == 0:
+                along_c = along
+            # the hit's plane along x: n . (t x) = n . (hit - origin); a direction that
+            # meets it behind, or hardly at all, gets the cap
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = n_hit / along * np.tile(norm.ravel(), n_s)
+            return np.where(r > 0, r, np.inf)
+
+        t_c = np.minimum(plane_range(0), tz + MAX_CELL_STEPS / per_m)
+        t_c = np.maximum(t_c, tz - MAX_CELL_STEPS / per_m)
+        widths = np.empty((tz.size, 2))
+        for axis in (0, 1):
             with np.errstate(invalid="ignore"):
-                width = np.abs(hi - lo) * per_m
-            widths.append(
-                np.where(np.isfinite(width), np.minimum(width, MAX_CELL_STEPS), MAX_CELL_STEPS)
-            )
-        widths = np.stack(widths, axis=1)
-        imp = footprint.deposit_boxes(c["zone_index"], b, widths, w, n_s * 9, n_fine)
-        # the same returns in metres, for the optical spread between zones
-        return imp, ((b / steps - c["zero_bin"]) / c["bins_per_m"], widths / per_m[:, None])
+                width = np.abs(plane_range(1 + 2 * axis) - plane_range(2 + 2 * axis)) * per_m
+            widths[:, axis] = np.where(width < MAX_CELL_STEPS, width, MAX_CELL_STEPS)
+        x, norm = frame[0]
+        unit = x / norm[..., None]
+        cos_i = np.minimum(np.abs(along_c) / np.tile(norm.ravel(), n_s), 1.0)
+        axis_cos = np.tile(unit[..., 0].ravel(), n_s)
+        ce = np.tile(np.hypot(unit[..., 0], unit[..., 1]).ravel(), n_s)
+        return t_c, widths, cos_i, axis_cos, ce
 
     def _spread(self, w, tz, ok, c, n_s: int, boxes=None) -> np.ndarray:
         """The light the optics spread from each zone to the others, on the fine bins of
@@ -379,6 +402,29 @@ class TMF8820Emulator:
             )
             self._frames += 1
         return frames
+
+
+def _cell_directions(cells: zones.Cells) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The cells' centre directions, then half a cell to either side in azimuth, then in
+    elevation ``(9, r, 3)``, each with its length ``(9, r)`` (cached per cell grid)."""
+    key = id(cells.centre)
+    cached = _CELL_DIRECTIONS.get(key)
+    if cached is None or cached[0] is not cells.centre:
+        out = []
+        for x in (
+            cells.centre,
+            cells.centre + 0.5 * cells.across_u,
+            cells.centre - 0.5 * cells.across_u,
+            cells.centre + 0.5 * cells.across_v,
+            cells.centre - 0.5 * cells.across_v,
+        ):
+            out.append((x, np.sqrt(np.einsum("zrk,zrk->zr", x, x))))
+        cached = (cells.centre, out)
+        _CELL_DIRECTIONS[key] = cached
+    return cached[1]
+
+
+_CELL_DIRECTIONS: dict = {}
 
 
 def spread_matrix(spread: float) -> np.ndarray:

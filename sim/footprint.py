@@ -28,6 +28,9 @@ PAD_LEFT = 64  # steps of room before each row (returns nearer than that are dro
 def bspline_taps(k: int, f: np.ndarray) -> np.ndarray:
     """``(k + 1, n)``: the cardinal B-spline of degree ``k`` (support ``[0, k + 1]``) at
     ``m + 1 - f`` for ``m = 0..k``, for fractions ``f (n,)`` in ``[0, 1)``."""
+    if k == 2:  # the case of every frame: written out
+        g = 1.0 - f
+        return np.stack([0.5 * g * g, 0.5 + f * g, 0.5 * f * f])
     out = np.zeros((k + 1, f.size))
     for m in range(k + 1):
         t = m + 1.0 - f
@@ -58,22 +61,24 @@ def deposit_boxes(
     half = 0.5 * a
     keep = centre - half.sum(axis=1) >= -PAD_LEFT
     scale = np.where(keep, scale, 0.0)
-    base = row.astype(np.int64) * n_pad
+    base = row.astype(np.int64) * n_pad + 1
+    n = centre.size
+    corners = 2**k
+    idx = np.empty((corners, k + 1, n), np.int64)
+    val = np.empty((corners, k + 1, n))
     # row j gets F(j + 0.5) - F(j - 0.5) of each return's CDF F: its corners shifted by
     # half a step, then the k-th difference of the rows is the corners' B-spline taps
-    idx, val = [], []
-    for signs in itertools.product((-1.0, 1.0), repeat=k):
+    for i, signs in enumerate(itertools.product((-1.0, 1.0), repeat=k)):
         s = np.asarray(signs)
-        q = centre + (half * s).sum(axis=1) - 0.5 + PAD_LEFT
-        q = np.clip(q, 0.0, n_pad - k - 2.0)  # a corner past the end is past every row kept
+        q = centre + np.einsum("nk,k->n", half, s) + (PAD_LEFT - 0.5)
+        np.clip(q, 0.0, n_pad - k - 2.0, out=q)  # a corner past the end: past every row kept
         q0 = np.floor(q)
         taps = bspline_taps(k, q - q0)
-        sign = np.prod(-s)
-        start = base + q0.astype(np.int64) + 1
+        start = base + q0.astype(np.int64)
         for m in range(k + 1):
-            idx.append(start + m)
-            val.append(sign * scale * taps[m])
-    d = np.bincount(np.concatenate(idx), np.concatenate(val), minlength=n_rows * n_pad)
+            idx[i, m] = start + m
+        np.multiply(taps, np.prod(-s) * scale, out=val[i])
+    d = np.bincount(idx.ravel(), val.ravel(), minlength=n_rows * n_pad)
     d = d.reshape(n_rows, n_pad)
     for _ in range(k):
         np.cumsum(d, axis=1, out=d)

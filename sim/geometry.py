@@ -461,7 +461,7 @@ def _near(
     enters it or reaches that distance only beyond a hit it already has (usually the
     floor), cannot hit the solid first.
     """
-    along = d @ oc.T
+    along = np.einsum("nk,pk->np", d, oc)  # not BLAS (threads: slow under load)
     inside2 = radii**2 - ((oc * oc).sum(axis=1) - along * along)  # >= 0: the line meets it
     enter = np.maximum(along - np.sqrt(np.maximum(inside2, 0.0)), nearest)
     return (inside2 >= 0) & (along >= -radii) & (enter < best[:, None])
@@ -493,9 +493,9 @@ def _is_rect(poly: np.ndarray) -> bool:
 
 def _plane(o, d, p, nrm, m):
     n = o.shape[0]
-    denom = d @ nrm
+    denom = np.einsum("nk,k->n", d, nrm)
     with np.errstate(divide="ignore", invalid="ignore"):
-        t = ((p - o) @ nrm) / denom
+        t = np.einsum("nk,k->n", p - o, nrm) / denom
     t = np.where((np.abs(denom) > _EPS) & (t > _EPS), t, np.inf)
     normal = np.broadcast_to(nrm, (n, 3)) * -np.sign(denom)[:, None]
     return t, normal, np.full(n, m, dtype=np.int64)
@@ -673,7 +673,7 @@ def _capsules(o, d, caps):
     ba = b - a  # (p, 3)
     baba = (ba * ba).sum(1)  # (p,)
     oa = o[:, None, :] - a[None]  # (n, p, 3)
-    bard = d @ ba.T  # (n, p)
+    bard = np.einsum("nk,pk->np", d, ba)  # (n, p)
     baoa = np.einsum("npk,pk->np", oa, ba)
     rdoa = np.einsum("nk,npk->np", d, oa)
     oaoa = np.einsum("npk,npk->np", oa, oa)

@@ -207,14 +207,17 @@ class Texture:
         self._phase = rng.uniform(0, 2 * np.pi, self.N_WAVES).astype(np.float32)[:, None]
         self._plank_seed = int(rng.integers(0, 2**31))
 
-    def albedo(self, xy: np.ndarray) -> np.ndarray:
-        """Albedo at points ``xy (n, 2)`` in world metres, ``(n,)``."""
+    def albedo(self, xy: np.ndarray, smooth_xy: np.ndarray | None = None) -> np.ndarray:
+        """Albedo at points ``xy (n, 2)`` in world metres, ``(n,)``. ``smooth_xy``: where
+        to evaluate the smooth part of the texture instead (the centre of the patch a
+        ray stands for; its sharp structure, planks and grout, stays at ``xy``)."""
         m = self.m
         out = np.full(xy.shape[0], m.albedo)
         if m.texture_sd > 0:
             # waves along the first axis: a (n, 2) @ (2, waves) product and a sum along
             # the short axis are both slow in numpy; outer products are ~3x faster
-            x, y = xy.T.astype(np.float32, order="C")
+            at = xy if smooth_xy is None else smooth_xy
+            x, y = at.T.astype(np.float32, order="C")
             waves = np.multiply.outer(self._kx, x)
             waves += np.multiply.outer(self._ky, y)
             waves += self._phase
