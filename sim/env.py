@@ -11,7 +11,7 @@ from sim.emulator import Pose, TMF8820Emulator, rotation_ypr
 from sim.incidents import Incident, footprint_incident, ground_incident
 from sim.robot import Robot
 from sim.space import build_space
-from sim.world import SensorMount, World
+from sim.world_model import SensorMount, World
 
 
 class SimEnv:

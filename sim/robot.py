@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import pymunk
 
 from sim.space import OBSTACLE_CATEGORY, ROBOT_CATEGORY
-from sim.world import RobotSpec
+from sim.world_model import RobotSpec
 
 
 @dataclass(frozen=True)

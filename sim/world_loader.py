@@ -1,4 +1,4 @@
-"""Reading world files into ``sim.world.World``, refusing anything wrong with a clear error.
+"""Reading world files into ``sim.world_model.World``, refusing anything wrong with a clear error.
 
 The format is documented in ``sim.world``. ``load_world(path)`` reads a file (through
 ``drivers.schema.load_yaml``: safe YAML, no duplicate keys, UTF-8 text, at most 1 MB) and
@@ -19,7 +19,7 @@ from sim import mesh as meshes
 from sim.materials import MATERIALS
 from sim.objects import OBJECT_KINDS, paper_object
 from sim.parts import Part, box, cable
-from sim.world import Obstacle, Region, RobotSpec, SensorMount, World, default_mounts
+from sim.world_model import Obstacle, Region, RobotSpec, SensorMount, World, default_mounts
 from sim.zones import TOP_EDGE_DEG
 
 BOUND_M = 1000.0  # every coordinate within +-1 km
@@ -49,8 +49,10 @@ def load_world_dict(
 ) -> World:
     """The world in an already parsed document ``data``; ``where`` names it in errors;
     ``base_dir``: where relative mesh files are (default: the current directory).
-    ``check_start`` is off by default here (documents built in code may place the robot
-    only to take pictures); ``load_world`` turns it on."""
+    ``check_start``: refuse a robot that starts off the surface, over a drop or inside
+    an obstacle, as ``load_world`` (and so every command reading a world file) does;
+    off by default here for documents built in code that place the robot themselves
+    to take pictures (the datasets' captures, the cliff fit)."""
     r = Reader(data, where, "")
     name = r.string("name", "world")
     seed = r.integer("seed", 0, min=0, max=2**63 - 1)
@@ -102,6 +104,19 @@ def load_world_dict(
         if problem is not None:
             raise ConfigError(f"{where}: robot.start: {problem}")
     return world
+
+
+def name_problem(name: str) -> str | None:
+    """Why ``name`` cannot name a sensor (it names files: ``models/<name>.npz``), or None.
+
+    The rule of the app's config (``robot_app/config.py``: 1-64 bytes of UTF-8 without
+    slashes or control characters), with every control character (NUL included) and
+    the names ``.`` and ``..`` refused too."""
+    if not name or len(name.encode("utf-8", "surrogatepass")) > 64:
+        return "1-64 bytes"
+    if any(c in "/\\" or ord(c) < 32 or ord(c) == 127 for c in name) or name in (".", ".."):
+        return "1-64 bytes without slashes or control characters, and not '.' or '..'"
+    return None
 
 
 def _material(r: Reader, key: str, default=...) -> str:
@@ -252,6 +267,10 @@ def _robot(r: Reader | None) -> RobotSpec:
 
 def _sensor(r: Reader) -> SensorMount:
     name = r.string("name")
+    problem = name_problem(name)
+    if problem is not None:
+        # the name becomes a file name (a session's models/<name>.npz)
+        raise r.fail("name", f"a sensor name is {problem}, got {name!r}")
     at = r.vector("at", 3, min=-10.0, max=10.0)
     if at[2] <= 0.0:
         raise r.fail("at", f"the sensor is at z = {at[2]} m, on or below the floor (z must be > 0)")

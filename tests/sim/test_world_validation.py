@@ -386,3 +386,61 @@ def test_the_reader_and_the_loader_do_not_import_the_emulator():
         "assert 'sim.emulator' in sys.modules\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+# a sensor's name becomes a file name (a session's models/<name>.npz): issue 21
+@pytest.mark.parametrize(
+    "name",
+    [
+        "../../x",
+        "/etc/x",
+        "a/b",
+        "a\\b",
+        "a\x00b",
+        "a\nb",
+        "a\rb",
+        "a\tb",
+        "a\x7fb",
+        "..",
+        ".",
+        "",
+        "x" * 65,
+        "é" * 33,
+    ],
+)
+def test_a_sensor_name_that_is_not_a_plain_file_name_is_refused(tmp_path, name):
+    data = _edited(lambda d: d.update(sensors=[{"name": name, "at": [0.1, 0, 0.1]}]))
+    with pytest.raises(
+        ConfigError, match=r"w\.yaml: sensors\[0\]\.name: a sensor name is 1-64 bytes"
+    ):
+        load_world(_write(tmp_path, data))
+    with pytest.raises(ConfigError, match=r"sensors\[0\]\.name"):
+        load_world_dict(data)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.text(min_size=1, max_size=70))
+def test_every_sensor_name_the_loader_accepts_stays_one_plain_file_name(name):
+    data = _edited(lambda d: d.update(sensors=[{"name": name, "at": [0.1, 0, 0.1]}]))
+    try:
+        w = load_world_dict(data)
+    except ConfigError as err:
+        assert "sensors[0].name" in str(err)
+        return
+    from pathlib import PurePosixPath
+
+    got = w.sensors[0].name
+    assert PurePosixPath("models", f"{got}.npz").parent == PurePosixPath("models")
+    assert not any(ord(c) < 32 or ord(c) == 127 for c in got)
+    assert got not in (".", "..") and 0 < len(got.encode("utf-8", "surrogatepass")) <= 64
+
+
+@pytest.mark.parametrize(
+    "start", [[5.0, 5.0, 0], [-0.05, 1.0, 180], [1.0, -0.1, 90], [2.1, 2.1, 45]]
+)
+def test_a_world_file_whose_robot_starts_off_the_surface_is_refused(tmp_path, start):
+    data = _edited(lambda d: d["robot"].update(start=start))
+    with pytest.raises(
+        ConfigError, match=r"w\.yaml: robot\.start: the robot cannot start .*off the edge"
+    ):
+        load_world(_write(tmp_path, data))
