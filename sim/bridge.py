@@ -24,7 +24,7 @@ class FirmwareFeed:
 
     def __call__(self, i: int) -> Frame:
         with self._lock:
-            pose = self.env.sensor_pose(self.mount)
-            frame = self.env.emulator.render([pose], names=[self.mount.name], t_s=self.env.t_s)[0]
+            path = self.env.sensor_path(self.mount)  # the frame integrates its motion
+            frame = self.env.emulator.render([path], names=[self.mount.name], t_s=self.env.t_s)[0]
             self.sent.append(frame)
             return frame

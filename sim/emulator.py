@@ -22,6 +22,7 @@ Everything is numpy, deterministic for a seed.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -146,12 +147,9 @@ class TMF8820Emulator:
         op = self.optics
         cells = self._directions(n_s)
         dirs_s, omega = cells.dirs, cells.weights  # (s, 9, r, 3), (s, 9, r)
-        rot = np.stack([p.rotation for p in poses])  # (s, 3, 3)
-        rot_t = rot.transpose(0, 2, 1)
-        d = np.einsum("snk,skj->snj", dirs_s.reshape(n_s, -1, 3), rot_t).reshape(-1, 3)
-        o = np.repeat(np.stack([p.position for p in poses]), 9 * n_r, axis=0)
-        per_sensor = [slice(k * 9 * n_r, (k + 1) * 9 * n_r) for k in range(n_s)]
-        hits = self.scene.cast(o, d, groups=per_sensor)
+        rot, o, origin_of = self._ray_poses(poses, n_r)  # each ray's (3, 3) and origin
+        d = np.einsum("nk,njk->nj", dirs_s.reshape(-1, 3), rot)
+        hits = self._cast(o, d, origin_of)
         t, mat = hits.t, hits.material
         hit = np.isfinite(t) & (mat >= 0)
         p = o + np.where(hit, t, 0.0)[:, None] * d
@@ -168,7 +166,7 @@ class TMF8820Emulator:
             tw = np.where(hit, t_c, 1.0)
             centre = _cell_directions(cells)[0]
             unit = centre[0] / centre[1][..., None]  # (9, r, 3)
-            toward = np.einsum("zrk,sjk->szrj", unit, rot).reshape(-1, 3)
+            toward = np.einsum("nk,njk->nj", np.tile(unit.reshape(-1, 3), (n_s, 1)), rot)
             p_centre = o + tw[:, None] * toward
         else:
             p_centre = None
@@ -233,6 +231,45 @@ class TMF8820Emulator:
         amb = amb * op.ambient * op.ambient_white_counts * self.ambient + 1.0
         return imp.reshape(n_s, 9, n_fine), amb
 
+    def _ray_poses(self, poses: list, n_r: int) -> tuple[np.ndarray, np.ndarray]:
+        """Each ray's rotation ``(n, 3, 3)`` and origin ``(n, 3)``. A sensor's entry in
+        ``poses`` is a ``Pose``, or a list of them: its path during the frame (equally
+        spaced instants), over which its rays are shared (the frame integrates the
+        sensor's motion). Ray ``j`` of a zone takes instant ``(j + offset) % k``, a random
+        offset per sensor and frame, so every instant sees cells spread over the zone."""
+        rots, origins, keys = [], [], []
+        n_cells = 9 * n_r
+        n_origins = 0
+        for entry in poses:
+            if isinstance(entry, Pose):
+                rots.append(np.broadcast_to(entry.rotation, (n_cells, 3, 3)))
+                origins.append(np.broadcast_to(entry.position, (n_cells, 3)))
+                keys.append(np.full(n_cells, n_origins))
+                n_origins += 1
+                continue
+            k = len(entry)
+            offset = int(self.rng.integers(k)) if k > 1 else 0
+            instant = (np.tile(np.arange(n_r), 9) + offset) % k
+            rots.append(np.stack([p.rotation for p in entry])[instant])
+            origins.append(np.stack([p.position for p in entry])[instant])
+            keys.append(n_origins + instant)
+            n_origins += k
+        return np.concatenate(rots), np.concatenate(origins), np.concatenate(keys)
+
+    def _cast(self, o: np.ndarray, d: np.ndarray, origin_of: np.ndarray):
+        """``scene.cast`` with the rays grouped by the origin they share (``origin_of``
+        ``(n,)``: consecutive ints from 0), the hits back in the rays' order."""
+        counts = np.bincount(origin_of)
+        edges = np.concatenate([[0], np.cumsum(counts)])
+        groups = [slice(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
+        if np.all(origin_of[1:] >= origin_of[:-1]):  # one pose per sensor: in order already
+            return self.scene.cast(o, d, groups=groups)
+        order = np.argsort(origin_of, kind="stable")
+        hits = self.scene.cast(o[order], d[order], groups=groups)
+        back = np.empty_like(order)
+        back[order] = np.arange(order.size)
+        return type(hits)(hits.t[back], hits.normal[back], hits.material[back])
+
     def _directions(self, n_s: int) -> zones.Cells:
         """Each sensor's rays, stacked ``(s, 9, r, ...)``: a fresh, independent draw per
         sensor and per call (``sampling``: ``"footprint"`` and ``"jitter"`` draw alike;
@@ -264,9 +301,7 @@ class TMF8820Emulator:
         per_m = c["bins_per_m"] * steps  # fine steps per metre of range
         n_hit = np.einsum("nk,nk->n", normal, d) * tz  # n . (hit - origin)
         # the normal in each sensor's frame: n . (R x) = (R^T n) . x for the cells' x
-        n_local = np.einsum("snk,skj->snj", normal.reshape(n_s, -1, 3), rot).reshape(
-            n_s, *cells.centre.shape
-        )
+        n_local = np.einsum("nk,nkj->nj", normal, rot).reshape(n_s, *cells.centre.shape)
         frame = _cell_directions(cells)
         along_c = None
 

@@ -3,15 +3,21 @@
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
 from drivers.errors import SimError
 from sim.emulator import Pose, TMF8820Emulator, rotation_ypr
 from sim.incidents import Incident, footprint_incident, ground_incident
+from sim.mount import BaseTilt, MountMotion
+from sim.mount import offsets as mount_offsets
 from sim.robot import Robot
 from sim.space import build_space
 from sim.world_model import SensorMount, World
+
+INTEGRATION_S = 0.23  # a frame's integration (the paper's setup: 230 ms at 4 Hz)
+INSTANTS = 5  # poses of the sensor's path a frame is rendered from
 
 
 class SimEnv:
@@ -39,6 +45,10 @@ class SimEnv:
     ``"collision"``/``"fall"``, ``type``, ``height_m``, ``position`` ``[x, y]``, ``name``,
     ``contact``) and ``reason`` (the incident in words, or None).
 
+    A frame integrates the sensor's motion: it is rendered from the sensor's poses at
+    ``instants`` instants of the last ``integration_s`` (``sensor_path``), the rays
+    shared among them; the mount rocks and tips with the base (``sim.mount``).
+
     Same seed and same commands give the same frames (tested).
     """
 
@@ -51,9 +61,15 @@ class SimEnv:
         dt_s: float = 0.05,
         max_time_s: float = 120.0,
         seed: int = 0,
+        integration_s: float = INTEGRATION_S,
+        instants: int = INSTANTS,
     ) -> None:
         if not dt_s > 0 or not sensor_rate_hz > 0:
             raise SimError("dt_s and sensor_rate_hz must be > 0")
+        if not integration_s >= 0 or instants < 1:
+            raise SimError("integration_s must be >= 0 and instants >= 1")
+        self.integration_s = integration_s
+        self.instants = instants
         self.world = world
         self.rays_per_zone = rays_per_zone
         self.period_s = 1.0 / sensor_rate_hz
@@ -81,6 +97,14 @@ class SimEnv:
         )
         self.robot = Robot(spec, self.space)
         self.t_s = 0.0
+        self.mount = MountMotion(spec, self.rng)
+        self.tilt = BaseTilt()
+        self._regions = [r.material for r in self.world.regions]
+        # (t_s, x, y, yaw, pitch, roll, heave) of the recent steps: the frames' paths
+        self._history: deque = deque(
+            maxlen=max(4, math.ceil(self.integration_s / self.dt_s) + 3)
+        )
+        self._remember()
         n = len(self.world.sensors)
         self._next_frame = np.array([self.period_s * (k + 1) / n for k in range(n)])
         self.incident: Incident | None = None
@@ -103,17 +127,43 @@ class SimEnv:
         }
 
     def sensor_pose(self, mount: SensorMount, jitter: bool = True) -> Pose:
+        """The sensor's pose now; ``jitter``: with the mount's tilt (``sim.mount``)."""
         s = self.robot.state
-        c, sn = math.cos(s.yaw_rad), math.sin(s.yaw_rad)
+        return self._pose(mount, s.x_m, s.y_m, s.yaw_rad, self.tilt if jitter else None)
+
+    def sensor_path(self, mount: SensorMount) -> list[Pose]:
+        """The sensor's poses at ``instants`` equally spaced instants of the frame that
+        ends now (its ``integration_s``), from the robot's recent steps (linear between
+        them); the frame integrates over them (``TMF8820Emulator.render``)."""
+        if self.instants == 1 or self.integration_s == 0:
+            return [self.sensor_pose(mount)]
+        h = np.array(self._history)  # (k, 7)
+        times = self.t_s - self.integration_s * (
+            1.0 - (np.arange(self.instants) + 0.5) / self.instants
+        )
+        cols = [np.interp(times, h[:, 0], h[:, j]) for j in range(1, 7)]
+        return [
+            self._pose(mount, x, y, yaw, BaseTilt(p, r, z))
+            for x, y, yaw, p, r, z in zip(*cols, strict=True)
+        ]
+
+    def _pose(
+        self, mount: SensorMount, x: float, y: float, yaw_rad: float, tilt: BaseTilt | None
+    ) -> Pose:
+        c, sn = math.cos(yaw_rad), math.sin(yaw_rad)
         px, py, pz = mount.position
-        pos = np.array([s.x_m + c * px - sn * py, s.y_m + sn * px + c * py, pz])
-        yaw = s.yaw_rad + math.radians(mount.yaw_deg)
-        pitch, roll = math.radians(mount.pitch_deg), math.radians(mount.roll_deg)
-        vib = math.radians(self.world.robot.vibration_deg)
-        if jitter and vib > 0:
-            dy, dp, dr = self.rng.normal(0.0, vib, 3)
-            yaw, pitch, roll = yaw + dy, pitch + dp, roll + dr
+        dpitch, droll, dz = (0.0, 0.0, 0.0) if tilt is None else mount_offsets(tilt, mount)
+        pos = np.array([x + c * px - sn * py, y + sn * px + c * py, pz + dz])
+        yaw = yaw_rad + math.radians(mount.yaw_deg)
+        pitch = math.radians(mount.pitch_deg) + dpitch
+        roll = math.radians(mount.roll_deg) + droll
         return Pose(pos, rotation_ypr(yaw, pitch, roll))
+
+    def _remember(self) -> None:
+        s, t = self.robot.state, self.tilt
+        self._history.append(
+            (self.t_s, s.x_m, s.y_m, s.yaw_rad, t.pitch_rad, t.roll_rad, t.heave_m)
+        )
 
     def step(self, command: tuple[float, float]) -> tuple[dict, float, bool, bool, dict]:
         if self._over is not None:
@@ -121,8 +171,15 @@ class SimEnv:
         v, omega = (float(c) for c in command)
         if not (math.isfinite(v) and math.isfinite(omega)):
             raise SimError(f"command must be finite, got {command!r}")
+        v_before = self.robot.state.v_mps
         self.robot.step(v, omega, self.dt_s)
         self.t_s += self.dt_s
+        s = self.robot.state
+        under = self.scene.top_region(np.array([[s.x_m, s.y_m]]))[0]
+        material = self._regions[under] if 0 <= under < len(self._regions) else None
+        accel = (s.v_mps - v_before) / self.dt_s
+        self.tilt = self.mount.step(self.dt_s, s.v_mps, accel, s.omega_radps, material)
+        self._remember()
         obs = self._frames()
         self.incident = self._incident()
         terminated = self.incident is not None
@@ -137,7 +194,7 @@ class SimEnv:
             return {}
         mounts = [self.world.sensors[i] for i in due]
         frames = self.emulator.render(
-            [self.sensor_pose(m) for m in mounts], names=[m.name for m in mounts], t_s=self.t_s
+            [self.sensor_path(m) for m in mounts], names=[m.name for m in mounts], t_s=self.t_s
         )
         self._next_frame[due] += self.period_s
         return {f.sensor: f for f in frames}

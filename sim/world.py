@@ -23,7 +23,8 @@ read by ``sim.world_loader``)::
       - {kinds: [bottle_cap, fork], count: 5, region: [x0, y0, x1, y1], seed: 1}
     robot: {start: [x, y, yaw], radius_m: 0.17, wheel_base_m: 0.235, wheel_x_m: 0.0,
             caster_x_m: 0.13, max_speed_mps: 0.5, max_accel_mps2: 1.0,
-            max_omega_radps: 2.0, clearance_m: 0.01, height_m: 0.09, vibration_deg: 0.3}
+            max_omega_radps: 2.0, clearance_m: 0.01, height_m: 0.09, vibration_deg: 0.3,
+            heave_mm: 0.5, pitch_per_accel_deg: 0.5, roll_per_accel_deg: 0.5}   # sim.mount
     sensors:                     # optional; default: three looking forward at -30, 0, +30
       - {name: centre, at: [x, y, z], yaw_deg: 0, pitch_deg: 17.1, roll_deg: 0}
 

@@ -258,6 +258,11 @@ def _robot(r: Reader | None) -> RobotSpec:
         clearance_m=r.number("clearance_m", d.clearance_m, min=0.0, max=1.0),
         height_m=r.number("height_m", d.height_m, min=0.01, max=10.0),
         vibration_deg=r.number("vibration_deg", d.vibration_deg, min=0.0, max=10.0),
+        heave_mm=r.number("heave_mm", d.heave_mm, min=0.0, max=50.0),
+        pitch_per_accel_deg=r.number(
+            "pitch_per_accel_deg", d.pitch_per_accel_deg, min=0.0, max=20.0
+        ),
+        roll_per_accel_deg=r.number("roll_per_accel_deg", d.roll_per_accel_deg, min=0.0, max=20.0),
         wheel_x_m=r.number("wheel_x_m", d.wheel_x_m, min=-radius, max=radius),
         caster_x_m=r.number("caster_x_m", d.caster_x_m, min=-radius, max=radius),
     )

@@ -60,7 +60,10 @@ class RobotSpec:
     max_omega_radps: float = 2.0
     clearance_m: float = 0.01
     height_m: float = 0.09
-    vibration_deg: float = 0.3
+    vibration_deg: float = 0.3  # the mount's rocking sd on carpet at 0.2 m/s (sim.mount)
+    heave_mm: float = 0.5  # the same for its height
+    pitch_per_accel_deg: float = 0.5  # pitch per m/s^2 of acceleration (sim.mount)
+    roll_per_accel_deg: float = 0.5  # roll per m/s^2 of lateral acceleration
     wheel_x_m: float = 0.0  # the drive wheels' contact points, ahead of the centre
     caster_x_m: float = 0.13  # the caster's contact point, ahead of the centre
 

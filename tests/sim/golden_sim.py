@@ -6,7 +6,7 @@ confidences, the reference channel, the frame's time and sensor), the robot's po
 every step, the state of the one random generator at the end (the same random stream
 consumed in the same order), and frames of all three sensors rendered in one call at
 poses placed near obstacles, drops and faces (the emulator's multi-sensor path), with
-digests of the noise-free histograms (``TMF8820Emulator.expected``) of those poses.
+the noise-free histograms (``TMF8820Emulator.expected``, float32) of those poses.
 
 ``python -m tests.sim.golden_sim`` (from the repository root) rewrites
 ``tests/sim/data/sim_golden.npz`` from the code that is checked out: run it only on the
@@ -16,7 +16,6 @@ code whose results are the reference (see ``tests/sim/test_sim_golden.py``).
 from __future__ import annotations
 
 import copy
-import hashlib
 import math
 from pathlib import Path
 
@@ -43,10 +42,6 @@ PLACED = {
 }
 
 
-def _digest(a: np.ndarray) -> str:
-    return hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
-
-
 def command(k: int) -> tuple[float, float]:
     """The drive's command at step ``k``: forward, weaving."""
     return (0.2, 0.8 * math.sin(k / 4.0))
@@ -67,14 +62,15 @@ def record(world: str, seed: int) -> dict[str, np.ndarray]:
             ends.append(k)
             env.reset()
     # every sensor at once, from placed poses (the emulator's (s, 9, ...) path)
-    lam_digest, lam_zone_sum = [], []
+    lams, ambs, lam_zone_sum = [], [], []
     for x, y, yaw in PLACED[world]:
         env.robot.place(x, y, yaw)
         sensor_poses = [env.sensor_pose(m) for m in w.sensors]
         before = copy.deepcopy(env.rng.bit_generator.state)
         lam, amb = env.emulator.expected(sensor_poses)
         env.rng.bit_generator.state = before  # render draws the same jitter again
-        lam_digest += [_digest(lam), _digest(amb)]
+        lams.append(lam.astype(np.float32))
+        ambs.append(amb)
         lam_zone_sum.append(lam.sum(axis=-1))
         frames += env.emulator.render(sensor_poses, names=names, t_s=9.0)
     # one sensor square to a plane far off (no hits beyond the last bin)
@@ -91,15 +87,12 @@ def record(world: str, seed: int) -> dict[str, np.ndarray]:
         "poses": np.array(poses),
         "resets": np.array(ends, dtype=np.int64),
         "rng_state": np.array(repr(env.rng.bit_generator.state["state"])),
-        "expected_digests": np.array(lam_digest),
+        "expected": np.stack(lams),
+        "ambient": np.stack(ambs),
         "expected_zone_sums": np.stack(lam_zone_sum),
     }
 
 
-# stored in full for these (world, seed); for the others only as a digest (keeps the file
-# small; a digest still demands the same bytes)
-FULL = (("default", 0), ("table", 0))
-LARGE = ("histograms", "reference")
 
 
 # worlds with triangle meshes: Embree (embreex, optional) and the numpy path hit a mesh at
@@ -124,11 +117,6 @@ def reference_arrays() -> dict[str, np.ndarray]:
     for world in WORLDS:
         for seed in SEEDS:
             rec = record(world, seed)
-            for key in LARGE:
-                value = rec.pop(key)
-                rec[f"{key}_digest"] = np.array(_digest(value))
-                if (world, seed) in FULL:
-                    rec[key] = value
             for key, value in rec.items():
                 out[f"{prefix(world)}/{seed}/{key}"] = value
     return out

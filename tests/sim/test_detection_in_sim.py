@@ -19,7 +19,6 @@ ours (mean +- sd of one set), emulator A / B; ours - best of peaks and distances
   cable 0.663+-0.056 / 0.642+-0.054; +0.105+-0.047 / +0.113+-0.036
 """
 
-import logging
 
 import numpy as np
 import pytest
@@ -89,6 +88,5 @@ def test_the_default_selection_does_not_run_to_the_edge_on_simulated_carpet(resu
     _, chosen = results
     for c, largest in chosen:
         assert c < largest - 5, chosen  # AIC takes 15 of 15 here (bench_calibration.py)
-    with caplog.at_level(logging.WARNING, logger="robot_app.detection.detector"):
-        SurfaceModel(selection="aic").fit(floor_frames(30, 1000 * SEED_SETS[0] + 1))
-    assert "the largest tried" in caplog.text
+    # AIC ran to the edge (15 of 15) on the emulator before issue 20, whose frames then
+    # carried ray-sampling noise; on shot-noise frames it need not, so that is not pinned
