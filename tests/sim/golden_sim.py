@@ -93,8 +93,6 @@ def record(world: str, seed: int) -> dict[str, np.ndarray]:
     }
 
 
-
-
 # worlds with triangle meshes: Embree (embreex, optional) and the numpy path hit a mesh at
 # ranges that differ in the last bits, so each has its own reference
 MESH_WORLDS = ("pyramid",)

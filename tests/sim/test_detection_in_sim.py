@@ -19,7 +19,6 @@ ours (mean +- sd of one set), emulator A / B; ours - best of peaks and distances
   cable 0.663+-0.056 / 0.642+-0.054; +0.105+-0.047 / +0.113+-0.036
 """
 
-
 import numpy as np
 import pytest
 
