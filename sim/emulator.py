@@ -22,7 +22,6 @@ Everything is numpy, deterministic for a seed.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -147,9 +146,9 @@ class TMF8820Emulator:
         op = self.optics
         cells = self._directions(n_s)
         dirs_s, omega = cells.dirs, cells.weights  # (s, 9, r, 3), (s, 9, r)
-        rot, o, origin_of = self._ray_poses(poses, n_r)  # each ray's (3, 3) and origin
+        rot, o = self._ray_poses(poses, n_r)  # each ray's (3, 3) and origin
         d = np.einsum("nk,njk->nj", dirs_s.reshape(-1, 3), rot)
-        hits = self._cast(o, d, origin_of)
+        hits = self._cast(o, d, n_s)
         t, mat = hits.t, hits.material
         hit = np.isfinite(t) & (mat >= 0)
         p = o + np.where(hit, t, 0.0)[:, None] * d
@@ -237,38 +236,24 @@ class TMF8820Emulator:
         spaced instants), over which its rays are shared (the frame integrates the
         sensor's motion). Ray ``j`` of a zone takes instant ``(j + offset) % k``, a random
         offset per sensor and frame, so every instant sees cells spread over the zone."""
-        rots, origins, keys = [], [], []
+        rots, origins = [], []
         n_cells = 9 * n_r
-        n_origins = 0
         for entry in poses:
             if isinstance(entry, Pose):
                 rots.append(np.broadcast_to(entry.rotation, (n_cells, 3, 3)))
                 origins.append(np.broadcast_to(entry.position, (n_cells, 3)))
-                keys.append(np.full(n_cells, n_origins))
-                n_origins += 1
                 continue
             k = len(entry)
             offset = int(self.rng.integers(k)) if k > 1 else 0
             instant = (np.tile(np.arange(n_r), 9) + offset) % k
             rots.append(np.stack([p.rotation for p in entry])[instant])
             origins.append(np.stack([p.position for p in entry])[instant])
-            keys.append(n_origins + instant)
-            n_origins += k
-        return np.concatenate(rots), np.concatenate(origins), np.concatenate(keys)
+        return np.concatenate(rots), np.concatenate(origins)
 
-    def _cast(self, o: np.ndarray, d: np.ndarray, origin_of: np.ndarray):
-        """``scene.cast`` with the rays grouped by the origin they share (``origin_of``
-        ``(n,)``: consecutive ints from 0), the hits back in the rays' order."""
-        counts = np.bincount(origin_of)
-        edges = np.concatenate([[0], np.cumsum(counts)])
-        groups = [slice(int(a), int(b)) for a, b in itertools.pairwise(edges) if b > a]
-        if np.all(origin_of[1:] >= origin_of[:-1]):  # one pose per sensor: in order already
-            return self.scene.cast(o, d, groups=groups)
-        order = np.argsort(origin_of, kind="stable")
-        hits = self.scene.cast(o[order], d[order], groups=groups)
-        back = np.empty_like(order)
-        back[order] = np.arange(order.size)
-        return type(hits)(hits.t[back], hits.normal[back], hits.material[back])
+    def _cast(self, o: np.ndarray, d: np.ndarray, n_s: int):
+        """``scene.cast``, one group per sensor (its origins: one pose, or its path)."""
+        n = o.shape[0] // n_s
+        return self.scene.cast(o, d, groups=[slice(k * n, (k + 1) * n) for k in range(n_s)])
 
     def _directions(self, n_s: int) -> zones.Cells:
         """Each sensor's rays, stacked ``(s, 9, r, ...)``: a fresh, independent draw per

@@ -101,9 +101,7 @@ class SimEnv:
         self.tilt = BaseTilt()
         self._regions = [r.material for r in self.world.regions]
         # (t_s, x, y, yaw, pitch, roll, heave) of the recent steps: the frames' paths
-        self._history: deque = deque(
-            maxlen=max(4, math.ceil(self.integration_s / self.dt_s) + 3)
-        )
+        self._history: deque = deque(maxlen=max(4, math.ceil(self.integration_s / self.dt_s) + 3))
         self._remember()
         n = len(self.world.sensors)
         self._next_frame = np.array([self.period_s * (k + 1) / n for k in range(n)])

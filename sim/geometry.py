@@ -72,11 +72,13 @@ class Scene:
     def cast(self, o: np.ndarray, d: np.ndarray, groups: list[slice] | None = None) -> Hits:
         """First hits of rays ``o + t d`` (``o``, ``d``: ``(n, 3)``, ``d`` unit), ``t > 0``.
 
-        ``groups``: slices of rays that share one origin (one sensor each). Within a group,
-        only rays that meet a solid's bounding sphere before the floor (or a plane) are
-        tested against it, and solids no ray meets are skipped; the result is the same
-        (a test checks), only faster. (Far solids are kept: beyond the last bin they add
-        no counts, but they still reflect ambient light into the zone.)
+        ``groups``: slices of rays from one sensor each: one origin, or origins close
+        together (a sensor's path during a frame; the culling then widens by how far
+        they spread). Within a group, only rays that meet a solid's bounding sphere
+        before the floor (or a plane) are tested against it, and solids no ray meets are
+        skipped; the result is the same (a test checks), only faster. (Far solids are
+        kept: beyond the last bin they add no counts, but they still reflect ambient
+        light into the zone.)
         """
         if self.regions or self.below is not None:
             # the floor's hits as they are (what merging them into no hits would give)
@@ -84,8 +86,8 @@ class Scene:
             if self.regions:
                 if groups is None:  # one slice of rays from anywhere
                     self._cast_walls(o, d, hits, slice(0, o.shape[0]))
-                for g in groups or []:  # each from one origin (as the solids' culling has it)
-                    self._cast_walls(o[g], d[g], hits, g, one_origin=True)
+                for g in groups or []:  # one origin each, or checked (no culling if not)
+                    self._cast_walls(o[g], d[g], hits, g)
         else:
             hits = Hits.empty(o.shape[0])
         for p, nrm, m in self.planes:
@@ -102,15 +104,23 @@ class Scene:
         # one bounding-volume test per sensor for all solids, then each kind on its rays
         index = np.arange(o.shape[0])
         for g in groups:
-            origin = o[g][0]
+            og = o[g]
+            if og.shape[0] == 0:
+                continue
+            origin = og[0]
+            off = og - origin
+            spread = float(np.sqrt((off * off).sum(axis=1).max()))  # 0: one origin
             # no part of a solid is nearer than its bounding box: a ray whose best hit so
             # far is nearer than every solid's box is done
             gap = np.maximum(np.maximum(box_lo - origin, origin - box_hi), 0.0)
             nearest = np.sqrt((gap * gap).sum(axis=1))
+            if spread > 0:  # a ray from within ``spread`` of origin: every bound widens
+                nearest = np.maximum(nearest - spread, 0.0)
             cand = index[g][hits.t[g] > nearest.min()]
             if cand.size == 0:
                 continue
-            near = _near(d[cand], centres - origin, radii, nearest, hits.t[cand])  # (n, solids)
+            best = hits.t[cand] + 2.0 * spread if spread > 0 else hits.t[cand]
+            near = _near(d[cand], centres - origin, radii + spread, nearest, best)  # (n, solids)
             for (fn, prims, *_), lo, hi in zip(kinds, edges[:-1], edges[1:], strict=True):
                 part = near[:, lo:hi]
                 keep = part.any(axis=0)

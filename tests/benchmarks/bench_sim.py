@@ -14,6 +14,16 @@ in numpy against the 3D solids.
 Meshes: the same rays against triangle meshes (the lab's pyramid, 22 triangles, and an
 icosphere of 1280), our numpy Moller-Trumbore with culling against Embree (``embreex``
 through ``trimesh``, when installed: ``pip install trimesh embreex``).
+
+Issue 20, before and after in the same run: the sampling variance over the Poisson
+variance per bin with signal (``sim.sampling``) on the shipped worlds' clear floors (each
+floor material under the default sensors) and at the golden test's placed poses beside
+objects, drops and faces; "before" is the emulator's old sampling (``sampling="shared"``:
+one plain jitter per call, one range per ray) at the old default 256 rays, "after" the
+default (``footprint``) at ``--rays``. Render time per three-sensor frame: before, one pose
+per sensor and the old sampling; after, each sensor's 5-instant path (``SimEnv``).
+``--mount``: a sensitivity table of the mount's amplitudes (``sim.mount``): how much
+frame-to-frame spread driving on carpet adds against the scale of the amplitudes.
 """
 
 from __future__ import annotations
@@ -118,13 +128,134 @@ def bench_meshes(o: np.ndarray, d: np.ndarray, groups: list[slice]) -> list[str]
     return rows
 
 
+FLOORS = ("white_paper", "patterned_carpet", "solid_carpet", "tile", "wood")
+
+
+def variance_rows(rays: int, draws: int = 12) -> list[str]:
+    """Issue 20's table: sampling / Poisson variance per bin with signal, before/after."""
+    from sim.sampling import summary, variance_ratio
+    from sim.world import load_world_dict
+    from tests.sim.golden_sim import PLACED
+
+    rows = [f"{'sampling / Poisson variance per bin':<42}{'before (shared, 256)':>24}{'after':>22}"]
+
+    def both(make_env, pose_sets):
+        out = []
+        for sampling, n in (("shared", 256), ("footprint", rays)):
+            env = make_env(n)
+            env.emulator.sampling = sampling
+            r = np.concatenate([variance_ratio(env.emulator, p(env), draws) for p in pose_sets])
+            out.append(summary(r))
+        return out
+
+    def cell(s):
+        return f"med {s['median']:.3f} max {s['max']:7.2f}"
+
+    for material in FLOORS:
+        w = load_world_dict(
+            {"name": "f", "surface": [{"material": material, "rect": [-5, -5, 5, 5]}]}
+        )
+        b, a = both(
+            lambda n, w=w: SimEnv(w, rays_per_zone=n, seed=0),
+            [lambda env: [env.sensor_pose(m, jitter=False) for m in env.world.sensors]],
+        )
+        rows.append(f"{'  clear floor ' + material:<42}{cell(b):>24}{cell(a):>22}")
+    for name, placed in PLACED.items():
+        w = load_world(f"configs/worlds/{name}.yaml")
+
+        def at(x, y, yaw):
+            def poses(env):
+                env.robot.place(x, y, yaw)
+                return [env.sensor_pose(m, jitter=False) for m in env.world.sensors]
+
+            return poses
+
+        b, a = both(lambda n, w=w: SimEnv(w, rays_per_zone=n, seed=0), [at(*p) for p in placed])
+        rows.append(f"{'  objects/edges, world ' + name:<42}{cell(b):>24}{cell(a):>22}")
+    return rows
+
+
+def mount_rows(rays: int) -> list[str]:
+    """The mount's sensitivity: frame-to-frame spread of driving frames on carpet (per
+    bin with signal, variance over the mean count: 1 is shot noise) against a scale on
+    ``vibration_deg``/``heave_mm``/``*_per_accel_deg``."""
+    import dataclasses
+
+    from sim.world import load_world_dict
+
+    rows = [f"{'mount amplitude scale':<28}{'spread/shot median':>20}{'p90':>10}"]
+    for scale in (0.0, 0.5, 1.0, 2.0, 4.0):
+        w = load_world_dict(
+            {"name": "f", "surface": [{"material": "solid_carpet", "rect": [-50, -5, 50, 5]}]}
+        )
+        r = w.robot
+        w.robot = dataclasses.replace(
+            r,
+            vibration_deg=r.vibration_deg * scale,
+            heave_mm=r.heave_mm * scale,
+            pitch_per_accel_deg=r.pitch_per_accel_deg * scale,
+            roll_per_accel_deg=r.roll_per_accel_deg * scale,
+        )
+        env = SimEnv(w, rays_per_zone=rays, seed=0, max_time_s=1e9)
+        frames = []
+        while len(frames) < 60:
+            obs, *_ = env.step((0.2, 0.0))
+            frames += [f.histograms for f in obs.values() if f.sensor == "centre"]
+        h = np.stack(frames[10:]).astype(np.float64)
+        mean, var = h.mean(axis=0), h.var(axis=0, ddof=1)
+        sig = mean > np.median(mean) + 5
+        ratio = var[sig] / mean[sig]
+        rows.append(f"{scale:<28.1f}{np.median(ratio):>20.2f}{np.percentile(ratio, 90):>10.2f}")
+    rows.append(
+        "(false stops per hour and detection range against the amplitude need the app's"
+        " detector and policy: not measured here)"
+    )
+    return rows
+
+
+def render_rows(world, rays: int, frames: int) -> list[str]:
+    """Render time per three-sensor frame, before/after, interleaved in one run."""
+    env = SimEnv(world, rays_per_zone=rays, seed=0)
+    for _ in range(6):  # a path to integrate over: driving at 0.2 m/s
+        env.step((0.2, 0.0))
+    names = [m.name for m in world.sensors]
+    still = [env.sensor_pose(m) for m in world.sensors]
+    paths = [env.sensor_path(m) for m in world.sensors]
+    old = SimEnv(world, rays_per_zone=256, seed=0).emulator
+    old.sampling = "shared"
+    new = env.emulator
+    old.render(still, names=names)
+    new.render(paths, names=names)
+    t_old, t_new = [], []
+    for _ in range(frames):
+        t = time.perf_counter()
+        old.render(still, names=names)
+        t_old.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        new.render(paths, names=names)
+        t_new.append(time.perf_counter() - t)
+    a, b = 1e3 * float(np.median(t_new)), 1e3 * float(np.median(t_old))
+    return [
+        f"{'render a three-sensor frame (ms), median':<50}{a:>10.2f}{b:>10.2f}{a / b:>7.2f}x"
+        f"   (after: footprint, {rays} rays, 5-instant paths; before: shared jitter, 256,"
+        " one pose)"
+    ]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--world", default="configs/worlds/default.yaml")
     ap.add_argument("--rays", type=int, default=256, help="rays per zone (a square number)")
     ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--no-variance", action="store_true", help="skip the variance table")
+    ap.add_argument("--mount", action="store_true", help="print the mount sensitivity table")
     args = ap.parse_args()
     world = load_world(args.world)
+    print("\n".join(render_rows(world, args.rays, args.frames)))
+    if not args.no_variance:
+        print("\n".join(variance_rows(args.rays)))
+    if args.mount:
+        print("\n".join(mount_rows(args.rays)))
     env = SimEnv(world, rays_per_zone=args.rays, seed=0)
     poses = [env.sensor_pose(m) for m in world.sensors]
     names = [m.name for m in world.sensors]

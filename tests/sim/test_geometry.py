@@ -147,3 +147,21 @@ def test_embree_and_numpy_find_the_same_mesh_hits():
     assert (np.isfinite(a.t) != np.isfinite(b.t)).mean() < 0.002
     np.testing.assert_allclose(a.t[both], b.t[both], atol=1e-6)
     np.testing.assert_allclose(a.normal[both], b.normal[both], atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_culling_a_group_whose_origins_spread_changes_no_hit(seed):
+    """A sensor's path during a frame: one group, origins a few cm apart (issue 20)."""
+    from sim.world import load_world
+
+    scene = load_world("configs/worlds/table.yaml").scene()
+    rng = np.random.default_rng(seed)
+    n = 3000
+    o = np.array([-0.3, 0.1, 0.1]) + rng.uniform(-0.04, 0.04, (n, 3)) * [1, 1, 0.1]
+    d = rng.normal([1.0, 0, -0.3], 0.5, (n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    grouped = scene.cast(o, d, groups=[slice(0, n // 2), slice(n // 2, n)])
+    plain = scene.cast(o, d)
+    np.testing.assert_array_equal(grouped.t, plain.t)
+    np.testing.assert_array_equal(grouped.material, plain.material)
+    assert np.isfinite(plain.t).sum() > n // 2
