@@ -158,7 +158,7 @@ class TMF8820Emulator:
         if cells.across_u is not None:
             # the ray's surface over its cell: the geometry of its return from the cell's
             # centre (range, incidence, angle, solid angle); the texture where it hit
-            t_c, widths, cos_i, axis_cos, ce = self._cell_planes(
+            t_c, widths, cos_i, axis_cos, ce, extent = self._cell_planes(
                 cells, rot, d, hits.normal, tz, c, n_s
             )
             omega = omega.ravel() * ce / np.hypot(dirs_s[..., 0], dirs_s[..., 1]).ravel()
@@ -183,9 +183,10 @@ class TMF8820Emulator:
         for m, tex in enumerate(self._textures):
             sel = by_mat[edges[m] : edges[m + 1]]
             if sel.size:
-                albedo[sel] = tex.albedo(
-                    p[sel, :2], None if p_centre is None else p_centre[sel, :2]
-                )
+                if p_centre is None:
+                    albedo[sel] = tex.albedo(p[sel, :2])
+                else:  # planks and grout averaged over the cell's patch of the surface
+                    albedo[sel] = tex.albedo(p[sel, :2], p_centre[sel, :2], extent[sel])
                 if not tex.m.lambertian:
                     if shade is cos_i:
                         shade = cos_i.copy()
@@ -281,7 +282,8 @@ class TMF8820Emulator:
         directions half a cell to either side on each axis (``widths (n, 2)``, fine
         steps: the two boxes ``sim.footprint`` spreads the return over); the incidence
         cosine, the cosine to the sensor's axis and the cosine of the elevation of the
-        cell's centre direction ``(n,)`` each."""
+        cell's centre direction ``(n,)`` each; the x and y extent of the cell's patch of
+        the surface ``(n, 2)`` (box widths, metres; for planks and grout)."""
         steps = self.optics.pulse_steps
         per_m = c["bins_per_m"] * steps  # fine steps per metre of range
         n_hit = np.einsum("nk,nk->n", normal, d) * tz  # n . (hit - origin)
@@ -305,16 +307,27 @@ class TMF8820Emulator:
         t_c = np.minimum(plane_range(0), tz + MAX_CELL_STEPS / per_m)
         t_c = np.maximum(t_c, tz - MAX_CELL_STEPS / per_m)
         widths = np.empty((tz.size, 2))
+        span = np.zeros((tz.size, 2))  # the cell's patch on the surface: its x, y extent
         for axis in (0, 1):
+            r_hi, r_lo = plane_range(1 + 2 * axis), plane_range(2 + 2 * axis)
             with np.errstate(invalid="ignore"):
-                width = np.abs(plane_range(1 + 2 * axis) - plane_range(2 + 2 * axis)) * per_m
+                width = np.abs(r_hi - r_lo) * per_m
             widths[:, axis] = np.where(width < MAX_CELL_STEPS, width, MAX_CELL_STEPS)
+            ends = []
+            for k, r in ((1 + 2 * axis, r_hi), (2 + 2 * axis, r_lo)):
+                x, norm = frame[k]
+                unit = np.tile((x / norm[..., None]).reshape(-1, 3), (n_s, 1))
+                toward = np.einsum("nk,njk->nj", unit, rot)[:, :2]  # the origin cancels
+                ends.append(toward * np.minimum(r, 1e3)[:, None])
+            step = ends[0] - ends[1]
+            span += np.where(np.isfinite(step), step * step, 0.0)
+        extent = np.sqrt(span)
         x, norm = frame[0]
         unit = x / norm[..., None]
         cos_i = np.minimum(np.abs(along_c) / np.tile(norm.ravel(), n_s), 1.0)
         axis_cos = np.tile(unit[..., 0].ravel(), n_s)
         ce = np.tile(np.hypot(unit[..., 0], unit[..., 1]).ravel(), n_s)
-        return t_c, widths, cos_i, axis_cos, ce
+        return t_c, widths, cos_i, axis_cos, ce, extent
 
     def _spread(self, w, tz, ok, c, n_s: int, boxes=None) -> np.ndarray:
         """The light the optics spread from each zone to the others, on the fine bins of

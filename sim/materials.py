@@ -207,32 +207,87 @@ class Texture:
         self._phase = rng.uniform(0, 2 * np.pi, self.N_WAVES).astype(np.float32)[:, None]
         self._plank_seed = int(rng.integers(0, 2**31))
 
-    def albedo(self, xy: np.ndarray, smooth_xy: np.ndarray | None = None) -> np.ndarray:
-        """Albedo at points ``xy (n, 2)`` in world metres, ``(n,)``. ``smooth_xy``: where
-        to evaluate the smooth part of the texture instead (the centre of the patch a
-        ray stands for; its sharp structure, planks and grout, stays at ``xy``)."""
+    def albedo(
+        self,
+        xy: np.ndarray,
+        smooth_xy: np.ndarray | None = None,
+        extent: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Albedo at points ``xy (n, 2)`` in world metres, ``(n,)``.
+
+        ``smooth_xy``: where to evaluate the smooth part of the texture instead (the
+        centre of the patch a ray stands for). ``extent (n, 2)``: that patch's size in x
+        and y (the widths of uniform boxes with its spread): planks and grout are then
+        averaged over the patch around ``smooth_xy`` (the share of each plank, the share
+        of grout; grout in x and in y taken as independent), not read at ``xy``."""
         m = self.m
-        out = np.full(xy.shape[0], m.albedo)
-        if m.texture_sd > 0:
-            # waves along the first axis: a (n, 2) @ (2, waves) product and a sum along
-            # the short axis are both slow in numpy; outer products are ~3x faster
-            at = xy if smooth_xy is None else smooth_xy
-            x, y = at.T.astype(np.float32, order="C")
-            waves = np.multiply.outer(self._kx, x)
-            waves += np.multiply.outer(self._ky, y)
-            waves += self._phase
-            field = np.sin(waves, out=waves).sum(axis=0) * np.float32(np.sqrt(2.0 / self.N_WAVES))
-            out *= np.exp(m.texture_sd * field - 0.5 * m.texture_sd**2)
+        if extent is not None and smooth_xy is not None:
+            return self._area_albedo(smooth_xy, extent)
+        out = self._smooth(xy if smooth_xy is None else smooth_xy)
         if m.plank_width_m > 0:
-            plank = np.floor(xy[:, 1] / m.plank_width_m).astype(np.int64)
-            # a reproducible per-plank factor without a table: hash the plank index
-            h = (plank * 2654435761 + self._plank_seed) % 2**32 / 2**32
-            out *= np.exp(m.plank_sd * np.sqrt(2) * _erfinv_approx(2 * h - 1))
+            out *= self._plank_factor(np.floor(xy[:, 1] / m.plank_width_m).astype(np.int64))
         if m.grout_pitch_m > 0:
             u = np.mod(xy, m.grout_pitch_m)
             near = np.minimum(u, m.grout_pitch_m - u).min(axis=1) < 0.5 * m.grout_width_m
             out = np.where(near, m.grout_albedo, out)
         return out
+
+    def _plank_factor(self, plank: np.ndarray) -> np.ndarray:
+        """A reproducible factor per plank index without a table: a hash of the index."""
+        h = (plank * 2654435761 + self._plank_seed) % 2**32 / 2**32
+        return np.exp(self.m.plank_sd * np.sqrt(2) * _erfinv_approx(2 * h - 1))
+
+    def _smooth(self, xy: np.ndarray) -> np.ndarray:
+        """The albedo with the smooth texture at ``xy (n, 2)``, no planks or grout."""
+        m = self.m
+        out = np.full(xy.shape[0], m.albedo)
+        if m.texture_sd > 0:
+            # waves along the first axis: a (n, 2) @ (2, waves) product and a sum along
+            # the short axis are both slow in numpy; outer products are ~3x faster
+            x, y = xy.T.astype(np.float32, order="C")
+            waves = np.multiply.outer(self._kx, x)
+            waves += np.multiply.outer(self._ky, y)
+            waves += self._phase
+            field = np.sin(waves, out=waves).sum(axis=0) * np.float32(np.sqrt(2.0 / self.N_WAVES))
+            out *= np.exp(m.texture_sd * field - 0.5 * m.texture_sd**2)
+        return out
+
+    def _area_albedo(self, centre: np.ndarray, extent: np.ndarray) -> np.ndarray:
+        m = self.m
+        out = self._smooth(centre)
+        if m.plank_width_m > 0:
+            w = m.plank_width_m
+            half = 0.5 * np.maximum(extent[:, 1], 1e-12)
+            y0, y1 = centre[:, 1] - half, centre[:, 1] + half
+            k0 = np.floor(y0 / w).astype(np.int64)
+            # the patch's share in its first plank (patches are narrower than a plank)
+            share = np.clip(((k0 + 1) * w - y0) / (y1 - y0), 0.0, 1.0)
+            out *= share * self._plank_factor(k0) + (1 - share) * self._plank_factor(k0 + 1)
+        if m.grout_pitch_m > 0:
+            free = np.ones(centre.shape[0])
+            for axis in (0, 1):
+                free *= 1.0 - _band_share(
+                    centre[:, axis], extent[:, axis], m.grout_pitch_m, m.grout_width_m
+                )
+            out = m.grout_albedo * (1.0 - free) + out * free
+        return out
+
+
+def _band_share(x: np.ndarray, width: np.ndarray, pitch: float, band: float) -> np.ndarray:
+    """The share of ``[x - width / 2, x + width / 2]`` inside bands of width ``band``
+    centred on the multiples of ``pitch`` (a point's own value when the width is 0)."""
+
+    def covered(s):  # band length in [-band / 2, s] (up to a constant)
+        t = s + 0.5 * band
+        n = np.floor(t / pitch)
+        return n * band + np.minimum(t - n * pitch, band)
+
+    wide = width > 1e-9
+    w = np.where(wide, width, 1.0)
+    share = (covered(x + 0.5 * w) - covered(x - 0.5 * w)) / w
+    u = np.mod(x, pitch)
+    point = (np.minimum(u, pitch - u) < 0.5 * band).astype(np.float64)
+    return np.where(wide, share, point)
 
 
 def diffuse_backscatter(cos_i: np.ndarray, roughness_rad: float, refractive_index: float):

@@ -14,9 +14,8 @@ from sim.sampling import variance_ratio
 from sim.world_loader import load_world_dict
 
 SEEDS = (0, 1, 2)
-# clear floors whose texture is smooth at a cell's scale; tile (grout lines) and wood
-# (plank edges) are measured in tests/benchmarks/bench_sim.py, not pinned (see README)
-SMOOTH_FLOORS = ("white_paper", "solid_carpet", "patterned_carpet")
+# the paper's five floors (planks and grout averaged over each ray's patch of the floor)
+FLOORS = ("white_paper", "patterned_carpet", "solid_carpet", "tile", "wood")
 RATIO_MAX = 0.1  # issue 20: sampling variance at most 10% of the Poisson variance
 DRAWS = 12
 
@@ -27,7 +26,7 @@ def _floor_world(material: str, seed: int):
     )
 
 
-@pytest.mark.parametrize("material", SMOOTH_FLOORS)
+@pytest.mark.parametrize("material", FLOORS)
 @pytest.mark.parametrize("seed", SEEDS)
 def test_the_sampling_variance_of_a_clear_floor_is_a_tenth_of_shot_noise(material, seed):
     """Every bin with signal of the three default sensors over the floor, default rays.
@@ -137,3 +136,26 @@ def test_the_mount_amplitudes_are_world_file_keys():
     p0 = env.sensor_pose(w.sensors[1], jitter=False).rotation
     env.step((0.5, 0.0))
     np.testing.assert_allclose(env.sensor_pose(w.sensors[1]).rotation, p0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+@pytest.mark.parametrize("material", ["tile", "wood"])
+def test_planks_and_grout_over_a_patch_are_the_mean_of_its_points(seed, material):
+    """The area average (``Texture.albedo`` with an extent) against the mean of a fine grid
+    of point values over the same patch; the smooth texture held at the centre. Within
+    0.01 of the albedo (the grid's own resolution: 400 points a patch)."""
+    from sim.materials import Texture, get_material
+
+    tex = Texture(get_material(material), seed=seed)
+    rng = np.random.default_rng(seed)
+    n = 200
+    centre = rng.uniform(-1, 1, (n, 2))
+    extent = rng.uniform(0.0005, 0.03, (n, 2))
+    area = tex.albedo(centre, centre, extent)
+    g = (np.arange(20) + 0.5) / 20 - 0.5
+    gx, gy = np.meshgrid(g, g)
+    pts = centre[:, None, :] + np.stack([gx.ravel(), gy.ravel()], 1)[None] * extent[:, None, :]
+    flat = pts.reshape(-1, 2)
+    point = tex.albedo(flat, np.repeat(centre, 400, axis=0)).reshape(n, 400).mean(axis=1)
+    np.testing.assert_allclose(area, point, atol=0.01 * get_material(material).albedo * 3)
+    assert np.ptp(area) > 0  # the structure is there
