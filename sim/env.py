@@ -16,9 +16,6 @@ from sim.robot import Robot
 from sim.space import build_space
 from sim.world_model import SensorMount, World
 
-INTEGRATION_S = 0.23  # a frame's integration (the paper's setup: 230 ms at 4 Hz)
-INSTANTS = 5  # poses of the sensor's path a frame is rendered from
-
 
 class SimEnv:
     """A world, a differential-drive robot and its TMF8820s, stepped in fixed time steps.
@@ -46,7 +43,8 @@ class SimEnv:
     ``contact``) and ``reason`` (the incident in words, or None).
 
     A frame integrates the sensor's motion: it is rendered from the sensor's poses at
-    ``instants`` instants of the last ``integration_s`` (``sensor_path``), the rays
+    ``instants`` instants of the last ``integration_s`` (``sensor_path``; default the
+    world file's ``frame:``, 0.23 s, the paper's integration at 4 Hz, and 5), the rays
     shared among them; the mount rocks and tips with the base (``sim.mount``).
 
     Same seed and same commands give the same frames (tested).
@@ -61,9 +59,12 @@ class SimEnv:
         dt_s: float = 0.05,
         max_time_s: float = 120.0,
         seed: int = 0,
-        integration_s: float = INTEGRATION_S,
-        instants: int = INSTANTS,
+        integration_s: float | None = None,
+        instants: int | None = None,
     ) -> None:
+        # the world file's ``frame: {integration_s, instants}`` unless given here
+        integration_s = world.frame_integration_s if integration_s is None else integration_s
+        instants = world.frame_instants if instants is None else instants
         if not dt_s > 0 or not sensor_rate_hz > 0:
             raise SimError("dt_s and sensor_rate_hz must be > 0")
         if not integration_s >= 0 or instants < 1:

@@ -25,6 +25,7 @@ read by ``sim.world_loader``)::
             caster_x_m: 0.13, max_speed_mps: 0.5, max_accel_mps2: 1.0,
             max_omega_radps: 2.0, clearance_m: 0.01, height_m: 0.09, vibration_deg: 0.3,
             heave_mm: 0.5, pitch_per_accel_deg: 0.5, roll_per_accel_deg: 0.5}   # sim.mount
+    frame: {integration_s: 0.23, instants: 5}   # a frame integrates the sensor's path
     sensors:                     # optional; default: three looking forward at -30, 0, +30
       - {name: centre, at: [x, y, z], yaw_deg: 0, pitch_deg: 17.1, roll_deg: 0}
 

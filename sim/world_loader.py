@@ -78,6 +78,12 @@ def load_world_dict(
     n_parts = sum(len(o.parts) for o in obstacles)
     if n_parts > MAX_PARTS:
         raise r.fail("obstacles", f"{n_parts} solids; at most {MAX_PARTS} are allowed")
+    integration_s, instants = 0.23, 5
+    f = r.child("frame")
+    if f is not None:  # a frame integrates the sensor's path (sim.env.SimEnv)
+        integration_s = f.number("integration_s", integration_s, min=0.0, max=10.0)
+        instants = f.integer("instants", instants, min=1, max=64)
+        f.done()
     sensor_items = r.items("sensors")
     sensors = [_sensor(item) for item in sensor_items] or default_mounts(robot)
     if len({m.name for m in sensors}) != len(sensors):
@@ -96,6 +102,8 @@ def load_world_dict(
         explicit_sensors=bool(sensor_items),
         source=where,
         base_dir=None if folder is None else str(folder),
+        frame_integration_s=integration_s,
+        frame_instants=instants,
     )
     if check_start:
         from sim.incidents import start_problem

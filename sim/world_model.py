@@ -104,6 +104,9 @@ class World:
     explicit_sensors: bool = False
     source: str = "<dict>"
     base_dir: str | None = None  # where mesh files are found (the world file's folder)
+    # a frame integrates the sensor's path: over this long, from this many poses (sim.env)
+    frame_integration_s: float = 0.23
+    frame_instants: int = 5
 
     def scene(self) -> Scene:
         from sim.world_scene import build_scene
@@ -137,6 +140,11 @@ class World:
         }
         if self.below is not None:
             out["below"] = {"depth_m": self.below[0], "material": self.below[1]}
+        if (self.frame_integration_s, self.frame_instants) != (0.23, 5):
+            out["frame"] = {
+                "integration_s": self.frame_integration_s,
+                "instants": self.frame_instants,
+            }
         if self.scatter:
             out["scatter"] = self.scatter
         if self.explicit_sensors:

@@ -159,3 +159,29 @@ def test_planks_and_grout_over_a_patch_are_the_mean_of_its_points(seed, material
     point = tex.albedo(flat, np.repeat(centre, 400, axis=0)).reshape(n, 400).mean(axis=1)
     np.testing.assert_allclose(area, point, atol=0.01 * get_material(material).albedo * 3)
     assert np.ptp(area) > 0  # the structure is there
+
+
+def test_the_frame_integration_is_a_world_file_key_and_round_trips():
+    """Reachable from the CLI through ``--world``: ``frame: {integration_s, instants}``."""
+    import yaml
+
+    doc = {
+        "name": "f",
+        "surface": [{"material": "tile", "rect": [-5, -5, 5, 5]}],
+        "frame": {"integration_s": 0.1, "instants": 3},
+    }
+    w = load_world_dict(doc)
+    env = SimEnv(w, seed=0, rays_per_zone=4)
+    assert (env.integration_s, env.instants) == (0.1, 3)
+    for _ in range(12):  # up to speed (1 m/s^2)
+        env.step((0.3, 0.0))
+    path = env.sensor_path(w.sensors[1])
+    xs = [p.position[0] for p in path]
+    # instants at 1/6, 3/6, 5/6 of the 0.1 s: 2/3 of 0.1 s at 0.3 m/s = 2 cm apart
+    assert len(path) == 3 and xs[-1] - xs[0] == pytest.approx(0.02, abs=1e-6)
+    again = load_world_dict(yaml.safe_load(yaml.safe_dump(w.to_dict())))
+    assert (again.frame_integration_s, again.frame_instants) == (0.1, 3)
+    from drivers.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"frame\.instants"):
+        load_world_dict({**doc, "frame": {"instants": 0}})
