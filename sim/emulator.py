@@ -147,7 +147,7 @@ class TMF8820Emulator:
         cells = self._directions(n_s)
         dirs_s, omega = cells.dirs, cells.weights  # (s, 9, r, 3), (s, 9, r)
         rot, o = self._ray_poses(poses, n_r)  # each ray's (3, 3) and origin
-        d = np.einsum("nk,njk->nj", dirs_s.reshape(-1, 3), rot)
+        d = _rotate(dirs_s.reshape(-1, 3), rot)
         hits = self._cast(o, d, n_s)
         t, mat = hits.t, hits.material
         hit = np.isfinite(t) & (mat >= 0)
@@ -165,7 +165,7 @@ class TMF8820Emulator:
             tw = np.where(hit, t_c, 1.0)
             centre = _cell_directions(cells)[0]
             unit = centre[0] / centre[1][..., None]  # (9, r, 3)
-            toward = np.einsum("nk,njk->nj", np.tile(unit.reshape(-1, 3), (n_s, 1)), rot)
+            toward = _rotate(np.tile(unit.reshape(-1, 3), (n_s, 1)), rot)
             p_centre = o + tw[:, None] * toward
         else:
             p_centre = None
@@ -288,7 +288,7 @@ class TMF8820Emulator:
         per_m = c["bins_per_m"] * steps  # fine steps per metre of range
         n_hit = np.einsum("nk,nk->n", normal, d) * tz  # n . (hit - origin)
         # the normal in each sensor's frame: n . (R x) = (R^T n) . x for the cells' x
-        n_local = np.einsum("nk,nkj->nj", normal, rot).reshape(n_s, *cells.centre.shape)
+        n_local = _unrotate(normal, rot).reshape(n_s, *cells.centre.shape)
         frame = _cell_directions(cells)
         along_c = None
 
@@ -317,7 +317,7 @@ class TMF8820Emulator:
             for k, r in ((1 + 2 * axis, r_hi), (2 + 2 * axis, r_lo)):
                 x, norm = frame[k]
                 unit = np.tile((x / norm[..., None]).reshape(-1, 3), (n_s, 1))
-                toward = np.einsum("nk,njk->nj", unit, rot)[:, :2]  # the origin cancels
+                toward = _rotate(unit, rot)[:, :2]  # the origin cancels
                 ends.append(toward * np.minimum(r, 1e3)[:, None])
             step = ends[0] - ends[1]
             span += np.where(np.isfinite(step), step * step, 0.0)
@@ -435,6 +435,17 @@ class TMF8820Emulator:
             )
             self._frames += 1
         return frames
+
+
+def _rotate(v: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """``rot[i] @ v[i]`` for ``v (n, 3)``, ``rot (n, 3, 3)`` (columns: a few times faster
+    than einsum's generic loop)."""
+    return v[:, 0:1] * rot[:, :, 0] + v[:, 1:2] * rot[:, :, 1] + v[:, 2:3] * rot[:, :, 2]
+
+
+def _unrotate(v: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """``rot[i].T @ v[i]``: world vectors into each ray's sensor frame."""
+    return v[:, 0:1] * rot[:, 0, :] + v[:, 1:2] * rot[:, 1, :] + v[:, 2:3] * rot[:, 2, :]
 
 
 def _cell_directions(cells: zones.Cells) -> list[tuple[np.ndarray, np.ndarray]]:
