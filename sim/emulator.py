@@ -27,10 +27,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from drivers.tmf8820.frame import Frame
-from sim import zones
+from sim import footprint, zones
 from sim.geometry import Scene
 from sim.materials import Texture, get_material
 from sim.optics import Optics, default_optics
+
+SAMPLINGS = ("footprint", "jitter", "shared")
+MAX_CELL_STEPS = 128.0  # a cell's range extent at most (fine steps; 32 bins, ~44 cm)
 
 
 @dataclass(frozen=True)
@@ -84,7 +87,11 @@ class TMF8820Emulator:
         seed: int = 0,
         optics: Optics | None = None,
         pileup: bool = True,
+        sampling: str = "footprint",
     ) -> None:
+        if sampling not in SAMPLINGS:
+            raise ValueError(f"sampling must be one of {SAMPLINGS}, got {sampling!r}")
+        self.sampling = sampling
         self.optics = optics if optics is not None else default_optics()
         self.pileup = pileup
         self.scene = scene
@@ -122,7 +129,9 @@ class TMF8820Emulator:
         """Noise-free histograms ``(s, 9, 128)`` and the ambient level ``(s, 9)``."""
         imp, amb = self.impulses(poses)
         op = self.optics
-        hist = imp @ self._pulse
+        # einsum, not matmul: a small product that BLAS threads make 10-50x slower on a
+        # loaded machine (measured: 1 ms alone, 50-190 ms beside other work)
+        hist = np.einsum("szf,fb->szb", imp, self._pulse)
         hist += amb[..., None]
         hist += self._crosstalk
         if self.pileup:
@@ -135,16 +144,34 @@ class TMF8820Emulator:
         self.retexture()
         n_s, n_r = len(poses), self.rays_per_zone
         op = self.optics
-        dirs_s, omega = zones.stratified_directions(n_r, self.rng, op.edge_deg)  # jittered
-        rot = np.stack([p.rotation for p in poses])  # (s, 3, 3)
-        d = (dirs_s.reshape(-1, 3) @ rot.transpose(0, 2, 1)).reshape(-1, 3)  # (s*9*r, 3)
-        o = np.repeat(np.stack([p.position for p in poses]), 9 * n_r, axis=0)
-        per_sensor = [slice(k * 9 * n_r, (k + 1) * 9 * n_r) for k in range(n_s)]
-        hits = self.scene.cast(o, d, groups=per_sensor)
+        cells = self._directions(n_s)
+        dirs_s, omega = cells.dirs, cells.weights  # (s, 9, r, 3), (s, 9, r)
+        rot, o = self._ray_poses(poses, n_r)  # each ray's (3, 3) and origin
+        d = _rotate(dirs_s.reshape(-1, 3), rot)
+        hits = self._cast(o, d, n_s)
         t, mat = hits.t, hits.material
         hit = np.isfinite(t) & (mat >= 0)
         p = o + np.where(hit, t, 0.0)[:, None] * d
-        cos_i = np.abs(np.einsum("nk,nk->n", hits.normal, d))
+        tz = np.where(hit, t, 1.0)
+        c = self._ray_constants(n_s)
+        axis_cos = dirs_s[..., 0].ravel()  # the ray's angle to the sensor's axis
+        if cells.across_u is not None:
+            # the ray's surface over its cell: the geometry of its return from the cell's
+            # centre (range, incidence, angle, solid angle); the texture where it hit
+            t_c, widths, cos_i, axis_cos, ce, extent = self._cell_planes(
+                cells, rot, d, hits.normal, tz, c, n_s
+            )
+            omega = omega.ravel() * ce / np.hypot(dirs_s[..., 0], dirs_s[..., 1]).ravel()
+            tw = np.where(hit, t_c, 1.0)
+            centre = _cell_directions(cells)[0]
+            unit = centre[0] / centre[1][..., None]  # (9, r, 3)
+            toward = _rotate(np.tile(unit.reshape(-1, 3), (n_s, 1)), rot)
+            p_centre = o + tw[:, None] * toward
+        else:
+            p_centre = None
+        if cells.across_u is None:
+            cos_i = np.abs(np.einsum("nk,nk->n", hits.normal, d))
+            tw = tz
         albedo = np.zeros(t.shape)
         shade = cos_i  # Lambert's cosine unless a material says otherwise (copied then)
         spec = np.zeros(t.shape)
@@ -156,39 +183,46 @@ class TMF8820Emulator:
         for m, tex in enumerate(self._textures):
             sel = by_mat[edges[m] : edges[m + 1]]
             if sel.size:
-                albedo[sel] = tex.albedo(p[sel, :2])
+                if p_centre is None:
+                    albedo[sel] = tex.albedo(p[sel, :2])
+                else:  # planks and grout averaged over the cell's patch of the surface
+                    albedo[sel] = tex.albedo(p[sel, :2], p_centre[sel, :2], extent[sel])
                 if not tex.m.lambertian:
                     if shade is cos_i:
                         shade = cos_i.copy()
                     shade[sel] = tex.m.diffuse(cos_i[sel])
                 if tex.m.specular > 0:
                     spec[sel] = tex.m.specular * cos_i[sel] ** tex.m.specular_exp
-        c = self._ray_constants(n_s)
-        gain = c["gain"] * (omega.ravel() if n_s == 1 else np.tile(omega.ravel(), n_s))
-        tz = np.where(hit, t, 1.0)
+        gain = c["gain"] * omega.ravel()
         tz2 = tz * tz
-        alpha2 = np.arccos(np.minimum(np.maximum(dirs_s[..., 0], -1.0), 1.0)).ravel() ** 2
+        alpha2 = np.arccos(np.minimum(np.maximum(axis_cos, -1.0), 1.0)) ** 2
         emit = np.exp(-self._emitter * alpha2)
-        if n_s > 1:
-            emit = np.tile(emit, n_s)
         # gain * solid angle * emitter * (albedo cos + specular) / r^2 * near-field overlap
-        w = gain * emit * (albedo * shade + spec) / (tz2 + c["near2"])
+        w = gain * emit * (albedo * shade + spec) / (tw * tw + c["near2"])
         # each return's peak position, in 1/PULSE_STEPS bins, shared linearly between the
         # two nearest steps of the binned-pulse table
         steps = op.pulse_steps
         n_fine = zones.N_BINS * steps
         b = (c["zero_bin"] + c["bins_per_m"] * tz) * steps
-        ok = hit & (b >= 0) & (b < n_fine - 1)
-        b = np.where(ok, b, 0.0)
-        b0 = b.astype(np.int64)  # floor: b >= 0
-        frac = b - b0
-        w = np.where(ok, w, 0.0)
-        idx = c["row_fine"] + b0
-        size = n_s * 9 * n_fine
-        imp = np.bincount(idx, w - w * frac, minlength=size)
-        imp += np.bincount(idx + 1, w * frac, minlength=size)
+        if cells.across_u is None:
+            ok = hit & (b >= 0) & (b < n_fine - 1)
+            boxes = None
+            b = np.where(ok, b, 0.0)
+            b0 = b.astype(np.int64)  # floor: b >= 0
+            frac = b - b0
+            w = np.where(ok, w, 0.0)
+            idx = c["row_fine"] + b0
+            size = n_s * 9 * n_fine
+            imp = np.bincount(idx, w - w * frac, minlength=size)
+            imp += np.bincount(idx + 1, w * frac, minlength=size)
+        else:
+            ok = hit
+            w = np.where(ok, w, 0.0)
+            b = (c["zero_bin"] + c["bins_per_m"] * tw) * steps
+            imp = footprint.deposit_boxes(c["zone_index"], b, widths, w, n_s * 9, n_fine).ravel()
+            boxes = (tw, widths / (c["bins_per_m"] * steps)[:, None])  # metres, for the spread
         if op.spread > 0:
-            imp = (1.0 - op.spread) * imp + self._spread(w, tz, ok, c, n_s)
+            imp = (1.0 - op.spread) * imp + self._spread(w, tz, ok, c, n_s, boxes)
         # ambient: room light reflected by what the zone sees, shaded near the sensor
         s3 = op.ambient_shade_m**3
         tz3 = tz2 * tz
@@ -197,7 +231,105 @@ class TMF8820Emulator:
         amb = amb * op.ambient * op.ambient_white_counts * self.ambient + 1.0
         return imp.reshape(n_s, 9, n_fine), amb
 
-    def _spread(self, w, tz, ok, c, n_s: int) -> np.ndarray:
+    def _ray_poses(self, poses: list, n_r: int) -> tuple[np.ndarray, np.ndarray]:
+        """Each ray's rotation ``(n, 3, 3)`` and origin ``(n, 3)``. A sensor's entry in
+        ``poses`` is a ``Pose``, or a list of them: its path during the frame (equally
+        spaced instants), over which its rays are shared (the frame integrates the
+        sensor's motion). Ray ``j`` of a zone takes instant ``(j + offset) % k``, a random
+        offset per sensor and frame, so every instant sees cells spread over the zone."""
+        rots, origins = [], []
+        n_cells = 9 * n_r
+        for entry in poses:
+            if isinstance(entry, Pose):
+                rots.append(np.broadcast_to(entry.rotation, (n_cells, 3, 3)))
+                origins.append(np.broadcast_to(entry.position, (n_cells, 3)))
+                continue
+            k = len(entry)
+            offset = int(self.rng.integers(k)) if k > 1 else 0
+            instant = (np.tile(np.arange(n_r), 9) + offset) % k
+            rots.append(np.stack([p.rotation for p in entry])[instant])
+            origins.append(np.stack([p.position for p in entry])[instant])
+        return np.concatenate(rots), np.concatenate(origins)
+
+    def _cast(self, o: np.ndarray, d: np.ndarray, n_s: int):
+        """``scene.cast``, one group per sensor (its origins: one pose, or its path)."""
+        n = o.shape[0] // n_s
+        return self.scene.cast(o, d, groups=[slice(k * n, (k + 1) * n) for k in range(n_s)])
+
+    def _directions(self, n_s: int) -> zones.Cells:
+        """Each sensor's rays, stacked ``(s, 9, r, ...)``: a fresh, independent draw per
+        sensor and per call (``sampling``: ``"footprint"`` and ``"jitter"`` draw alike;
+        ``"shared"``, one draw for all the sensors of a call, is the emulator before issue
+        20, kept to measure against). The cells' extents only for ``"footprint"``."""
+        n_r, edge = self.rays_per_zone, self.optics.edge_deg
+        if self.sampling == "shared":
+            d, w = zones.stratified_directions(n_r, self.rng, edge)
+            d, w = np.broadcast_to(d, (n_s, *d.shape)), np.broadcast_to(w, (n_s, *w.shape))
+            return zones.Cells(d, w, None, None, None)
+        if self.sampling == "jitter":
+            draws = [zones.stratified_directions(n_r, self.rng, edge) for _ in range(n_s)]
+            d = np.stack([x for x, _ in draws])
+            return zones.Cells(d, np.stack([x for _, x in draws]), None, None, None)
+        cells = [zones.stratified_cells(n_r, self.rng, edge) for _ in range(n_s)]
+        d = np.stack([x.dirs for x in cells])
+        w = np.stack([x.weights for x in cells])
+        # the cells themselves are the same for every sensor
+        return zones.Cells(d, w, cells[0].centre, cells[0].across_u, cells[0].across_v)
+
+    def _cell_planes(self, cells, rot, d, normal, tz, c, n_s: int):
+        """Each ray's surface over its cell: the plane the ray hits, met along the cell's
+        centre direction (the range ``t_c (n,)`` of the return's centre) and along the
+        directions half a cell to either side on each axis (``widths (n, 2)``, fine
+        steps: the two boxes ``sim.footprint`` spreads the return over); the incidence
+        cosine, the cosine to the sensor's axis and the cosine of the elevation of the
+        cell's centre direction ``(n,)`` each; the x and y extent of the cell's patch of
+        the surface ``(n, 2)`` (box widths, metres; for planks and grout)."""
+        steps = self.optics.pulse_steps
+        per_m = c["bins_per_m"] * steps  # fine steps per metre of range
+        n_hit = np.einsum("nk,nk->n", normal, d) * tz  # n . (hit - origin)
+        # the normal in each sensor's frame: n . (R x) = (R^T n) . x for the cells' x
+        n_local = _unrotate(normal, rot).reshape(n_s, *cells.centre.shape)
+        frame = _cell_directions(cells)
+        along_c = None
+
+        def plane_range(k: int) -> np.ndarray:
+            nonlocal along_c
+            x, norm = frame[k]
+            along = np.einsum("szrk,zrk->szr", n_local, x).ravel()
+            if k == 0:
+                along_c = along
+            # the hit's plane along x: n . (t x) = n . (hit - origin); a direction that
+            # meets it behind, or hardly at all, gets the cap
+            with np.errstate(divide="ignore", invalid="ignore"):
+                r = n_hit / along * np.tile(norm.ravel(), n_s)
+            return np.where(r > 0, r, np.inf)
+
+        t_c = np.minimum(plane_range(0), tz + MAX_CELL_STEPS / per_m)
+        t_c = np.maximum(t_c, tz - MAX_CELL_STEPS / per_m)
+        widths = np.empty((tz.size, 2))
+        span = np.zeros((tz.size, 2))  # the cell's patch on the surface: its x, y extent
+        for axis in (0, 1):
+            r_hi, r_lo = plane_range(1 + 2 * axis), plane_range(2 + 2 * axis)
+            with np.errstate(invalid="ignore"):
+                width = np.abs(r_hi - r_lo) * per_m
+            widths[:, axis] = np.where(width < MAX_CELL_STEPS, width, MAX_CELL_STEPS)
+            ends = []
+            for k, r in ((1 + 2 * axis, r_hi), (2 + 2 * axis, r_lo)):
+                x, norm = frame[k]
+                unit = np.tile((x / norm[..., None]).reshape(-1, 3), (n_s, 1))
+                toward = _rotate(unit, rot)[:, :2]  # the origin cancels
+                ends.append(toward * np.minimum(r, 1e3)[:, None])
+            step = ends[0] - ends[1]
+            span += np.where(np.isfinite(step), step * step, 0.0)
+        extent = np.sqrt(span)
+        x, norm = frame[0]
+        unit = x / norm[..., None]
+        cos_i = np.minimum(np.abs(along_c) / np.tile(norm.ravel(), n_s), 1.0)
+        axis_cos = np.tile(unit[..., 0].ravel(), n_s)
+        ce = np.tile(np.hypot(unit[..., 0], unit[..., 1]).ravel(), n_s)
+        return t_c, widths, cos_i, axis_cos, ce, extent
+
+    def _spread(self, w, tz, ok, c, n_s: int, boxes=None) -> np.ndarray:
         """The light the optics spread from each zone to the others, on the fine bins of
         the zone that records it (its own time zero and scale): ranges are binned on one
         grid for all zones, mixed by ``spread_matrix`` (without the diagonal), then placed
@@ -207,13 +339,19 @@ class TMF8820Emulator:
         n_fine = zones.N_BINS * steps
         n_r = n_fine
         r_step = self._r_step
-        rr = np.where(ok, tz / r_step, 0.0)
-        r0 = np.minimum(rr.astype(np.int64), n_r - 2)
-        fr = rr - r0
-        ridx = c["row_fine"] + r0  # the range grid has as many steps as the fine bins
-        size = n_s * 9 * n_r
-        by_range = np.bincount(ridx, w - w * fr, minlength=size)
-        by_range += np.bincount(ridx + 1, w * fr, minlength=size)
+        if boxes is not None:  # the rays' footprints (``_footprints``) on the range grid
+            centre_m, widths_m = boxes
+            by_range = footprint.deposit_boxes(
+                c["zone_index"], centre_m / r_step, widths_m / r_step, w, n_s * 9, n_r
+            ).ravel()
+        else:
+            rr = np.where(ok, tz / r_step, 0.0)
+            r0 = np.minimum(rr.astype(np.int64), n_r - 2)
+            fr = rr - r0
+            ridx = c["row_fine"] + r0  # the range grid has as many steps as the fine bins
+            size = n_s * 9 * n_r
+            by_range = np.bincount(ridx, w - w * fr, minlength=size)
+            by_range += np.bincount(ridx + 1, w * fr, minlength=size)
         # spread_matrix without its diagonal: each zone gets spread / 8 of every other's
         by_range = by_range.reshape(n_s, 9, n_r)
         received = (op.spread / 8.0) * (by_range.sum(axis=1, keepdims=True) - by_range)
@@ -297,6 +435,40 @@ class TMF8820Emulator:
             )
             self._frames += 1
         return frames
+
+
+def _rotate(v: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """``rot[i] @ v[i]`` for ``v (n, 3)``, ``rot (n, 3, 3)`` (columns: a few times faster
+    than einsum's generic loop)."""
+    return v[:, 0:1] * rot[:, :, 0] + v[:, 1:2] * rot[:, :, 1] + v[:, 2:3] * rot[:, :, 2]
+
+
+def _unrotate(v: np.ndarray, rot: np.ndarray) -> np.ndarray:
+    """``rot[i].T @ v[i]``: world vectors into each ray's sensor frame."""
+    return v[:, 0:1] * rot[:, 0, :] + v[:, 1:2] * rot[:, 1, :] + v[:, 2:3] * rot[:, 2, :]
+
+
+def _cell_directions(cells: zones.Cells) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The cells' centre directions, then half a cell to either side in azimuth, then in
+    elevation ``(9, r, 3)``, each with its length ``(9, r)`` (cached per cell grid)."""
+    key = id(cells.centre)
+    cached = _CELL_DIRECTIONS.get(key)
+    if cached is None or cached[0] is not cells.centre:
+        out = []
+        for x in (
+            cells.centre,
+            cells.centre + 0.5 * cells.across_u,
+            cells.centre - 0.5 * cells.across_u,
+            cells.centre + 0.5 * cells.across_v,
+            cells.centre - 0.5 * cells.across_v,
+        ):
+            out.append((x, np.sqrt(np.einsum("zrk,zrk->zr", x, x))))
+        cached = (cells.centre, out)
+        _CELL_DIRECTIONS[key] = cached
+    return cached[1]
+
+
+_CELL_DIRECTIONS: dict = {}
 
 
 def spread_matrix(spread: float) -> np.ndarray:
