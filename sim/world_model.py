@@ -60,8 +60,13 @@ class RobotSpec:
     max_omega_radps: float = 2.0
     clearance_m: float = 0.01
     height_m: float = 0.09
-    vibration_deg: float = 0.3  # the mount's rocking sd on carpet at 0.2 m/s (sim.mount)
-    heave_mm: float = 0.5  # the same for its height
+    # the mount's rocking sd on carpet at 0.2 m/s (sim.mount), and of its height: off by
+    # default. No source for the amplitude; at the assumed 0.3 deg (0.5 mm) the rocking,
+    # which scales with speed, is 4x smaller on the 0.05 m/s calibration drive than at
+    # cruise, and the models call cruising frames deviations (open solid carpet, 120 s:
+    # 15 false avoidances against 0 without it). A world sets it: robot: {vibration_deg}.
+    vibration_deg: float = 0.0
+    heave_mm: float = 0.0
     pitch_per_accel_deg: float = 0.5  # pitch per m/s^2 of acceleration (sim.mount)
     roll_per_accel_deg: float = 0.5  # roll per m/s^2 of lateral acceleration
     wheel_x_m: float = 0.0  # the drive wheels' contact points, ahead of the centre

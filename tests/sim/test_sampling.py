@@ -20,10 +20,14 @@ RATIO_MAX = 0.1  # issue 20: sampling variance at most 10% of the Poisson varian
 DRAWS = 12
 
 
-def _floor_world(material: str, seed: int):
-    return load_world_dict(
-        {"name": "f", "seed": seed, "surface": [{"material": material, "rect": [-5, -5, 5, 5]}]}
-    )
+ROCKING = {"vibration_deg": 0.3, "heave_mm": 0.5}  # the assumed amplitudes (off by default)
+
+
+def _floor_world(material: str, seed: int, robot: dict | None = None):
+    doc = {"name": "f", "seed": seed, "surface": [{"material": material, "rect": [-5, -5, 5, 5]}]}
+    if robot:
+        doc["robot"] = robot
+    return load_world_dict(doc)
 
 
 @pytest.mark.parametrize("material", FLOORS)
@@ -100,7 +104,7 @@ def _pitch_down(pose: Pose) -> float:
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_the_mount_stays_still_at_rest_and_rocks_while_driving(seed):
-    w = _floor_world("solid_carpet", seed)
+    w = _floor_world("solid_carpet", seed, ROCKING)
     env = SimEnv(w, seed=seed, rays_per_zone=4)
     rest = [_pitch_down(p) for p in _drive(env, [(0.0, 0.0)] * 20)]
     assert np.ptp(rest) == 0.0  # standing still: no rocking
@@ -112,13 +116,13 @@ def test_the_mount_stays_still_at_rest_and_rocks_while_driving(seed):
 
 @pytest.mark.parametrize("seed", SEEDS)
 def test_speeding_up_pitches_the_nose_up_and_a_hard_floor_rocks_less(seed):
-    carpet = SimEnv(_floor_world("solid_carpet", seed), seed=seed, rays_per_zone=4)
-    tile = SimEnv(_floor_world("tile", seed), seed=seed, rays_per_zone=4)
+    carpet = SimEnv(_floor_world("solid_carpet", seed, ROCKING), seed=seed, rays_per_zone=4)
+    tile = SimEnv(_floor_world("tile", seed, ROCKING), seed=seed, rays_per_zone=4)
     base = _pitch_down(carpet.sensor_pose(carpet.world.sensors[1], jitter=False))
     carpet.step((0.5, 0.0))  # 1 m/s^2 for one step
     assert _pitch_down(carpet.sensor_pose(carpet.world.sensors[1])) - base < -math.radians(0.2)
     sds = []
-    for env in (SimEnv(_floor_world("solid_carpet", seed), seed=seed, rays_per_zone=4), tile):
+    for env in (SimEnv(_floor_world("solid_carpet", seed, ROCKING), seed=seed, rays_per_zone=4), tile):
         p = np.array([_pitch_down(q) for q in _drive(env, [(0.2, 0.0)] * 100)[20:]])
         sds.append(float(np.std(p)))
     assert sds[1] < 0.6 * sds[0], sds  # ROUGHNESS: tile 0.4 of carpet

@@ -1,3 +1,4 @@
+import dataclasses
 import math
 from pathlib import Path
 
@@ -92,7 +93,9 @@ def test_driving_into_an_object_is_a_collision():
 
 
 def test_driving_off_the_table_is_a_fall_and_time_runs_out():
-    env = SimEnv(load_world("configs/worlds/cliff.yaml"), rays_per_zone=16)
+    world = load_world("configs/worlds/cliff.yaml")
+    world = dataclasses.replace(world, robot=dataclasses.replace(world.robot, start=(0.0, 0.0, 0.0)))
+    env = SimEnv(world, rays_per_zone=16)
     term, _, info = _run(env, (0.3, 0.0))
     # the caster, 0.13 m ahead of the centre, goes over the edge at x = 0.8 first
     assert term and info["reason"].startswith("fall")
