@@ -2,7 +2,7 @@
 name: cliff
 seed: 1
 surface:
-  - {material: wood, rect: [-0.5, -0.6, 0.8, 0.6]}
+  - {material: wood, rect: [-0.9, -0.6, 0.8, 0.6]}   # room behind the start to turn
 below: {depth_m: 0.75, material: solid_carpet}
 robot:
   start: [-0.45, 0.0, 0]   # calibration (0.56 m ahead) stays clear of the edge

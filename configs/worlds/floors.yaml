@@ -3,7 +3,7 @@ name: floors
 seed: 2
 ambient: 1.0
 surface:
-  - {material: white_paper, rect: [-0.5, -1.0, 1.0, 1.0]}
+  - {material: white_paper, rect: [-1.0, -1.0, 1.0, 1.0]}
   - {material: patterned_carpet, rect: [1.0, -1.0, 2.5, 1.0]}
   - {material: solid_carpet, rect: [2.5, -1.0, 4.0, 1.0]}
   - {material: tile, rect: [4.0, -1.0, 5.5, 1.0]}

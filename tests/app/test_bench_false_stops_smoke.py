@@ -77,7 +77,7 @@ def test_overrides_are_applied_and_unknown_keys_refused(tmp_path):
     cfg = load_sim_config(path)
     assert cfg.policy.enter_k == 3
     assert cfg.detector.target_fpr == pytest.approx(0.04, abs=1e-12)
-    assert yaml.safe_load(path.read_text())["policy"]["enter_n"] == 3  # the rest kept
+    assert yaml.safe_load(path.read_text())["policy"]["clear_m"] == 3  # the rest kept
     with pytest.raises(SystemExit, match="policy"):
         b.write_config(
             ROOT / "configs/sim.yaml", b.parse_sets(["policy.no_such_key=1"]), tmp_path, "bad"
