@@ -289,8 +289,11 @@ class Policy:
         return _Budget(self.cfg, self.alarm_frames, self.release_p)
 
     def reset_evidence(self) -> None:
-        """Start every sensor's evidence afresh (new models: their p-values are new)."""
+        """Start every sensor's evidence afresh (new models: their p-values are new) and
+        forget the map: after a new floor is learned it holds only that floor's points
+        (learning starts only once the map has forgotten anything else)."""
         self._blockers = {name: self._make_blocker(name) for name in self.mounts}
+        self.map = LocalMap(self.cfg.map_object_s, self.cfg.map_missing_s)
 
     def is_blocked(self, name: str) -> bool:
         return bool(self._blockers[name].blocked)
