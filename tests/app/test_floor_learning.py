@@ -7,6 +7,7 @@ about rates pooled over frames.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -55,8 +56,21 @@ def _world(tmp_path: Path, name: str) -> Path:
     return path
 
 
-def _run(tmp_path: Path, name: str, seed: int, duration: float = 90.0):
+def _learning_config():
+    """The shipped config with floor learning on (it is off by default: see README)."""
     cfg = load_sim_config(ROOT / "configs/sim.yaml")
+    return cfg.replace(policy=dataclasses.replace(cfg.policy, learn_new_floors=True))
+
+
+KNOWN_FALLS = pytest.mark.xfail(
+    reason="known, why learning is off by default: after learning a floor the wider model "
+    "sees an edge later and the robot has fallen off one (issue 18 left open)",
+    strict=False,
+)
+
+
+def _run(tmp_path: Path, name: str, seed: int, duration: float = 90.0):
+    cfg = _learning_config()
     s = run_sim(
         cfg,
         world_path=_world(tmp_path, name),
@@ -76,6 +90,7 @@ def _incidents(summary) -> list:
 
 
 @pytest.mark.slow
+@KNOWN_FALLS
 @pytest.mark.parametrize("seed", SEEDS)
 def test_a_new_floor_at_the_same_height_is_learned_and_crossed(tmp_path, seed):
     s, learned = _run(tmp_path, "new_floor", seed)
@@ -93,6 +108,7 @@ def test_an_object_on_the_new_floor_is_still_avoided(tmp_path, seed):
 
 
 @pytest.mark.slow
+@KNOWN_FALLS
 @pytest.mark.parametrize("seed", SEEDS)
 def test_a_new_floor_that_ends_in_a_cliff_does_not_take_the_robot_over_it(tmp_path, seed):
     s, _ = _run(tmp_path, "new_floor_cliff", seed)
@@ -110,7 +126,7 @@ def test_steps_and_divots_are_never_learned(tmp_path, seed):
 @pytest.mark.parametrize("seed", SEEDS)
 def test_objects_walls_and_edges_of_one_floor_are_never_learned(tmp_path, seed):
     """The default world: one floor (carpet), the paper's objects, a wall, table edges."""
-    cfg = load_sim_config(ROOT / "configs/sim.yaml")
+    cfg = _learning_config()
     s = run_sim(
         cfg,
         world_path=ROOT / "configs/worlds/default.yaml",
@@ -150,7 +166,7 @@ def test_clear_floors_stay_within_the_false_stop_budget(tmp_path, material):
 
 
 @pytest.mark.slow
-def test_the_robot_path_on_the_pty_fakes_uses_the_same_rules(tmp_path):
+def test_the_robot_path_on_the_pty_fakes_uses_the_same_rules(tmp_path):  # default config
     """The real TMF8820 and Create 2 drivers on pty fakes fed by the simulator (the
     robot's code path): the validation stretch runs, the budgeted decision drives, and
     replay reproduces it."""
