@@ -28,7 +28,7 @@ def _sim(tmp_path_factory, seed: int) -> Path:
         load_sim_config(ROOT / "configs/sim.yaml"),
         world_path=ROOT / "configs/worlds/default.yaml",
         seed=seed,
-        duration_s=10.0,
+        duration_s=20.0,  # calibration (30 + 15 validation frames) ends at 11.25 s
         log_dir=str(tmp_path_factory.mktemp(f"logs{seed}")),
         rays_per_zone=16,
     )

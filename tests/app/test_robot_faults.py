@@ -53,7 +53,7 @@ def write_config(tmp_path, fakes, base_port, **over):
         ],
         "base": {"type": "create2", "port": base_port},
         "detector": {"target_fpr": 0.1},
-        "calibration": {"frames": 12, "time_limit_s": 20},
+        "calibration": {"frames": 12, "validation_frames": 0, "time_limit_s": 20},
         "timeouts": {"sensor_timeout_s": 0.6, "reconnect_min_s": 0.1, "reconnect_max_s": 0.2},
         "log_dir": str(tmp_path / "logs"),
     }
