@@ -134,12 +134,12 @@ def validate_detector(
     fpr = float(detector.model.target_fpr)
     flagged = int(np.count_nonzero(s["p_value"] <= fpr + 1e-12))
     allowed = int(binom.ppf(1.0 - VALIDATION_LEVEL, len(frames), fpr))
-    log_e = [log_e_value(float(lp)) for lp in s["log_p_value"]]
     blocker = SequentialBlocker(alarm_frames, clear_m=clear_m, release_p=fpr)
-    alarm = False
+    log_evidence, alarm = 0.0, False
     for lp in s["log_p_value"]:
+        log_evidence += log_e_value(float(lp))
         alarm = blocker.update_log_p(float(lp)) or alarm
-    return Validation(detector.sensor, len(frames), flagged, allowed, float(sum(log_e)), alarm)
+    return Validation(detector.sensor, len(frames), flagged, allowed, log_evidence, alarm)
 
 
 def save_models(

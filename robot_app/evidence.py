@@ -84,7 +84,6 @@ class SequentialBlocker:
     log_r: float = -math.inf  # log R_t
     blocked: bool = False
     clear_run: int = 0
-    alarms: int = 0
 
     def update_log_p(self, log_p: float) -> bool:
         """Add one frame; returns whether the sensor is blocked after it."""
@@ -98,7 +97,6 @@ class SequentialBlocker:
         self.log_r = float(np.logaddexp(0.0, self.log_r)) + log_e_value(log_p)
         if self.log_r >= math.log(self.threshold):
             self.blocked, self.clear_run = True, 0
-            self.alarms += 1
         return self.blocked
 
     @property

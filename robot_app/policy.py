@@ -195,10 +195,6 @@ class _Budget:
     def blocked(self) -> bool:
         return self._s.blocked
 
-    @property
-    def evidence(self) -> float:
-        return self._s.evidence
-
     def update(self, det: Detection) -> None:
         log_p = det.log_p_value
         if not math.isfinite(log_p) or log_p > 0:  # a record without one (older logs)
