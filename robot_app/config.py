@@ -138,6 +138,9 @@ class PolicyConfig:
     max_turn_s: float = 3.0
     heading_radps: float = 0.25
     heading_weight: float = 0.5
+    # speeding up, and slowing for anything but a stop, at most this (m/s^2): a base
+    # pitches when it accelerates, and the sensors see the floor move (see policy.py)
+    accel_mps2: float = 0.25
 
 
 @dataclass(frozen=True)
@@ -394,6 +397,7 @@ def _policy(r: Reader | None) -> PolicyConfig:
         beside_mps=r.number("beside_mps", d.beside_mps, min=0.0, max=0.5),
         max_turn_s=r.number("max_turn_s", d.max_turn_s, min=0.5, max=60.0),
         heading_radps=r.number("heading_radps", d.heading_radps, min=0.0, max=2.0),
+        accel_mps2=r.number("accel_mps2", d.accel_mps2, min=0.0, max=20.0),
         heading_weight=r.number("heading_weight", d.heading_weight, min=0.0, max=10.0),
     )
     if p.enter_k > p.enter_n:

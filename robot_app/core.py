@@ -14,7 +14,8 @@ validation stretch and may go back to ``calibrating`` for more frames (or refuse
 Safety rules that live here (so they replay exactly): a sensor without a frame for
 ``sensor_timeout_s`` (judged at each frame, and at ``tick`` when no frame comes), or one
 reported down, stops the robot until all sensors are fresh; during calibration the robot
-drives straight at the calibration speed and stops to fit.
+drives straight at the calibration speed and stops to fit; every command's forward speed
+is ramped at ``policy.accel_mps2`` except a stop, which is sent at once (``robot_app.ramp``).
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from robot_app.calibration import Calibrator, fit_detectors, validate_detector
 from robot_app.config import AppConfig
 from robot_app.floor_change import FloorGeometry
 from robot_app.policy import Policy
+from robot_app.ramp import SpeedRamp
 from robot_app.records import Command, Decision, Detection, Event
 from robot_app.sensor_models import SensorDetector
 
@@ -110,6 +112,7 @@ class Core:
             cfg.calibration.time_limit_s,
         )
         self.fault_reason: str | None = None
+        self.ramp = SpeedRamp(cfg.policy.accel_mps2)
         self.floors: dict[str, FloorGeometry] = {}  # each sensor's floor geometry (learning)
         self.learned: dict[str, list[Frame]] = {s: [] for s in self.sensors}
         self.learning: _Learning | None = None
@@ -174,7 +177,7 @@ class Core:
         stale = self._stale(now_s)
         if stale and self.state != "stopped":
             self._hold(now_s, stale)
-            return Command(0.0, 0.0, "stopped", self._stale_reason(stale))
+            return self._send(Command(0.0, 0.0, "stopped", self._stale_reason(stale)), now_s)
         return None
 
     def next_tick_s(self) -> float | None:
@@ -209,7 +212,19 @@ class Core:
         self._set_state(t_s, "stopped", self._stale_reason(stale))
 
     def on_frame(self, frame: Frame) -> tuple[int, Command]:
-        """Process one frame; returns its sequence number and the command for now."""
+        """Process one frame; returns its sequence number and the command for now (its
+        forward speed ramped: ``robot_app.ramp``)."""
+        seq, cmd = self._on_frame(frame)
+        return seq, self._send(cmd, float(frame.t_s))
+
+    def _send(self, cmd: Command, t_s: float) -> Command:
+        """The command as sent: ramped, and told to the policy (its dead reckoning)."""
+        cmd = self.ramp.apply(cmd, t_s)
+        if self.policy is not None:
+            self.policy.commanded(cmd)
+        return cmd
+
+    def _on_frame(self, frame: Frame) -> tuple[int, Command]:
         seq = self.seq
         self.seq += 1
         t = float(frame.t_s)

@@ -291,6 +291,11 @@ class Policy:
         self._blockers = {name: self._make_blocker(name) for name in self.mounts}
         self.map = LocalMap(self.cfg.map_object_s, self.cfg.map_missing_s)
 
+    def commanded(self, cmd: Command) -> None:
+        """The command actually sent (the core's own commands, the ramp): what the dead
+        reckoning integrates when no pose is given."""
+        self._last_cmd = cmd
+
     def is_blocked(self, name: str) -> bool:
         return bool(self._blockers[name].blocked)
 

@@ -7,7 +7,11 @@ frames change against the amplitudes):
 
 - **acceleration** pitches the base: nose up when speeding up, down when braking, by
   ``pitch_per_accel_deg`` per m/s^2 (default 0.5 deg per m/s^2: a 0.5 m/s^2 start tips a
-  sensor 0.25 deg, a few mm of suspension travel over the wheel base);
+  sensor 0.25 deg, a few mm of suspension travel over the wheel base). The suspension
+  does not follow at once: the pitch (and the roll below) follows the acceleration
+  through a first-order lag of ``SUSPENSION_S`` (a body of a few kg on soft tyres rocks at
+  about 1 Hz), so a base that reaches each new speed command within a physics step or
+  two (commands come at the frame rate) pitches by the mean of its bursts, not by each;
 - **turning** rolls it outward by ``roll_per_accel_deg`` per m/s^2 of lateral
   acceleration ``v * omega`` (the same default);
 - **floor roughness** rocks it while it drives: pitch, roll and heave are random
@@ -41,6 +45,7 @@ DEFAULT_ROUGHNESS = 0.4
 REFERENCE_SPEED_MPS = 0.2
 MAX_SPEED_FACTOR = 2.5
 CORRELATION_S = 0.08
+SUSPENSION_S = 0.15  # the lag of the pitch and roll behind the acceleration (an assumption)
 
 
 @dataclass(frozen=True)
@@ -62,6 +67,7 @@ class MountMotion:
         self.spec = spec
         self.rng = rng
         self._noise = np.zeros(3)  # pitch, roll (rad), heave (m), unit-free state
+        self._accel = np.zeros(2)  # forward and lateral acceleration, lagged (m/s^2)
 
     def step(
         self, dt_s: float, v_mps: float, accel_mps2: float, omega_radps: float, material: str | None
@@ -79,10 +85,12 @@ class MountMotion:
             )
         )
         rocking = sd * self._noise
+        lag = 1.0 - math.exp(-dt_s / SUSPENSION_S)
+        self._accel += lag * (np.array([accel_mps2, v_mps * omega_radps]) - self._accel)
         k_p, k_r = math.radians(s.pitch_per_accel_deg), math.radians(s.roll_per_accel_deg)
         return BaseTilt(
-            pitch_rad=-k_p * accel_mps2 + rocking[0],  # speeding up: nose up
-            roll_rad=-k_r * v_mps * omega_radps + rocking[1],  # a left turn rolls it right
+            pitch_rad=-k_p * float(self._accel[0]) + rocking[0],  # speeding up: nose up
+            roll_rad=-k_r * float(self._accel[1]) + rocking[1],  # a left turn rolls it right
             heave_m=rocking[2],
         )
 
