@@ -373,6 +373,10 @@ class SessionSink(Protocol):
     frame (x_m, y_m, yaw_rad) at time ``t_s`` (true pose in sim, odometry on the robot).
     ``model`` is called once per fitted or loaded model with the sensor name, the model
     object and a summary dict (component count, estimated false-positive rate, range).
+    A sink may also have ``local_map(t_s, read)`` (the runner calls it after each
+    frame's decision only on sinks that have it): ``read()`` gives the policy's local
+    map then, ``(x, y, kinds, age_s)`` in the robot frame (``LocalMap.in_robot_frame``);
+    call it only when the map is wanted (it reads the policy as it is when called).
     """
 
     def start(self, info: dict[str, Any]) -> None: ...

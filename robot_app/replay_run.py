@@ -283,6 +283,7 @@ def run_replay(
             "sensors": [dataclasses.asdict(s) for s in sensors],
             "world": w,
             "config": cfg.to_dict(),
+            "cruise_mps": cruise,
             "log_dir": str(session.dir),
             "replay_of": str(logdir),
         },

@@ -32,6 +32,9 @@ LATENCY_WINDOW = 20_000  # frames kept for the latency figures (~30 min at 12 fr
 # How far past the first staleness deadline the runner wakes to tick (Core.tick judges
 # staleness strictly after the limit, and a wakeup right at it would find nothing yet).
 TICK_SLACK_S = 0.002
+# Sink calls a sink may lack (the session log has none of them): ``local_map(t_s, read)``,
+# the policy's local map, ``read()`` giving ``LocalMap.in_robot_frame``'s arrays.
+OPTIONAL_SINK_CALLS = ("local_map",)
 
 
 class Shutdown(BaseException):
@@ -380,10 +383,20 @@ class Runner:
     def _emit_frame(self, calls: list[tuple]) -> None:
         """One frame's records, sink by sink: the session log (first) has the frame and its
         decision before a view that may wait is called, so an interrupt while the view
-        holds up the loop cannot leave a logged frame without its decision."""
+        holds up the loop cannot leave a logged frame without its decision. A sink without
+        an optional call (``OPTIONAL_SINK_CALLS``) is not given it."""
         for s in self.sinks:
             for what, *args in calls:
+                if what in OPTIONAL_SINK_CALLS and not hasattr(s, what):
+                    continue
                 self._call(s, what, *args)
+
+    def _map_reader(self, t_s: float) -> Callable[[], tuple]:
+        """What a sink's ``local_map`` reads, when it wants it: the policy's local map at
+        ``t_s`` in the robot frame (``LocalMap.in_robot_frame``), read from the policy
+        as it is then (the sinks are called right after the frame's decision)."""
+        policy = self.core.policy
+        return lambda: policy.map.in_robot_frame(policy.pose, t_s)
 
     def _events(self) -> None:
         for ev in self.core.drain_events():
@@ -548,6 +561,7 @@ class Runner:
             calls.append(("decision", dec))
             if pose is not None:
                 calls.append(("pose", frame.t_s, pose))
+            calls.append(("local_map", frame.t_s, self._map_reader(frame.t_s)))
             self._emit_frame(calls)
             if self.keep:
                 result.decisions.append(dec)

@@ -170,6 +170,7 @@ class Drawer:
             rr.TextLog(f"session start: {mode}, sensors {', '.join(names)}{where}", level="INFO"),
         )
         self._log_robot_body()
+        self._log_path_zones(f.get("path_check"))
         self._log_pose()
         for name in names:
             self._log_zones(name)
@@ -400,6 +401,47 @@ class Drawer:
             ),
             static=True,
         )  # fmt: skip
+
+    def _log_path_zones(self, check: dict[str, Any] | None) -> None:
+        """The policy's stop, approach and beside zones around the robot (robot frame,
+        static: they move with the robot's transform)."""
+        if not check or not check.get("zones"):
+            return
+        names = list(check["zones"])
+        self._log(
+            f"{L.MAP}/robot/path_zones",
+            rr.LineStrips2D(
+                [_v(np.asarray(check["zones"][n], float)) for n in names],
+                colors=[geo.PATH_ZONE_RGB.get(n, (120, 120, 120)) for n in names],
+                radii=0.003,
+                labels=names,
+                show_labels=False,
+                draw_order=5.5,
+            ),
+            static=True,
+        )
+
+    def _on_local_map(self, f: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        """The policy's located deviations (robot frame), coloured by kind, fading with
+        age; each labelled with its kind and age."""
+        self._time(float(f["t_s"]))
+        xy = np.asarray(arrays["xy"], float).reshape(-1, 2)
+        kind = np.asarray(arrays["kind"], int)
+        age = np.asarray(arrays["age_s"], float)
+        labels = [
+            f"{geo.MAP_LABEL[geo.MAP_KINDS[min(k, len(geo.MAP_KINDS) - 1)]]} {a:.1f} s"
+            for k, a in zip(kind, age, strict=True)
+        ]
+        self._log(
+            f"{L.MAP}/robot/local_map",
+            rr.Points2D(
+                _v(xy),
+                colors=geo.map_points_rgba(kind, age, arrays["ttl_s"]),
+                radii=0.015,
+                labels=labels,
+                draw_order=7.0,
+            ),
+        )
 
     def _log_zones(self, name: str) -> None:
         """The zones' outlines in the robot frame (again only when their shape changed,

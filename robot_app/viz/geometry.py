@@ -308,3 +308,75 @@ def _runs(q: np.ndarray, flag: np.ndarray, kind: str, drop: np.ndarray) -> list[
         if run.size >= 2:
             out.append({"points": q[run], "kind": kind, "drop_m": float(np.max(drop[run]))})
     return out
+
+
+# -- the local map and the path check ---------------------------------------------------
+MAP_KINDS = ("object", "missing", "unknown")  # robot_app.local_map's kinds, in code order
+MAP_RGB = {"object": (230, 40, 40), "missing": (140, 40, 210), "unknown": (240, 150, 20)}
+MAP_LABEL = {"object": "object", "missing": "cliff/divot", "unknown": "deviation"}
+
+
+def map_points_rgba(kinds: np.ndarray, age_s: np.ndarray, ttl_s: np.ndarray) -> np.ndarray:
+    """``(n, 4) uint8``: each located deviation in its kind's colour (``MAP_RGB``, by
+    index into ``MAP_KINDS``), fading from opaque when seen to a quarter when forgotten."""
+    k = np.clip(np.asarray(kinds, int), 0, len(MAP_KINDS) - 1)
+    rgb = np.array([MAP_RGB[n] for n in MAP_KINDS], np.uint8)[k]
+    ttl = np.maximum(np.asarray(ttl_s, float), 1e-9)
+    left = np.clip(1.0 - np.asarray(age_s, float) / ttl, 0.0, 1.0)
+    alpha = np.round(64 + 191 * left).astype(np.uint8)
+    return np.concatenate([rgb.reshape(-1, 3), alpha.reshape(-1, 1)], axis=1)
+
+
+PATH_ZONE_RGB = {
+    "stop": (220, 30, 30),
+    "stop (missing returns)": (140, 40, 210),
+    "approach": (240, 150, 20),
+    "beside left": (230, 200, 40),
+    "beside right": (230, 200, 40),
+}
+
+
+def path_zones(policy: Mapping[str, Any], cruise_mps: float, n: int = 24) -> dict[str, np.ndarray]:
+    """The policy's path check (``robot_app.policy``, ``Policy._lane_gaps`` and
+    ``_decide``) as closed outlines in the robot frame, ``name -> (k, 2)``, from the
+    config's ``policy`` section (``robot_radius_m``, ``stop_margin_m``,
+    ``slow_margin_m``, ``stop_gap_m``, ``missing_margin_m``, ``approach_s``) and the
+    bounded cruise speed:
+
+    - ``stop``: the round footprint swept ahead until ``stop_gap_m`` past its front edge,
+      ``stop_margin_m`` wider on each side (the stop lane); a point in it stops the robot
+      and turns it in place;
+    - ``stop (missing returns)``: the same, ``missing_margin_m`` further (a cliff or
+      divot counts that much nearer);
+    - ``approach``: the stop lane on until the speed bound ``gap / approach_s`` reaches
+      the cruise speed: a point in it slows the robot;
+    - ``beside left`` / ``beside right``: the slow lane, ``slow_margin_m`` beside the
+      footprint and as far ahead as the approach: a point in it slows the robot to
+      ``beside_mps`` without turning it.
+    """
+    r = float(policy["robot_radius_m"])
+    w = r + float(policy["stop_margin_m"])
+    slow_w = r + float(policy["slow_margin_m"])
+    gap = float(policy["stop_gap_m"])
+    reach = float(policy["approach_s"]) * max(float(cruise_mps), 0.0)
+    phi = np.linspace(math.pi / 2, -math.pi / 2, 2 * n + 1)  # the front edge, left to right
+    front = np.stack([r * np.cos(phi), r * np.sin(phi)], axis=1)
+
+    def lane(ahead_m: float) -> np.ndarray:
+        """The stop lane up to ``ahead_m`` past the front edge: straight beside the
+        footprint (where ``|y| > r`` the edge is at x = 0), round in front of it."""
+        top = np.vstack([[ahead_m, w], front + [ahead_m, 0.0], [ahead_m, -w]])
+        return np.vstack([[-r, w], top, [-r, -w], [-r, w]])
+
+    far = r + reach + gap  # how far ahead the slow lane reaches (its points' x)
+    out = {
+        "stop": lane(gap),
+        "stop (missing returns)": lane(gap + float(policy["missing_margin_m"])),
+        "approach": lane(gap + reach),
+    }
+    if slow_w > w:
+        for name, s in (("beside left", 1.0), ("beside right", -1.0)):
+            out[name] = np.array(
+                [[-r, s * w], [far, s * w], [far, s * slow_w], [-r, s * slow_w], [-r, s * w]]
+            )
+    return out

@@ -134,3 +134,34 @@ def model_view(model: Any) -> tuple[dict[str, Any], np.ndarray] | None:
         "norm_range": str(model.norm_range),
     }
     return fields, means
+
+
+def path_check(info: Mapping[str, Any]) -> dict[str, Any] | None:
+    """The policy's path-check zones and map lifetimes from a session's ``info``
+    (``info["config"]["policy"]``, ``info["cruise_mps"]``, else the config's cruise
+    speed): ``{"zones": {name: [[x, y], ...]}, "ttl_s": {kind: seconds}}`` in the robot
+    frame (``geometry.path_zones``); None when the info has no policy config."""
+    from robot_app.viz.geometry import path_zones
+
+    pol = (info.get("config") or {}).get("policy")
+    if not isinstance(pol, Mapping):
+        return None
+    cruise = info.get("cruise_mps")
+    cruise = float(pol.get("cruise_mps", 0.0) if cruise is None else cruise)
+    zones = path_zones(pol, cruise)
+    ttl = {"object": float(pol["map_object_s"]), "unknown": float(pol["map_object_s"]),
+           "missing": float(pol["map_missing_s"])}  # fmt: skip
+    return {"zones": {k: v.tolist() for k, v in zones.items()}, "ttl_s": ttl}
+
+
+def map_arrays(x, y, kinds, age_s, ttl_s: Mapping[str, float]) -> dict[str, np.ndarray]:
+    """``LocalMap.in_robot_frame``'s ``(x, y, kinds, age_s)`` as the view's arrays:
+    ``xy (n, 2)``, ``kind (n,) uint8`` (index into ``geometry.MAP_KINDS``; another kind
+    counts as ``unknown``), ``age_s`` and each point's lifetime ``ttl_s``."""
+    from robot_app.viz.geometry import MAP_KINDS
+
+    code = {k: i for i, k in enumerate(MAP_KINDS)}
+    k = np.array([code.get(str(s), code["unknown"]) for s in kinds], np.uint8)
+    life = np.array([float(ttl_s.get(MAP_KINDS[i], 0.0)) for i in k], float)
+    xy = np.stack([np.asarray(x, float), np.asarray(y, float)], axis=1).reshape(-1, 2)
+    return {"xy": xy, "kind": k, "age_s": np.asarray(age_s, float).ravel(), "ttl_s": life}

@@ -23,7 +23,10 @@ it, then terminates it.
 Only the histogram sensor's histograms go to the view process, at most once per
 ``histogram_interval_s`` of sensor time, with the model's component means and
 pre-processing settings once per model; poses at most once per ``pose_interval_s``
-(the last one of a run always).
+(the last one of a run always), and the policy's local map (``local_map``: its located
+deviations with their kind and age, robot frame) as often, at the same times: it is
+drawn under the robot, with the path check's zones (``geometry.path_zones``, from the
+session's policy config, sent once with ``start``).
 """
 
 from __future__ import annotations
@@ -42,14 +45,14 @@ from drivers.errors import ConfigError
 from robot_app.records import Decision, Detection, Event
 from robot_app.viz import child
 from robot_app.viz.outbox import Outbox
-from robot_app.viz.prepare import model_summary, model_view, sensor_dicts
+from robot_app.viz.prepare import map_arrays, model_summary, model_view, path_check, sensor_dicts
 from robot_app.viz.spec import RerunSpec
 from robot_app.viz.wire import FROM_VIEW, ViewMessageError, decode, encode
 
 log = logging.getLogger(__name__)
 
-DROPPABLE = ("frame", "detection", "decision", "pose")
-KINDS = ("start", "frame", "detection", "decision", "event", "pose", "model")
+DROPPABLE = ("frame", "detection", "decision", "pose", "local_map")
+KINDS = ("start", "frame", "detection", "decision", "event", "pose", "model", "local_map")
 
 __all__ = ["DROPPABLE", "RerunSink", "model_summary", "sensor_dicts"]
 
@@ -151,6 +154,9 @@ class RerunSink:
         self._model_sent: dict[str, Any] = {}
         self._pose_t_s = -math.inf
         self._pose_later: tuple[float, Any] | None = None
+        self._map_t_s = -math.inf
+        self._map_later: tuple[float, Any] | None = None
+        self._map_ttl_s: dict[str, float] = {}
         self._closed_reply: dict[str, Any] | None = None
         self._start_child(spec, app_id, recording_id, float(start_timeout_s))
         self._out = Outbox(
@@ -335,7 +341,9 @@ class RerunSink:
                 "histogram_sensor": hist,
                 "world": _world_doc(info.get("world")),
                 "robot_radius_m": info.get("robot_radius_m"),
+                "path_check": path_check(info),
             }
+            self._map_ttl_s = dict((fields["path_check"] or {}).get("ttl_s") or {})
         except Exception as err:
             self._error("start", err)
             return
@@ -444,6 +452,31 @@ class RerunSink:
         self._pose_t_s = t
         self._put("pose", {"t_s": t, "pose": p})
 
+    def local_map(self, t_s: float, read: Any) -> None:
+        """The policy's local map at ``t_s``: ``read()`` gives ``(x, y, kinds, age_s)``
+        in the robot frame (``LocalMap.in_robot_frame``); it is called only when a map
+        is due (at most once per ``pose_interval_s``, on the same schedule as poses, so
+        the points are drawn with the pose they were read at)."""
+        try:
+            t = float(t_s)
+        except Exception as err:
+            self._error("local_map", err)
+            return
+        if t - self._map_t_s < self.pose_interval_s:
+            self._map_later = (t, read)  # drawn with the next one due, or at close
+            return
+        self._send_map(t, read)
+
+    def _send_map(self, t: float, read: Any) -> None:
+        self._map_later = None
+        self._map_t_s = t
+        try:
+            arrays = map_arrays(*read(), self._map_ttl_s)
+        except Exception as err:
+            self._error("local_map", err)
+            return
+        self._put("local_map", {"t_s": t}, arrays)
+
     def model(self, sensor: str, model: Any, summary: dict[str, Any]) -> None:
         try:
             info = model_summary(model, summary)
@@ -462,6 +495,8 @@ class RerunSink:
         deadline = time.monotonic() + float(timeout_s)
         if self._pose_later is not None:
             self._send_pose(*self._pose_later)
+        if self._map_later is not None:
+            self._send_map(*self._map_later)
         self._closed = True
         self._put(
             "close",

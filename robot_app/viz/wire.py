@@ -46,6 +46,7 @@ TO_VIEW = frozenset(
         "pose",
         "model",
         "model_view",
+        "local_map",
         "close",
     }
 )
