@@ -26,6 +26,12 @@ class SensorDisconnected(DriverError):
     """The sensor's port vanished (unplugged cable, closed device)."""
 
 
+class BaseSensorsSilent(DriverError):
+    """A drive base's own sensor stream (bumpers, wheel drops, cliff sensors) has gone
+    silent: a bump or a cliff would go unseen. The command link may still work and the
+    stream may come back; what to do meanwhile is the caller's policy."""
+
+
 class EndOfStream(DriverError):
     """A finite source (a replayed log) has no more frames."""
 

@@ -19,7 +19,7 @@ from typing import Any
 
 from drivers.base import NullBase
 from drivers.clock import ManualClock
-from drivers.errors import ConfigError, FrameLogError, ModelFileError
+from drivers.errors import BaseSensorsSilent, ConfigError, FrameLogError, ModelFileError
 from drivers.framelog import FrameLogReader
 from drivers.schema import load_yaml
 from robot_app.calibration import (
@@ -42,7 +42,7 @@ from robot_app.logbook import (
     read_decisions,
     read_events,
 )
-from robot_app.records import Decision
+from robot_app.records import Decision, Event
 from robot_app.runner import ReplaySource, Runner, SensorNotice
 from robot_app.session import (
     Counter,
@@ -101,6 +101,34 @@ def notices_from_events(logdir: Path) -> list[SensorNotice]:
                 )
             )
     return out
+
+
+class RecordedBase(NullBase):
+    """The recording's drive base as far as the decisions need it: its sensor stream's
+    silences (``Runner``'s events with ``device: base``), replayed by frame. ``check``
+    raises ``BaseSensorsSilent`` for the frames whose commands the recording held, so
+    the replayed decisions hold the same ones; ``seq()`` gives the frame being decided."""
+
+    def __init__(self, events: list[Event], seq: Callable[[], int]) -> None:
+        super().__init__()
+        self._seq = seq
+        self.spans: list[tuple[int, float]] = []
+        start = None
+        for ev in events:
+            if ev.data.get("device") != "base" or not isinstance(ev.data.get("from_seq"), int):
+                continue
+            if ev.kind == "stale" and start is None:
+                start = ev.data["from_seq"]
+            elif ev.kind == "reconnect" and start is not None:
+                self.spans.append((start, ev.data["from_seq"]))
+                start = None
+        if start is not None:
+            self.spans.append((start, math.inf))
+
+    def check(self) -> None:
+        q = self._seq()
+        if any(a <= q < b for a, b in self.spans):
+            raise BaseSensorsSilent("the recorded drive base's sensors were silent")
 
 
 def compare(recorded: list[Decision], replayed: list[Decision]) -> tuple[bool, str]:
@@ -291,7 +319,7 @@ def run_replay(
     rec_pose = {d.seq: d.pose for d in recorded if d.pose is not None}
     if run.get("mode") == "sim":  # the policy's map moved with the true pose (sim_run)
         core.pose_fn = lambda: rec_pose.get(core.seq - 1)
-    base = NullBase()
+    base = RecordedBase(list(read_events(logdir)), lambda: core.seq - 1)
     runner = Runner(
         core,
         source,
@@ -302,6 +330,7 @@ def run_replay(
         progress=progress,
         realtime=realtime,
         keep_decisions=True,
+        base_silent_wait_s=math.inf,  # the recording's end says when the robot gave up
     )
     result = runner.run()
     ok, message = compare(recorded, result.decisions)

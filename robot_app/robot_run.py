@@ -30,7 +30,7 @@ from robot_app.config import AppConfig
 from robot_app.core import Core
 from robot_app.progress import ProgressSink
 from robot_app.records import Event
-from robot_app.runner import Runner, ThreadedSource, drop_summary
+from robot_app.runner import BASE_SILENT_WAIT_S, Runner, ThreadedSource, drop_summary
 from robot_app.session import (
     Counter,
     build_policy,
@@ -116,9 +116,11 @@ def run_robot(
     sinks: list[Any] | None = None,
     progress: Callable[[str], None] | None = None,
     stop: threading.Event | None = None,
+    base_silent_wait_s: float = BASE_SILENT_WAIT_S,
 ) -> dict[str, Any]:
     """One session on the robot; returns its summary. ``stop`` set ends it (like the
-    end of ``duration_s``)."""
+    end of ``duration_s``). ``base_silent_wait_s``: how long the robot waits, stopped,
+    for the Create 2's silent sensor stream to come back (``Runner``)."""
     if not cfg.sensors:
         raise ConfigError(f"{cfg.source}: sensors: the robot needs at least one sensor")
     check_ranges(list(cfg.sensors))
@@ -232,6 +234,7 @@ def run_robot(
             on_fitted=fitted,
             progress=progress,
             stop=stop,
+            base_silent_wait_s=base_silent_wait_s,
         )
         result = runner.run()
         summary = summarise(

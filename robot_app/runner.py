@@ -20,7 +20,13 @@ from typing import Any
 
 from drivers.base import DriveBase
 from drivers.clock import Clock
-from drivers.errors import DriverError, EndOfStream, SensorDisconnected, SensorTimeout
+from drivers.errors import (
+    BaseSensorsSilent,
+    DriverError,
+    EndOfStream,
+    SensorDisconnected,
+    SensorTimeout,
+)
 from drivers.sensor import RangeSensor
 from drivers.tmf8820.frame import Frame
 from robot_app.core import Core
@@ -35,6 +41,10 @@ TICK_SLACK_S = 0.002
 # Sink calls a sink may lack (the session log has none of them): ``local_map(t_s, read)``,
 # the policy's local map, ``read()`` giving ``LocalMap.in_robot_frame``'s arrays.
 OPTIONAL_SINK_CALLS = ("local_map",)
+# How long the robot waits, stopped, for a drive base's silent sensor stream (bumpers,
+# cliff sensors) to come back before the run ends as a hardware error.
+BASE_SILENT_WAIT_S = 5.0
+BASE_HELD = "the drive base's bumper and cliff sensors are silent: held stopped"
 
 
 class Shutdown(BaseException):
@@ -309,6 +319,8 @@ class RunResult:
     frames: dict[str, int] = field(default_factory=dict)
     duration_s: float = 0.0
     exit_code: int = 0
+    # each time the base's own sensors went silent: {"from_s", "for_s", "resumed"}
+    base_silences: list[dict] = field(default_factory=list)
 
 
 class Runner:
@@ -319,6 +331,15 @@ class Runner:
     (the session saves them); ``realtime`` paces a simulated clock to the wall clock;
     ``keep_decisions`` keeps them in memory (tests, replay's comparison); ``stop`` (an
     event) ends the run at the next frame or wakeup once set (reason "stop requested").
+
+    The base's own sensors (``DriveBase.check`` raising ``BaseSensorsSilent``: a
+    Create 2 whose stream went silent, bumps and cliffs unseen): the wheels are stopped
+    at once and every command is held at zero (decisions say so: ``stopped``,
+    ``BASE_HELD``) while the policy goes on; if the stream is back within
+    ``base_silent_wait_s`` the robot drives on, else the run ends as a hardware error
+    (exit 3) naming the device. An event marks each change (``stale``, then
+    ``reconnect`` or the fault), with ``from_seq``: the first frame whose command it
+    held (replay holds the same ones); ``RunResult.base_silences`` lists them.
 
     Waiting for a frame: until the first sensor could go stale (``Core.next_tick_s``,
     plus ``TICK_SLACK_S``), the end of ``duration_s``, or at most ``poll_s``, whichever
@@ -343,6 +364,7 @@ class Runner:
         keep_decisions: bool = False,
         poll_s: float = 0.5,
         stop: threading.Event | None = None,
+        base_silent_wait_s: float = BASE_SILENT_WAIT_S,
     ) -> None:
         self.core, self.source, self.base, self.clock = core, source, base, clock
         self.sinks = sinks
@@ -354,6 +376,9 @@ class Runner:
         self.keep = keep_decisions
         self.poll_s = poll_s
         self.stop = stop
+        self.base_silent_wait_s = float(base_silent_wait_s)
+        self._base_silent_since: float | None = None
+        self.base_silences: list[dict] = []
         self.frames: dict[str, int] = {}
         self.last_command = Command(0.0, 0.0, core.state, "start")
         self._t0_s: float | None = None  # the run's start on its clock (for progress lines)
@@ -415,17 +440,62 @@ class Runner:
                 t = ev.t_s - self._t0_s if self._t0_s is not None else ev.t_s
                 self.progress(f"[{t:8.2f} s] {ev.message}")
 
-    def _send(self, cmd: Command) -> None:
-        """Send ``cmd``, then ask the base whether it can still be trusted (a link that
-        takes no bytes, a silent bumper stream): ``DriverError`` ends the run."""
+    def _send(self, cmd: Command, for_seq: int | None = None) -> Command:
+        """Check the base, then send ``cmd`` (held at zero while the base's sensors are
+        silent); returns the command sent. ``for_seq``: the frame it answers (None: the
+        next one). A base that can no longer be trusted (a link that takes no bytes, a
+        stream lost or silent past ``base_silent_wait_s``): ``DriverError`` ends the run."""
+        if self._check_base(for_seq):
+            cmd = Command(0.0, 0.0, "stopped", BASE_HELD)
         self.base.drive(cmd.v_mps, cmd.omega_radps)
         self.last_command = cmd
-        self._check_base()
+        return cmd
 
-    def _check_base(self) -> None:
+    def _check_base(self, for_seq: int | None = None) -> bool:
+        """Whether the base's own sensors are silent (the robot is held); the first time,
+        the wheels are stopped here and then. ``DriverError`` if it cannot be trusted."""
         check = getattr(self.base, "check", None)
-        if check is not None:
+        if check is None:
+            return False
+        now = self.clock.now()
+        seq = self.core.seq if for_seq is None else for_seq
+        try:
             check()
+        except BaseSensorsSilent as err:
+            wait = self.base_silent_wait_s
+            if self._base_silent_since is None:
+                self._stop_motors()  # first: nothing else happens before the wheels stop
+                self._base_silent_since = now
+                since_start = now - (self._t0_s if self._t0_s is not None else now)
+                self.base_silences.append({"from_s": since_start, "for_s": None, "resumed": False})
+                self._base_event(
+                    now, "stale", f"{err}; wheels stopped, waiting up to {wait:g} s for it", seq
+                )
+            elif now - self._base_silent_since > wait:
+                self.base_silences[-1]["for_s"] = now - self._base_silent_since
+                raise DriverError(f"{err}; it did not come back within {wait:g} s") from err
+            return True
+        if self._base_silent_since is not None:
+            gap = now - self._base_silent_since
+            self.base_silences[-1].update(for_s=gap, resumed=True)
+            self._base_silent_since = None
+            hazards = self.base.hazards()
+            if hazards:  # pressed meanwhile: this command stays held, the fault follows
+                msg = f"the drive base's sensor stream is back after {gap:.2f} s: " + (
+                    "; ".join(hazards)
+                )
+                self._base_event(now, "reconnect", msg, seq + 1)
+                return True
+            msg = f"the drive base's sensor stream is back after {gap:.2f} s: driving on"
+            self._base_event(now, "reconnect", msg, seq)
+        return False
+
+    def _base_event(self, t_s: float, kind: str, message: str, seq: int) -> None:
+        log.warning("%s", message)
+        self._emit("event", Event(t_s, kind, message, {"device": "base", "from_seq": seq}))
+        if self.progress:
+            t = t_s - self._t0_s if self._t0_s is not None else t_s
+            self.progress(f"[{t:8.2f} s] {message}")
 
     def _tick(self) -> None:
         """No frame for the core: judge staleness now, and check the base."""
@@ -484,6 +554,7 @@ class Runner:
             if prev_int is not None:
                 signal.signal(signal.SIGINT, prev_int)
             result.frames = dict(self.frames)
+            result.base_silences = [dict(g) for g in self.base_silences]
             result.duration_s = self.clock.now() - t0
             known = [*result.faults, *(f"hardware error: {f}" for f in result.faults)]
             if self.core.fault_reason and self.core.fault_reason not in known:
@@ -547,7 +618,7 @@ class Runner:
             frame = item
             t_in = time.perf_counter()
             seq, cmd = core.on_frame(frame)
-            self._send(cmd)
+            cmd = self._send(cmd, seq)
             self.latency_s.append(time.perf_counter() - t_in)
             self.age_s.append(self.clock.now() - frame.t_s)
             self.frames[frame.sensor] = self.frames.get(frame.sensor, 0) + 1

@@ -101,6 +101,8 @@ def summarise(result: RunResult, runner: Runner, extra: dict[str, Any]) -> dict[
             "max": float(lat.max()),
         },
     }
+    if result.base_silences:  # the drive base's own sensors went silent: when, how long
+        out["base_sensors_silent"] = [dict(g) for g in result.base_silences]
     out.update(extra)
     return out
 

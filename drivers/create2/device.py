@@ -25,9 +25,10 @@ tries, each write bounded the same way (a real port's close may then wait the ke
 A reader thread parses the stream (``protocol.StreamParser``): ``hazards()`` gives the
 bumpers, wheel drops and cliff sensors of the latest frame, ``odometry()`` the pose
 integrated from the encoder counts (wrap-safe), ``stream_age_s()`` how old the latest
-frame is, and ``check()`` raises ``DriverError`` when the stream is gone silent for
-``stream_timeout_s`` (default 1 s, 66 frames; bumpers and cliff sensors unseen) or
-lost, or the link failed. The driver reports; what to do about it is the caller's
+frame is, and ``check()`` raises ``DriverError`` when the stream is lost or the link
+failed, and ``BaseSensorsSilent`` (a ``DriverError``) while it is silent for more than
+``stream_timeout_s`` (default 1 s, 66 frames; bumpers and cliff sensors unseen; it
+clears by itself when frames come again). The driver reports; what to do about it is the caller's
 policy. (In Safe mode the robot itself also stops and drops to Passive on a cliff or
 wheel drop.)
 
@@ -58,7 +59,7 @@ except ImportError:  # not a POSIX host: pyserial's own timed write
 from drivers.base import DriveBase, check_velocities, finite_in, wheel_speeds
 from drivers.clock import Clock, MonotonicClock
 from drivers.create2 import protocol as oi
-from drivers.errors import DriverError
+from drivers.errors import BaseSensorsSilent, DriverError
 
 log = logging.getLogger(__name__)
 
@@ -278,8 +279,9 @@ class Create2(DriveBase):
         return None if t is None else self._clock.now() - t
 
     def check(self) -> None:
-        """``DriverError`` if the link failed, the sensor stream was lost, or no stream
-        frame came for ``stream_timeout_s`` (then bumps and cliffs go unseen)."""
+        """``DriverError`` if the link failed or the sensor stream was lost (a read
+        error); ``BaseSensorsSilent`` (a ``DriverError``) if no stream frame came for
+        ``stream_timeout_s`` (then bumps and cliffs go unseen; it may come back)."""
         if self.failed:
             raise DriverError(self.failed)
         if not self._stream:
@@ -290,7 +292,7 @@ class Create2(DriveBase):
         silent = self._clock.now() - self._stream_asked_t if age is None else age
         if silent > self.stream_timeout_s:
             what = "since it was asked for" if age is None else f"for {age:.2f} s"
-            raise DriverError(
+            raise BaseSensorsSilent(
                 f"Create 2 on {self.port}: no sensor stream frame {what} (limit "
                 f"{self.stream_timeout_s:g} s): bumpers and cliff sensors unseen"
             )

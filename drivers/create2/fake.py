@@ -11,7 +11,8 @@ Passive, where Drive Direct is ignored until Safe or Full again (``safe_mode_rea
 Faults on demand: ``stop_reading()`` (the robot takes no more bytes: the driver's writes
 block, as when the robot is off behind its USB adapter; ``resume_reading()`` ends it),
 ``silence_stream()`` (no more
-stream frames, the link otherwise fine), ``unplug()`` (the cable is pulled).
+stream frames, the link otherwise fine; ``resume_stream()`` sends them again),
+``unplug()`` (the cable is pulled).
 """
 
 from __future__ import annotations
@@ -150,6 +151,10 @@ class FakeCreate2:
     def silence_stream(self) -> None:
         """Send no more stream frames (the motors and the command link go on)."""
         self.stream_silent = True
+
+    def resume_stream(self) -> None:
+        """Send stream frames again (if it was asked for one)."""
+        self.stream_silent = False
 
     def unplug(self) -> None:
         """Pull the cable: the driver's next read or write fails."""

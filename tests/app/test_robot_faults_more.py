@@ -235,7 +235,9 @@ def test_a_create2_that_stops_reading_ends_the_run_as_a_hardware_fault(rig, tmp_
 
 
 def test_a_silent_create2_stream_is_a_fault_before_a_bump_goes_unseen(rig, tmp_path):
-    """Before: the stream went silent, the bumper was pressed, the robot drove on."""
+    """Before: the stream went silent, the bumper was pressed, the robot drove on. (It
+    now waits, stopped, for the stream: tests/app/test_robot_base_stream.py; here the
+    stream never comes back and the wait is short.)"""
     cfg = write_config(tmp_path, rig.sensors, rig.base.port)
 
     def silence(w):
@@ -244,7 +246,7 @@ def test_a_silent_create2_stream_is_a_fault_before_a_bump_goes_unseen(rig, tmp_p
 
     watch = Watch().when(lambda w: w.driving(5), silence)
     watch.stop_when(lambda w: len(w.since("fault") or ()) > 0 or w.driving(2000))
-    s = run_robot(cfg, duration_s=CAP_S, sinks=[watch], stop=watch.stop)
+    s = run_robot(cfg, duration_s=CAP_S, sinks=[watch], stop=watch.stop, base_silent_wait_s=0.5)
     assert s["exit_code"] == 3 and s["reason"] == "hardware error", s
     assert "no sensor stream frame" in s["faults"][0] and rig.base.port in s["faults"][0]
     assert summary_file(s)["exit_code"] == 3
