@@ -469,7 +469,10 @@ class Runner:
                 since_start = now - (self._t0_s if self._t0_s is not None else now)
                 self.base_silences.append({"from_s": since_start, "for_s": None, "resumed": False})
                 self._base_event(
-                    now, "stale", f"{err}; wheels stopped, waiting up to {wait:g} s for it", seq
+                    now,
+                    "stale",
+                    f"{err}; wheels stopped, waiting up to {wait:g} s for it to come back",
+                    seq,
                 )
             elif now - self._base_silent_since > wait:
                 self.base_silences[-1]["for_s"] = now - self._base_silent_since
