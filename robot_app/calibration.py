@@ -10,6 +10,7 @@ ones: the paper's "All" model) and ``models.json`` (kind and range per sensor).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import math
@@ -23,6 +24,7 @@ from drivers.errors import FrameLogError, ModelError, ModelFileError
 from drivers.framelog import FrameLogReader, FrameLogWriter
 from drivers.tmf8820.frame import Frame
 from robot_app.config import DetectorConfig
+from robot_app.floor_union import MAX_FLOORS, FloorUnion, floor_file_stem
 from robot_app.model_set import load_sensor_model, recover_model_set, save_model_set
 from robot_app.sensor_models import SensorDetector, model_input
 
@@ -170,6 +172,8 @@ def _save_models(
             "hash": d.hash,
             "frames": len(frames.get(name, [])),
         }
+        if isinstance(d, FloorUnion):  # learned floors: one file each, in order
+            index[name]["floors"] = [m.hash for m in d.members]
     cal = directory / CALIBRATION_FRAMES
     tmp = cal.with_suffix(".tmp")
     tmp.unlink(missing_ok=True)
@@ -221,15 +225,41 @@ def load_models(
                 f"{directory}: the model of {name!r} was fitted for range {entry['range_m']} m; "
                 f"the config asks for {ranges_m[name]} m (recalibrate, or change range_m)"
             )
-        det = load_sensor_model(directory, name, kind, ranges_m[name])
-        if entry.get("hash") and det.hash != entry["hash"]:
+        floors = entry.get("floors")
+        if floors is None:
+            out[name] = _load_floor(directory, name, 0, kind, ranges_m[name], entry.get("hash"))
+            continue
+        if not (isinstance(floors, list) and 1 <= len(floors) <= MAX_FLOORS):
             raise ModelFileError(
-                f"{directory / f'{name}.npz'}: its model (hash {det.hash}) is not the one "
-                f"{INDEX} records for {name!r} (hash {entry['hash']}): the file was replaced "
-                "or changed; recalibrate, or restore the folder as it was saved"
+                f"{directory / INDEX}: {name!r}.floors must list 1 to {MAX_FLOORS} model "
+                f"hashes, got {floors!r}"
             )
-        out[name] = det
+        members = [
+            _load_floor(directory, name, k, kind, ranges_m[name], h) for k, h in enumerate(floors)
+        ]
+        out[name] = FloorUnion(members)
+        if entry.get("hash") and out[name].hash != entry["hash"]:
+            raise ModelFileError(
+                f"{directory / INDEX}: the floors of {name!r} hash to {out[name].hash}, "
+                f"not the {entry['hash']} it records: the index was edited"
+            )
     return out
+
+
+def _load_floor(
+    directory: Path, sensor: str, k: int, kind: str, range_m: float, expected: str | None
+) -> SensorDetector:
+    """Floor ``k`` of ``sensor`` (``floor_union.floor_file_stem``), its hash checked
+    against the one the index records."""
+    stem = floor_file_stem(sensor, k)
+    det = load_sensor_model(directory, stem, kind, range_m)
+    if expected and det.hash != expected:
+        raise ModelFileError(
+            f"{directory / f'{stem}.npz'}: its model (hash {det.hash}) is not the one "
+            f"{INDEX} records for {sensor!r} (hash {expected}): the file was replaced "
+            "or changed; recalibrate, or restore the folder as it was saved"
+        )
+    return dataclasses.replace(det, sensor=sensor) if stem != sensor else det
 
 
 def load_calibration_frames(directory: Path) -> dict[str, list[Frame]]:

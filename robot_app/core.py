@@ -9,7 +9,9 @@ sensor is stale or disconnected: the robot waits until every sensor is fresh aga
 validation stretch and may go back to ``calibrating`` for more frames (or refuse: fault).
 ``learning``: the policy would avoid a plane where the floor is (another material,
 ``robot_app.floor_change``): the robot drives onto it slowly, collecting frames, then
-``fitting`` refits the models with them and it drives on (``policy.learn_new_floors``).
+``fitting`` fits a model of the new floor alone, checks it on the drive's last frames (more
+frames while it does not hold), adds it to each sensor's floors (``robot_app.floor_union``)
+and it drives on (``policy.learn_new_floors``).
 
 Safety rules that live here (so they replay exactly): a sensor without a frame for
 ``sensor_timeout_s`` (judged at each frame, and at ``tick`` when no frame comes), or one
@@ -32,6 +34,7 @@ from drivers.tmf8820.frame import Frame, stack_histograms
 from robot_app.calibration import Calibrator, fit_detectors, validate_detector
 from robot_app.config import AppConfig
 from robot_app.floor_change import FloorGeometry
+from robot_app.floor_union import MAX_FLOORS, FloorUnion
 from robot_app.policy import Policy
 from robot_app.ramp import SpeedRamp
 from robot_app.records import Command, Decision, Detection, Event
@@ -41,7 +44,11 @@ log = logging.getLogger(__name__)
 
 STOP = (0.0, 0.0)
 LEARN_FRAMES = 30  # frames per sensor of a new floor driven onto before it is fitted
-LEARN_VALIDATION = 10  # the last of them check the refitted model
+LEARN_VALIDATION = 10  # the last of them check the new floor's model
+# while that check fails, the drive goes on by LEARN_VALIDATION frames and the model is
+# refitted (the first frames straddle the boundary; the later ones are the floor itself),
+# up to this many frames
+LEARN_MAX_FRAMES = 60
 LEARN_TIME_LIMIT_S = 30.0
 LEARN_COOLDOWN_S = 10.0  # after a refusal, that long before trying to learn again
 COVER_FRAMES = 2  # at the end of the drive onto it, a new floor still deviates in this
@@ -56,16 +63,17 @@ class _Learning:
         self.frames: dict[str, list[Frame]] = {s: [] for s in sensors}
         self.cover: dict[str, deque[bool]] = {s: deque(maxlen=5) for s in sensors}
         self.odd: dict[str, int] = dict.fromkeys(sensors, 0)
+        self.needed = LEARN_FRAMES  # per sensor; extended while the check fails
 
     def add(self, frame: Frame, det: Detection) -> None:
         self.frames[frame.sensor].append(frame)
         self.cover[frame.sensor].append(bool(det.is_deviation))
 
-    def enough(self, n: int) -> bool:
-        return all(len(f) >= n for f in self.frames.values())
+    def enough(self) -> bool:
+        return all(len(f) >= self.needed for f in self.frames.values())
 
-    def progress(self, n: int) -> str:
-        return f"{min(len(f) for f in self.frames.values())}/{n} frames"
+    def progress(self) -> str:
+        return f"{min(len(f) for f in self.frames.values())}/{self.needed} frames"
 
     def cover_text(self) -> str:
         return "; ".join(f"{s} {sum(c)} of {len(c)}" for s, c in self.cover.items())
@@ -335,7 +343,7 @@ class Core:
             lr.add(frame, det)
             if t - lr.t0_s > LEARN_TIME_LIMIT_S:
                 return self._stop_learning(t, "the new floor did not fill the view in time", cmd)
-            if lr.enough(LEARN_FRAMES):
+            if lr.enough():
                 if not lr.covers_view():
                     return self._stop_learning(
                         t,
@@ -349,7 +357,7 @@ class Core:
                 min(self.cfg.policy.slow_mps, self.policy.cruise_mps),
                 0.0,
                 "learning",
-                f"a new floor ahead: driving onto it to learn it ({lr.progress(LEARN_FRAMES)})",
+                f"a new floor ahead: driving onto it to learn it ({lr.progress()})",
             )
         self._plane_like[frame.sensor] = not why
         if why and (det.is_deviation or self.policy.is_blocked(frame.sensor)):
@@ -359,6 +367,8 @@ class Core:
             memory = max(self.cfg.policy.map_object_s, self.cfg.policy.map_missing_s)
             self._learn_cooldown_until = max(self._learn_cooldown_until, t + memory)
         if cmd.state != "avoiding" or t < self._learn_cooldown_until:
+            return cmd
+        if self.floors_learned + 1 >= MAX_FLOORS:  # every sensor has MAX_FLOORS floors
             return cmd
         if not all(self._plane_like.get(s, False) for s in self.sensors):
             return cmd
@@ -385,24 +395,25 @@ class Core:
         return cmd
 
     def _fit_learned(self, t_s: float, progress) -> dict[str, SensorDetector] | None:
-        """Refit every model with the new floor's frames (the paper's "All" model), check
-        it on the last of them, and drive on; if it does not hold, keep the old models."""
+        """Fit a model of the new floor alone on its frames, check it on the last of
+        them, and add it to each sensor's floors (``robot_app.floor_union``: the paper's
+        "All" model as a union, so no floor's model is widened); if it does not hold,
+        keep the old models."""
         lr = self.learning
         self.learning = None
         assert lr is not None
         fit_part = {s: fs[: -LEARN_VALIDATION] for s, fs in lr.frames.items()}
         held = {s: fs[-LEARN_VALIDATION:] for s, fs in lr.frames.items()}
-        base = self.fit_frames()
         try:
             new = fit_detectors(
-                {s: base[s] + fit_part[s] for s in self.sensors},
+                {s: fit_part[s] for s in self.sensors},
                 kind=self.cfg.detector.kind,
                 cfg=self.cfg.detector,
                 ranges_m=self.ranges_m,
                 progress=progress,
             )
         except ModelError as err:
-            return self._learn_failed(t_s, f"the models could not be refitted: {err}")
+            return self._learn_failed(t_s, f"the new floor's models could not be fitted: {err}")
         bad = []
         for name, d in new.items():
             res = validate_detector(
@@ -411,23 +422,38 @@ class Core:
             )
             if not res.ok:
                 bad.append(f"{name}: {res.why()}")
+        if bad and lr.needed + LEARN_VALIDATION <= LEARN_MAX_FRAMES:
+            lr.needed += LEARN_VALIDATION
+            self.learning = lr
+            self._event(
+                t_s,
+                "floor",
+                "the new floor's models do not hold on its last frames ("
+                + "; ".join(bad)
+                + f"): driving on to refit on {lr.needed - LEARN_VALIDATION} frames",
+                extending=True,
+                frames=lr.needed,
+            )
+            self._set_state(t_s, "learning", "more frames of the new floor")
+            return None
         if bad:
-            return self._learn_failed(t_s, "the refitted models do not hold: " + "; ".join(bad))
+            return self._learn_failed(t_s, "the new floor's models do not hold: " + "; ".join(bad))
         for s in self.sensors:
             self.learned[s].extend(lr.frames[s])
-        self.detectors = new
+            self.detectors[s] = FloorUnion.of(self.detectors[s]).add(new[s])
         self._fit_floors()
         self.policy.reset_evidence()
         self.floors_learned += 1
-        n = {s: len(f) for s, f in self.fit_frames().items()}
+        n = {s: len(f) for s, f in fit_part.items()}
         self._event(
             t_s,
             "floor",
-            f"learned a new floor (number {self.floors_learned}); models refitted on "
+            f"learned a new floor (number {self.floors_learned}); a model of it fitted on "
             + ", ".join(f"{s} {k}" for s, k in n.items())
-            + " frames",
+            + f" frames, checked on {LEARN_VALIDATION} more",
             learned=True,
             frames=n,
+            floors=self.floors_learned + 1,
         )
         self._emit_models(t_s)
         self._set_state(t_s, "driving", "new floor learned")
