@@ -121,10 +121,9 @@ class PolicyConfig:
     turn_memory_s: float = 1.5
     decision: str = "budget"  # budget | k_of_n (enter_k of enter_n, an expert setting)
     false_stops_per_hour: float = 1.0  # the robot's budget of false stops on clear floor
-    # a plane where the floor is, of another material: learn it. Off by default: after a
-    # floor is learned the wider model sees a table edge later, and the robot fell off
-    # one in 2 of 3 seeds of a test world (README, "New floors")
-    learn_new_floors: bool = False
+    # a plane where the floor is, of another material: learn it (a model of its own,
+    # robot_app.floor_union; README, "New floors")
+    learn_new_floors: bool = True
     # the local map and the path check (robot_app.local_map, Policy): see policy.py
     map_object_s: float = 3.0
     map_missing_s: float = 8.0

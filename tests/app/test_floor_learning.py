@@ -7,7 +7,6 @@ about rates pooled over frames.
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import pytest
@@ -57,16 +56,10 @@ def _world(tmp_path: Path, name: str) -> Path:
 
 
 def _learning_config():
-    """The shipped config with floor learning on (it is off by default: see README)."""
+    """The shipped config (floor learning is on by default), checked to say so."""
     cfg = load_sim_config(ROOT / "configs/sim.yaml")
-    return cfg.replace(policy=dataclasses.replace(cfg.policy, learn_new_floors=True))
-
-
-KNOWN_FALLS = pytest.mark.xfail(
-    reason="known, why learning is off by default: after learning a floor the wider model "
-    "sees an edge later and the robot has fallen off one (issue 18 left open)",
-    strict=False,
-)
+    assert cfg.policy.learn_new_floors
+    return cfg
 
 
 def _run(tmp_path: Path, name: str, seed: int, duration: float = 90.0):
@@ -90,7 +83,6 @@ def _incidents(summary) -> list:
 
 
 @pytest.mark.slow
-@KNOWN_FALLS
 @pytest.mark.parametrize("seed", SEEDS)
 def test_a_new_floor_at_the_same_height_is_learned_and_crossed(tmp_path, seed):
     s, learned = _run(tmp_path, "new_floor", seed)
@@ -108,7 +100,6 @@ def test_an_object_on_the_new_floor_is_still_avoided(tmp_path, seed):
 
 
 @pytest.mark.slow
-@KNOWN_FALLS
 @pytest.mark.parametrize("seed", SEEDS)
 def test_a_new_floor_that_ends_in_a_cliff_does_not_take_the_robot_over_it(tmp_path, seed):
     s, _ = _run(tmp_path, "new_floor_cliff", seed)
