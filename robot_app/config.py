@@ -138,8 +138,8 @@ class PolicyConfig:
     heading_radps: float = 0.25
     heading_weight: float = 0.5
     # speeding up, and slowing for anything but a stop, at most this (m/s^2): a base
-    # pitches when it accelerates, and the sensors see the floor move (see policy.py)
-    accel_mps2: float = 0.25
+    # pitches when it accelerates, and the sensors see the floor move (robot_app.ramp)
+    accel_mps2: float = 0.1
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,11 @@ speeding up, down when braking), and a sensor looking down at the floor sees the
 move. A model calibrated at a steady speed calls a hard start a deviation, the robot then
 slows for it, braking pitches the base again, and one false block becomes several (seen
 on the simulated dark floor: 7 false avoidances in 4 minutes, 0 with the mount's
-acceleration pitch off). So the commanded forward speed moves toward what the policy
+acceleration pitch off). On a floor as even as the simulated solid carpet the model is
+tight enough that 0.25 m/s^2 (0.125 deg of pitch at the simulator's 0.5 deg per m/s^2)
+still made 20 false avoidances in 2 minutes (seed 0; 0 with that pitch off); 0.1 m/s^2
+(the default: 2 s from rest to the 0.2 m/s cruise) made none there or on the dark floor.
+So the commanded forward speed moves toward what the policy
 asks by at most ``accel_mps2`` per second, both ways (Nav2's velocity smoother does the
 same), with one exception: a command to stand (``v = 0``: a stop, an in-place turn, a
 fault, a stale sensor) is passed at once. Safety is not weakened: the stop distance the
