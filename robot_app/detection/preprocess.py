@@ -18,6 +18,8 @@ needs when it sets a buffer distance).
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from drivers.errors import ModelError
@@ -136,6 +138,11 @@ def check_zone_trims(
         raise ModelError(
             f"trim must be (start, stop) or one pair per zone ({n_zones}), got {len(items)} items"
         )
+    return _check_each_trim(items, n_bins)
+
+
+def _check_each_trim(items, n_bins: int) -> tuple[tuple[int, int], ...]:
+    """``check_trim`` on each zone's window, naming the zone of a bad one."""
     out = []
     for z, t in enumerate(items):
         try:
@@ -158,26 +165,49 @@ def zone_features(
     """``preprocess`` with a window per zone: ``(n, zones, bins)`` -> ``(n, sum of widths)``.
 
     Zone ``z`` keeps bins ``trims[z]``; with ``norm_range="trim"`` its norm is taken over
-    its own window. The zones' kept bins are concatenated in zone order.
+    its own window. The zones' kept bins are concatenated in zone order. All zones at
+    once: one gather of the kept bins, one segmented sum for the norms (equal to a
+    zone-by-zone sum to rounding).
     """
     h = as_histograms(histograms)
-    full = preprocess(
-        h,
-        sigma=sigma,
-        trim=None,
-        ambient=ambient,
-        normalize=False,
-        norm=norm,
-        norm_range="histogram",
-    )
-    parts = []
-    for z, (start, stop) in enumerate(trims):
-        out = full[:, z]
-        if normalize:
-            basis = out if norm == "ambient_removed" else h[:, z]
-            if norm_range == "trim":
-                basis = basis[:, start:stop]
-            l1 = np.abs(basis).sum(axis=-1, keepdims=True)
-            out = np.divide(out, l1, out=np.array(out), where=l1 > 0)
-        parts.append(out[:, start:stop])
-    return np.concatenate(parts, axis=1)
+    if h.ndim != 3 or len(trims) != h.shape[1]:
+        raise ModelError(
+            f"zone_features needs (n, zones, bins) histograms and one trim per zone, got "
+            f"{h.shape} and {len(trims)} trims"
+        )
+    if norm not in NORMS:
+        raise ModelError(f"norm must be one of {NORMS}, got {norm!r}")
+    if norm_range not in NORM_RANGES:
+        raise ModelError(f"norm_range must be one of {NORM_RANGES}, got {norm_range!r}")
+    if not sigma > 0:
+        raise ModelError(f"sigma must be > 0 counts, got {sigma!r}")
+    n, n_zones, n_bins = h.shape
+    take, starts, widths = _zone_gather(_check_each_trim(trims, n_bins), n_bins)
+    out = h - kde_mode(h, sigma)[..., None] if ambient else h
+    kept = out.reshape(n, n_zones * n_bins)[:, take]
+    if not normalize:
+        return kept
+    if norm_range == "trim":
+        basis = kept if norm == "ambient_removed" else h.reshape(n, -1)[:, take]
+        l1 = np.add.reduceat(np.abs(basis), starts, axis=1)
+    else:
+        basis = out if norm == "ambient_removed" else h
+        l1 = np.abs(basis).sum(axis=-1)
+    # A zero norm divides nothing (as in ``preprocess``): the values are left as they are.
+    l1[l1 == 0] = 1.0
+    kept /= np.repeat(l1, widths, axis=1)
+    return kept
+
+
+@functools.lru_cache(maxsize=32)
+def _zone_gather(
+    trims: tuple[tuple[int, int], ...], n_bins: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat indices of every zone's kept bins in a ``(zones * bins)`` row, where each
+    zone's run of them starts, and its length."""
+    take = np.concatenate([z * n_bins + np.arange(a, b) for z, (a, b) in enumerate(trims)])
+    widths = np.array([b - a for a, b in trims])
+    starts = np.concatenate([[0], np.cumsum(widths)[:-1]])
+    for a in (take, starts, widths):
+        a.setflags(write=False)
+    return take, starts, widths
