@@ -27,6 +27,9 @@ brute-force evaluation of the density (error far below 0.1 count).
 
 from __future__ import annotations
 
+import functools
+import threading
+
 import numpy as np
 
 from drivers.errors import ModelError
@@ -47,6 +50,7 @@ _N_CELLS = 2 * _HALF_CELLS + 1
 _N_BINNED = _N_CELLS + 2 * _PAD_CELLS
 _SUB_OFFSETS = np.arange(-_SUB_HALF * _SUB_STEPS, _SUB_HALF * _SUB_STEPS + 1) / _SUB_STEPS
 _WINDOW = 2 * (_PAD_CELLS + _SUB_HALF) + 1  # binned cells a fine grid needs
+_WINDOW_CELLS = np.arange(_WINDOW)
 
 
 def _kernel(d: np.ndarray) -> np.ndarray:
@@ -100,16 +104,64 @@ def kde_mode(h: np.ndarray, sigma: float) -> np.ndarray:
     """``ambient_level`` for input already checked: float64 ``(..., bins)``, finite."""
     lead = h.shape[:-1]
     rows = h.reshape(-1, h.shape[-1])
+    if rows.shape[0] <= _RECENT_ROWS:  # one frame: its detector, floor check and locating
+        return _RECENT.mode(rows, float(sigma)).reshape(lead)
     out = np.empty(rows.shape[0])
     for start in range(0, rows.shape[0], _CHUNK_ROWS):
         out[start : start + _CHUNK_ROWS] = _mode_rows(rows[start : start + _CHUNK_ROWS], sigma)
     return out.reshape(lead)
 
 
+class _Recent:
+    """The modes of the last few small inputs, by their exact values.
+
+    On the robot each frame's ambient level is asked for up to three times (the
+    detector's features, the floor check, locating a deviation), each by code that
+    knows nothing of the others; a frame's values are a key that costs a few
+    microseconds against the mode's few hundred. A hit returns a copy of what the same
+    values gave before, so results are the same with or without it.
+    """
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self._modes: dict[tuple, np.ndarray] = {}
+        self._lock = threading.Lock()
+
+    def mode(self, rows: np.ndarray, sigma: float) -> np.ndarray:
+        key = (sigma, rows.shape, np.ascontiguousarray(rows).tobytes())
+        with self._lock:
+            hit = self._modes.get(key)
+        if hit is not None:
+            return hit.copy()
+        out = _mode_rows(rows, sigma)
+        with self._lock:
+            self._modes[key] = out.copy()
+            while len(self._modes) > self.size:
+                del self._modes[next(iter(self._modes))]  # the oldest
+        return out
+
+
+_RECENT_ROWS = 64  # inputs of at most this many histograms are remembered ...
+_RECENT = _Recent(8)  # ... the last this many (several sensors' latest frames)
+
+
 def kde_density(values: np.ndarray, x: np.ndarray, sigma: float) -> np.ndarray:
     """Unnormalised Gaussian KDE of ``values (bins,)`` evaluated at points ``x (m,)``."""
     d = (np.asarray(x, dtype=np.float64)[:, None] - np.asarray(values, dtype=np.float64)) / sigma
     return _kernel(d).sum(axis=1)
+
+
+@functools.lru_cache(maxsize=16)
+def _layout(n_rows: int, n_bins: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Index arrays of a ``(n_rows, n_bins)`` block, made once per shape: the row numbers
+    (as ints and as a float column), each value's flat index, and each row's first cell
+    in the flat binned array."""
+    rows = np.arange(n_rows)
+    flat = (n_bins * rows)[:, None] + np.arange(n_bins)
+    cells = (rows * (_N_BINNED + 4))[:, None]
+    for a in (rows, flat, cells):
+        a.setflags(write=False)
+    return rows, rows[:, None].astype(np.float64), flat, cells
 
 
 def _mode_rows(h: np.ndarray, sigma: float) -> np.ndarray:
@@ -120,32 +172,37 @@ def _mode_rows(h: np.ndarray, sigma: float) -> np.ndarray:
     cell = sigma / _CELLS_PER_SIGMA
     s = np.sort(h, axis=1)
     row, centre = _clusters(s, sigma)
-    lo = (np.floor(centre / cell) - _HALF_CELLS - _PAD_CELLS) * cell  # cell-aligned
-    binned, exact = _binned(s[row], lo, cell)  # (regions, padded cells)
+    lo = (np.floor(centre / cell) - (_HALF_CELLS + _PAD_CELLS)) * cell  # cell-aligned
+    binned, exact = _binned(s if row.size == n_rows else s[row], lo, cell)
     coarse = binned @ _COARSE  # (regions, points)
-    peak = np.zeros(coarse.shape, dtype=bool)
-    peak[:, 1:-1] = (coarse[:, 1:-1] > coarse[:, :-2]) & (coarse[:, 1:-1] >= coarse[:, 2:])
-    score = np.where(peak, coarse, -1.0)
+    # local maxima of the coarse density (never its end points) and the row's best
+    mid = coarse[:, 1:-1]
+    score = np.where((mid > coarse[:, :-2]) & (mid >= coarse[:, 2:]), mid, -1.0)
     best = score.max(axis=1)
     if row.size > n_rows:  # some rows have two regions
-        best = np.full(n_rows, -np.inf)
-        np.maximum.at(best, row, score.max(axis=1))
-        best = best[row]
+        row_best = np.full(n_rows, -np.inf)
+        np.maximum.at(row_best, row, best)
+        best = row_best[row]
     reg, point = np.nonzero(score >= _CONTENDER_FRACTION * best[:, None])
+    point += 1
     # Fine grid around each contender, from the same binned counts, and the vertex of the
     # parabola through its best three points.
     first_cell = _STRIDE * point - _SUB_HALF  # padded index of the window's first cell
-    window = binned[reg[:, None], first_cell[:, None] + np.arange(_WINDOW)]
+    window = binned[reg[:, None], first_cell[:, None] + _WINDOW_CELLS]
     fine = window @ _FINE
     k = np.minimum(np.maximum(fine.argmax(axis=1), 1), fine.shape[1] - 2)
-    p = np.arange(k.size)
-    f0, f1, f2 = fine[p, k - 1], fine[p, k], fine[p, k + 1]
-    bend = np.minimum(f0 - 2.0 * f1 + f2, 0.0)  # 0 where not concave: no shift
-    shift = 0.5 * (f0 - f2) / np.where(bend < 0, bend, -np.inf)
+    at = k + _layout(k.size, fine.shape[1])[0] * fine.shape[1]  # flat index of k
+    fine = fine.ravel()
+    f0, f1, f2 = fine[at - 1], fine[at], fine[at + 1]
+    d02 = f0 - f2
+    bend = f0 - 2.0 * f1 + f2  # < 0 where concave; elsewhere no shift
+    shift = 0.5 * d02 / np.where(bend < 0, bend, -np.inf)
     shift = np.minimum(np.maximum(shift, -1.0), 1.0)
-    dens = f1 - 0.25 * (f0 - f2) * shift
     x = lo[reg] + (_PAD_CELLS + _STRIDE * point + (_SUB_OFFSETS[k] + shift / _SUB_STEPS)) * cell
     pair_row = row[reg]
+    if exact and pair_row.size == n_rows:  # one contender per row: its density is not needed
+        return x
+    dens = f1 - 0.25 * d02 * shift
     if not exact:
         # Off-cell values: the binned density is within 0.5%; finish on the exact one.
         for _ in range(_NEWTON_STEPS):
@@ -171,18 +228,18 @@ def _clusters(s: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
     against the spread) are grouped into 16-sigma buckets, and each bucket's fullest
     window centres another region.
     """
-    n_rows, n_bins = s.shape
+    rows, rows_f, flat, _ = _layout(*s.shape)
     rel = s - s[:, :1]
     span = float(rel[:, -1].max()) + 4.0 * sigma + 1.0
-    rel += (span * np.arange(n_rows))[:, None]
+    rel += span * rows_f
     count = np.searchsorted(rel.ravel(), rel + 2.0 * sigma, side="right")
-    count -= (n_bins * np.arange(n_rows))[:, None] + np.arange(n_bins)
-    rows = np.arange(n_rows)
+    count -= flat
     first = count.argmax(axis=1)
     centre = s + sigma
     c1 = centre[rows, first]
+    full = count >= _REGION_FRACTION * count[rows, first][:, None]
     gap = (centre - c1[:, None]) / (16.0 * sigma)
-    others = (np.abs(gap) > 0.5) & (count >= _REGION_FRACTION * count[rows, first][:, None])
+    others = (np.abs(gap) > 0.5) & full
     if not others.any():
         return rows, c1
     r, i = np.nonzero(others)
@@ -203,13 +260,16 @@ def _binned(s: np.ndarray, lo: np.ndarray, cell: float) -> tuple[np.ndarray, boo
     """
     n = s.shape[0]
     width = _N_BINNED + 4
-    u = (s - lo[:, None]) * (1.0 / cell)
-    u = np.minimum(np.maximum(u, -2.0), _N_BINNED + 1.0)
+    u = s - lo[:, None]
+    if cell != 1.0:
+        u *= 1.0 / cell
+    np.maximum(u, -2.0, out=u)
+    np.minimum(u, _N_BINNED + 1.0, out=u)
     u += 2.0
     i = u.astype(np.intp)
     frac = u - i
-    i += (np.arange(n) * width)[:, None]
     exact = not frac.any()
+    i += _layout(n, s.shape[1])[3]
     if exact:
         flat = np.bincount(i.ravel(), minlength=n * width).astype(np.float64)
     else:

@@ -3,8 +3,9 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from drivers.errors import ModelError
+from robot_app.detection import ambient as ambient_mod
 from robot_app.detection import ambient_level
-from robot_app.detection.ambient import kde_density
+from robot_app.detection.ambient import kde_density, kde_mode
 
 
 def brute_force_mode(h: np.ndarray, sigma: float = 5.0) -> float:
@@ -101,3 +102,31 @@ def test_any_number_of_bins(n_bins):
     rng = np.random.default_rng(n_bins)
     rows = rng.poisson(120, (6, n_bins)).astype(float) + rng.uniform(0, 1, (6, n_bins))
     assert_modes(rows, ambient_level(rows), 5.0, tol=0.1)
+
+
+def _frames(rng, n):
+    h = rng.poisson(rng.uniform(5, 3000, (n, 9, 1)), (n, 9, 128)).astype(float)
+    h[..., 30:40] += rng.uniform(0, 5e4, (n, 9, 1))
+    return h
+
+
+@pytest.mark.parametrize("sigma", [5.0, 2.5])
+def test_the_recent_frames_memory_changes_no_result(sigma):
+    # kde_mode remembers the last few small inputs; every answer must be what the
+    # computation itself gives (_mode_rows, never remembered), bit for bit.
+    frames = _frames(np.random.default_rng(5), 2 * ambient_mod._RECENT.size + 3)
+    fresh = [ambient_mod._mode_rows(f, sigma) for f in frames]
+    for _ in range(2):  # the second pass asks again: the oldest have been forgotten
+        for f, want in zip(frames, fresh):
+            for _ in range(3):  # and straight after: remembered
+                got = kde_mode(f, sigma)
+                np.testing.assert_array_equal(got, want)
+                got[:] = -1.0  # the caller's copy: what is remembered stays
+    f = frames[0]
+    np.testing.assert_array_equal(kde_mode(f, 2 * sigma), ambient_mod._mode_rows(f, 2 * sigma))
+    np.testing.assert_array_equal(  # the same values in another shape
+        kde_mode(f.reshape(3, 384), sigma),
+        ambient_mod._mode_rows(f.reshape(3, 384), sigma),
+    )
+    big = frames.reshape(-1, 128)  # more rows than are remembered: computed in chunks
+    np.testing.assert_array_equal(kde_mode(big, sigma), ambient_mod._mode_rows(big, sigma))
