@@ -62,9 +62,11 @@ def _zone_features(h: np.ndarray, stops: np.ndarray, early_before: np.ndarray | 
     above = rr >= level
     first = np.argmax(above, axis=2)
     # sub-bin: where the rising edge crosses the level, between the bin before and it
-    prev = np.take_along_axis(rr, np.maximum(first - 1, 0)[..., None], axis=2)[..., 0]
-    cur = np.take_along_axis(rr, first[..., None], axis=2)[..., 0]
-    frac = np.clip((level[..., 0] - prev) / np.maximum(cur - prev, 1e-9), 0.0, 1.0)
+    flat = rr.reshape(-1)
+    at = first.ravel() + b * np.arange(n * z)
+    prev = flat[at - (first.ravel() > 0)].reshape(n, z)
+    cur = flat[at].reshape(n, z)
+    frac = np.minimum(np.maximum((level[..., 0] - prev) / np.maximum(cur - prev, 1e-9), 0.0), 1.0)
     lead = np.where(has, first - 1 + frac, np.nan)
     last = b - 1 - np.argmax(sig[..., ::-1], axis=2)  # the last bin with any return
     trail = np.where(has, last, np.nan).astype(np.float64)
@@ -137,7 +139,7 @@ class FloorGeometry:
             v[0] for v in _zone_features(h, self.stops, self.early_before)
         )
         why = []
-        for z in range(h.shape[1]):
+        for z in self._odd_zones(lead, trail, trail5, total, early):
             if self.has_return[z]:
                 if total[z] < MISSING_FRACTION * self.total_min[z] or not np.isfinite(lead[z]):
                     why.append(f"zone {z}: return missing")
@@ -172,3 +174,21 @@ class FloorGeometry:
             elif total[z] > max(3.0 * self.total_max[z], 0.0) and np.isfinite(lead[z]):
                 why.append(f"zone {z}: a return where the floor gives none")
         return why
+
+    def _odd_zones(self, lead, trail, trail5, total, early) -> np.ndarray:
+        """The zones ``check`` has something to say about (all its tests at once, so a
+        plane-like frame costs no loop over the zones)."""
+        with np.errstate(invalid="ignore"):
+            floor = (
+                (total < MISSING_FRACTION * self.total_min)
+                | ~np.isfinite(lead)
+                | (np.abs(lead - self.lead_mean) > np.maximum(3 * self.lead_sd, LEAD_TOL_BINS))
+                | (
+                    (total >= self.total_min)
+                    & (trail < self.trail_mean - np.maximum(3 * self.trail_sd, TRAIL_TOL_BINS))
+                )
+                | (trail5 > self.trail5_mean + np.maximum(3 * self.trail5_sd, TRAIL_TOL_BINS))
+                | (early > self.early_max + EARLY_TOL)
+            )
+            none = (total > np.maximum(3.0 * self.total_max, 0.0)) & np.isfinite(lead)
+        return np.flatnonzero(np.where(self.has_return, floor, none))

@@ -1,0 +1,76 @@
+"""``FloorGeometry.check`` reports per zone; only the zones with something to report are
+looked at one by one, which must leave the reasons exactly as a loop over every zone."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from robot_app.floor_change import FloorGeometry
+from tests.conftest import synthetic_frames
+
+DARK = 8  # a zone where the floor returns nothing
+PEAK = 40  # the floor's return, bins
+
+
+def _ambient(rng, *shape):
+    return rng.poisson(150.0, (*shape, 128)).astype(np.float64)
+
+
+def _floor(rng):
+    h = synthetic_frames(40, rng, peak_bin=PEAK).astype(np.float64)
+    h[:, DARK] = _ambient(rng, 40)
+    h[::4, DARK, 40:43] += 400.0  # a weak return in a quarter of the frames: not the floor's
+    return FloorGeometry.fit(h, 73)
+
+
+def _frames(rng, n, **kw):
+    h = synthetic_frames(n, rng, **{"peak_bin": PEAK, **kw}).astype(np.float64)
+    h[:, DARK] = _ambient(rng, n)
+    return h
+
+
+def _odd_frames(rng):
+    """Plane-like frames, and frames each zone of which may fail a different test."""
+    frames = [
+        _frames(rng, 3),  # the floor itself
+        _frames(rng, 2, peak_bin=PEAK + 6),  # farther
+        _frames(rng, 2, peak_bin=PEAK - 6),  # nearer
+        _frames(rng, 2, bump_zone=2, bump_bin=25, bump_counts=2e5),  # an object in front
+    ]
+    odd = _frames(rng, 6)
+    odd[0, 5] = _ambient(rng)  # no return: missing
+    odd[1, 1] *= 2.0  # brighter (not missing) ...
+    odd[1, 1, PEAK + 4 :] = _ambient(rng)[: 124 - PEAK]  # ... its far part cut off
+    odd[2, 3, 60:70] += 2e4  # a strong later return: ends farther
+    odd[3, 6, 17:33] += 0.03 * odd[3, 6].max()  # a weak nearer return, the start unmoved
+    odd[4, DARK] = odd[4, 0]  # a return where the floor gives none
+    odd[5] = _ambient(rng, 9)  # nothing at all in any zone
+    several = odd[0].copy()  # several zones, each its own reason, in zone order
+    several[[3, 6, DARK]] = odd[2, 3], odd[3, 6], odd[4, DARK]
+    return list(np.concatenate([*frames, odd, several[None]]))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_check_gives_the_reasons_of_a_loop_over_every_zone(seed, monkeypatch):
+    rng = np.random.default_rng(seed)
+    floor = _floor(rng)
+    assert not floor.has_return[DARK] and floor.has_return[:DARK].all()
+    frames = _odd_frames(rng)
+    ours = [floor.check(f) for f in frames]
+    monkeypatch.setattr(FloorGeometry, "_odd_zones", lambda self, lead, *_: range(lead.size))
+    every_zone = [floor.check(f) for f in frames]
+    assert ours == every_zone
+    # the frames exercise every kind of reason, and plane-like frames give none
+    said = " ".join(r for why in ours for r in why)
+    for kind in (
+        "missing",
+        "starts nearer",
+        "starts farther",
+        "ends nearer",
+        "ends farther",
+        "nearer than the floor",
+        "where the floor gives none",
+    ):
+        assert kind in said, kind
+    assert ours[0] == []
