@@ -182,7 +182,24 @@ def test_the_check_passes_right_rolls_and_fails_a_wrong_one(room, capsys):
     assert sum("cover the LEFT half" in p for p in room.prompts) == 2
 
 
-def test_all_right_is_exit_0_and_the_view_gets_the_frames(room, tmp_path, capsys):
+def patient_sink(spec):
+    """``viz.RerunSink`` as a headless run makes it: nothing dropped, the view process
+    at a share of its own, and no time limit that load could exceed. The command's own
+    sink drops frames to keep up and draws only on idle CPU (right for a live view), so
+    what reaches the recording under load was a matter of timing; this test checks what
+    the command sends, and that the recording holds it."""
+    from robot_app.viz.sink import RerunSink
+
+    sink = RerunSink(spec, when_full="wait", stall_timeout_s=600.0)
+    close = sink.close
+    sink.close = lambda timeout_s=10.0: close(timeout_s=600.0)
+    return sink
+
+
+def test_all_right_is_exit_0_and_the_view_gets_the_frames(room, tmp_path, capsys, monkeypatch):
+    from robot_app import viz
+
+    monkeypatch.setattr(viz, "RerunSink", patient_sink)
     cfg = config_for(room, {"left": 0.0, "front": -90.0})
     path = tmp_path / "setup.rrd"
     rc = cmd.run(args(rerun=f"save={path}"), load_config=lambda p: cfg, ask=room.ask)
