@@ -200,15 +200,19 @@ def _mode_rows(h: np.ndarray, sigma: float) -> np.ndarray:
     shift = np.minimum(np.maximum(shift, -1.0), 1.0)
     x = lo[reg] + (_PAD_CELLS + _STRIDE * point + (_SUB_OFFSETS[k] + shift / _SUB_STEPS)) * cell
     pair_row = row[reg]
-    if exact and pair_row.size == n_rows:  # one contender per row: its density is not needed
-        return x
-    dens = f1 - 0.25 * d02 * shift
+    one = pair_row.size == n_rows  # one contender per row (every row has at least one)
+    if not (exact and one):  # else its density is not needed
+        dens = f1 - 0.25 * d02 * shift
     if not exact:
         # Off-cell values: the binned density is within 0.5%; finish on the exact one.
         for _ in range(_NEWTON_STEPS):
             x, dens = _newton_polish(s[pair_row], x, sigma, limit=cell)
-    if pair_row.size == n_rows:  # one contender per row
-        return x
+    if one:  # in region order, which is row order only while no row has a second region
+        if row.size == n_rows:
+            return x
+        out = np.empty(n_rows)
+        out[pair_row] = x
+        return out
     # Separated modes can tie to a fraction of a per cent: decide on the exact density.
     order = np.lexsort((-dens, pair_row))  # by row, best first within a row
     first = np.ones(order.size, dtype=bool)

@@ -130,3 +130,17 @@ def test_the_recent_frames_memory_changes_no_result(sigma):
     )
     big = frames.reshape(-1, 128)  # more rows than are remembered: computed in chunks
     np.testing.assert_array_equal(kde_mode(big, sigma), ambient_mod._mode_rows(big, sigma))
+
+
+def test_a_row_whose_mode_is_in_its_second_region_keeps_its_place():
+    # Row 0: the fullest 2-sigma window (ten values spread over it) is not the densest
+    # point (nine equal values), so row 0's only contender lies in its second region,
+    # listed after every row's first. Each row's mode must still land in its own place.
+    spread = np.r_[np.arange(100.0, 110.0), np.full(9, 200.0), 300.0]
+    flat = np.r_[49.0, 51.0, 52.0, np.full(17, 50.0)]
+    for rows in (np.stack([spread, flat]), np.stack([flat, spread, flat])):
+        for sigma in (5.0, 4.0):  # on the cells, and off them (the exact finish)
+            alone = np.array([kde_mode(r[None], sigma)[0] for r in rows])
+            assert alone[rows[:, 12] == 200.0] == pytest.approx(200.0, abs=0.05)
+            # (a batch can move a mode by ~1e-4 counts: rounding in its matrix products)
+            np.testing.assert_allclose(ambient_mod._mode_rows(rows, sigma), alone, atol=1e-3)
