@@ -166,8 +166,8 @@ def zone_features(
 
     Zone ``z`` keeps bins ``trims[z]``; with ``norm_range="trim"`` its norm is taken over
     its own window. The zones' kept bins are concatenated in zone order. All zones at
-    once: one gather of the kept bins, one segmented sum for the norms (equal to a
-    zone-by-zone sum to rounding).
+    once: one gather of the kept bins and one division; the norms over the trims are
+    summed window by window (so the same to the last bit as a zone-by-zone loop).
     """
     h = as_histograms(histograms)
     if h.ndim != 3 or len(trims) != h.shape[1]:
@@ -184,12 +184,16 @@ def zone_features(
     n, n_zones, n_bins = h.shape
     take, starts, widths = _zone_gather(_check_each_trim(trims, n_bins), n_bins)
     out = h - kde_mode(h, sigma)[..., None] if ambient else h
-    kept = out.reshape(n, n_zones * n_bins)[:, take]
+    kept = out.reshape(n, n_zones * n_bins).take(take, axis=1)  # C order (``[:, take]`` is F)
     if not normalize:
         return kept
     if norm_range == "trim":
-        basis = kept if norm == "ambient_removed" else h.reshape(n, -1)[:, take]
-        l1 = np.add.reduceat(np.abs(basis), starts, axis=1)
+        basis = kept if norm == "ambient_removed" else h.reshape(n, -1).take(take, axis=1)
+        # window by window: numpy's pairwise sum in the very order of a zone-by-zone loop
+        # (a segmented sum rounds the last bit otherwise, and the mixtures' EM can carry
+        # that to 1e-9)
+        windows = zip(starts, starts + widths, strict=True)
+        l1 = np.stack([np.abs(basis[:, a:b]).sum(axis=1) for a, b in windows], axis=1)
     else:
         basis = out if norm == "ambient_removed" else h
         l1 = np.abs(basis).sum(axis=-1)

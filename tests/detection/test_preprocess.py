@@ -108,10 +108,9 @@ def test_zone_features_equal_a_zone_by_zone_preprocess(seed, norm, norm_range):
     opts = {"norm": norm, "norm_range": norm_range, "sigma": float(rng.choice([2.5, 5.0]))}
     for switches in ({}, {"ambient": False}, {"normalize": False}):
         ours = zone_features(h, trims, **opts, **switches)
-        # the same sums in another order: equal to rounding (values are at most ~1)
-        np.testing.assert_allclose(
-            ours, zone_by_zone(h, trims, **opts, **switches), rtol=1e-12, atol=1e-15
-        )
+        # bit for bit: the same sums in the same order (the mixtures' EM can carry a
+        # last-bit difference in the features to 1e-9 in their weights)
+        np.testing.assert_array_equal(ours, zone_by_zone(h, trims, **opts, **switches))
 
 
 def test_zone_features_leave_the_input_alone():
