@@ -35,7 +35,7 @@ def test_matches_brute_force_on_real_histograms(sweep):
     assert np.max(np.abs(ours - truth)) < 0.1
 
 
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("seed", [1, pytest.param(2, marks=pytest.mark.slow)])  # 2: one more draw
 def test_matches_brute_force_on_bumpy_synthetic(seed):
     # High ambient (sunlight) gives many near-equal local modes: the hard case.
     rng = np.random.default_rng(seed)

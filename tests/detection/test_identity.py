@@ -69,13 +69,21 @@ CASES = [
     ({"selection": "aic"}, 1),
     ({"conformal": "split", **APP}, 2),
 ]
+# More draws of the same two settings: in the slow suite (seed 0 of each, and the three
+# other settings at seeds 0-2, stay in the default one).
+MORE_DRAWS = [(s, seed) for s, seed in CASES if s in ({}, APP) and seed > 0]
 
 
 @pytest.mark.parametrize(
     ("settings", "seed"),
-    CASES,
-    ids=[
-        f"{'app' if s.get('trim') else 'paper'}-{'-'.join(f'{k}={v}' for k, v in s.items() if k not in APP)}-{seed}"
+    [
+        pytest.param(
+            s,
+            seed,
+            id=f"{'app' if s.get('trim') else 'paper'}-"
+            f"{'-'.join(f'{k}={v}' for k, v in s.items() if k not in APP)}-{seed}",
+            marks=[pytest.mark.slow] if (s, seed) in MORE_DRAWS else [],
+        )
         for s, seed in CASES
     ],
 )
@@ -89,7 +97,9 @@ def test_same_as_the_reference_on_synthetic_frames(settings, seed):
     assert_same(SurfaceModel(**kw).fit(fit), ReferenceSurfaceModel(**kw).fit(fit), q)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize(  # seeds 1 and 2: more draws of the same, in the slow suite
+    "seed", [0, pytest.param(1, marks=pytest.mark.slow), pytest.param(2, marks=pytest.mark.slow)]
+)
 def test_same_as_the_reference_on_the_real_captures(sweep, seed):
     h = sweep.histograms[4:]  # the first four captures touch the sensor (all-zero zone)
     rng = np.random.default_rng(seed)
