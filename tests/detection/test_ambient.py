@@ -3,8 +3,9 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from drivers.errors import ModelError
+from robot_app.detection import ambient as ambient_mod
 from robot_app.detection import ambient_level
-from robot_app.detection.ambient import kde_density
+from robot_app.detection.ambient import kde_density, kde_mode
 
 
 def brute_force_mode(h: np.ndarray, sigma: float = 5.0) -> float:
@@ -34,7 +35,7 @@ def test_matches_brute_force_on_real_histograms(sweep):
     assert np.max(np.abs(ours - truth)) < 0.1
 
 
-@pytest.mark.parametrize("seed", [1, 2])
+@pytest.mark.parametrize("seed", [1, pytest.param(2, marks=pytest.mark.slow)])  # 2: one more draw
 def test_matches_brute_force_on_bumpy_synthetic(seed):
     # High ambient (sunlight) gives many near-equal local modes: the hard case.
     rng = np.random.default_rng(seed)
@@ -101,3 +102,45 @@ def test_any_number_of_bins(n_bins):
     rng = np.random.default_rng(n_bins)
     rows = rng.poisson(120, (6, n_bins)).astype(float) + rng.uniform(0, 1, (6, n_bins))
     assert_modes(rows, ambient_level(rows), 5.0, tol=0.1)
+
+
+def _frames(rng, n):
+    h = rng.poisson(rng.uniform(5, 3000, (n, 9, 1)), (n, 9, 128)).astype(float)
+    h[..., 30:40] += rng.uniform(0, 5e4, (n, 9, 1))
+    return h
+
+
+@pytest.mark.parametrize("sigma", [5.0, 2.5])
+def test_the_recent_frames_memory_changes_no_result(sigma):
+    # kde_mode remembers the last few small inputs; every answer must be what the
+    # computation itself gives (_mode_rows, never remembered), bit for bit.
+    frames = _frames(np.random.default_rng(5), 2 * ambient_mod._RECENT.size + 3)
+    fresh = [ambient_mod._mode_rows(f, sigma) for f in frames]
+    for _ in range(2):  # the second pass asks again: the oldest have been forgotten
+        for f, want in zip(frames, fresh):
+            for _ in range(3):  # and straight after: remembered
+                got = kde_mode(f, sigma)
+                np.testing.assert_array_equal(got, want)
+                got[:] = -1.0  # the caller's copy: what is remembered stays
+    f = frames[0]
+    np.testing.assert_array_equal(kde_mode(f, 2 * sigma), ambient_mod._mode_rows(f, 2 * sigma))
+    np.testing.assert_array_equal(  # the same values in another shape
+        kde_mode(f.reshape(3, 384), sigma),
+        ambient_mod._mode_rows(f.reshape(3, 384), sigma),
+    )
+    big = frames.reshape(-1, 128)  # more rows than are remembered: computed in chunks
+    np.testing.assert_array_equal(kde_mode(big, sigma), ambient_mod._mode_rows(big, sigma))
+
+
+def test_a_row_whose_mode_is_in_its_second_region_keeps_its_place():
+    # Row 0: the fullest 2-sigma window (ten values spread over it) is not the densest
+    # point (nine equal values), so row 0's only contender lies in its second region,
+    # listed after every row's first. Each row's mode must still land in its own place.
+    spread = np.r_[np.arange(100.0, 110.0), np.full(9, 200.0), 300.0]
+    flat = np.r_[49.0, 51.0, 52.0, np.full(17, 50.0)]
+    for rows in (np.stack([spread, flat]), np.stack([flat, spread, flat])):
+        for sigma in (5.0, 4.0):  # on the cells, and off them (the exact finish)
+            alone = np.array([kde_mode(r[None], sigma)[0] for r in rows])
+            assert alone[rows[:, 12] == 200.0] == pytest.approx(200.0, abs=0.05)
+            # (a batch can move a mode by ~1e-4 counts: rounding in its matrix products)
+            np.testing.assert_allclose(ambient_mod._mode_rows(rows, sigma), alone, atol=1e-3)
