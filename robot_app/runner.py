@@ -580,6 +580,18 @@ class Runner:
             wait = min(wait, due - now + TICK_SLACK_S)
         return max(wait, 0.0)
 
+    def _hazard_fault(self, t_s: float, result: RunResult) -> bool:
+        """The base's hazards (bump, wheel drop, cliff): motors stopped first, then a
+        fault naming them. True when there were any."""
+        hazards = self.base.hazards() if hasattr(self.base, "hazards") else ()
+        if not hazards:
+            return False
+        self._stop_motors()
+        self.core.fault(t_s, f"drive base reports: {'; '.join(hazards)}")
+        self._events()
+        result.reason = "fault"
+        return True
+
     def _loop(self, result: RunResult, t0: float, wall0: float) -> RunResult:
         core = self.core
         while True:
@@ -593,9 +605,13 @@ class Runner:
             try:
                 item = self.source.next(self._wait_s(now, t0))
             except EndOfStream:
-                result.reason = "end of stream"
+                # the base may have ended it (a simulated fall ends the frames): said first
+                if not self._hazard_fault(self.clock.now(), result):
+                    result.reason = "end of stream"
                 return result
             if item is None:
+                if self._hazard_fault(self.clock.now(), result):  # no frames: still checked
+                    return result
                 self._tick()
                 continue
             if isinstance(item, SensorNotice) and item.kind in _INFO_NOTICES:
@@ -666,13 +682,7 @@ class Runner:
                 result.reason = "fault"
                 result.exit_code = 3
                 return result
-            hazards = self.base.hazards() if hasattr(self.base, "hazards") else ()
-            if hazards:
-                self._stop_motors()
-                msg = "; ".join(hazards)
-                core.fault(frame.t_s, f"drive base reports: {msg}")
-                self._events()
-                result.reason = "fault"
+            if self._hazard_fault(frame.t_s, result):
                 return result
             if self.realtime:
                 ahead = (self.clock.now() - t0) - (time.monotonic() - wall0)

@@ -119,7 +119,8 @@ def test_speeding_up_pitches_the_nose_up_and_a_hard_floor_rocks_less(seed):
     carpet = SimEnv(_floor_world("solid_carpet", seed, ROCKING), seed=seed, rays_per_zone=4)
     tile = SimEnv(_floor_world("tile", seed, ROCKING), seed=seed, rays_per_zone=4)
     base = _pitch_down(carpet.sensor_pose(carpet.world.sensors[1], jitter=False))
-    carpet.step((0.5, 0.0))  # 1 m/s^2 for one step
+    for _ in range(4):  # 1 m/s^2 for 0.2 s: the suspension (a 0.15 s lag) has followed
+        carpet.step((0.5, 0.0))  # to 74 %, 0.37 deg nose up at 0.5 deg per m/s^2
     assert _pitch_down(carpet.sensor_pose(carpet.world.sensors[1])) - base < -math.radians(0.2)
     sds = []
     for env in (SimEnv(_floor_world("solid_carpet", seed, ROCKING), seed=seed, rays_per_zone=4), tile):
