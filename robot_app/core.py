@@ -465,6 +465,21 @@ class Core:
         self._set_state(t_s, "driving", "kept the models")
         return None
 
+    def _ahead(self, sensor: str) -> str:
+        """Why the sensor's validation frames are not the fit frames' floor geometry
+        (``robot_app.floor_change``: an earlier return, a missing one), '' when every one
+        is: a model too tight for the floor's variety, not something ahead."""
+        from robot_app.detection import zone_trims_for_range
+
+        frames = self.calibrator.frames[sensor]
+        stops = np.array([t[1] for t in zone_trims_for_range(self.ranges_m[sensor])])
+        floor = FloorGeometry.fit(stack_histograms(frames[: self.fit_n]), stops)
+        for f in frames[self.fit_n :]:
+            why = floor.check(f.histograms)
+            if why:
+                return f"{sensor}: {why[0]} at {f.t_s:.2f} s"
+        return ""
+
     def _validate(self, t_s: float, detectors: dict[str, SensorDetector]) -> bool:
         """Check each model on its validation stretch; extend the calibration (back to
         ``calibrating``) or refuse it (``fault``) when one fails. True: all passed."""
@@ -494,6 +509,19 @@ class Core:
         if not failed:
             return True
         names = ", ".join(r.sensor for r in failed)
+        seen = [why for r in failed if r.alarm and (why := self._ahead(r.sensor))]
+        if seen:
+            # the robot's own test would have stopped it on these frames, and they are not
+            # the floor's geometry: something is ahead (an edge, an object) that the next
+            # calibration frames would drive toward, so the calibration ends here
+            why = "; ".join(seen)
+            self.fault(
+                t_s,
+                f"calibration stopped: a deviation ahead in the validation frames ({why}). "
+                "The robot does not drive on toward it; start the calibration where the "
+                "floor ahead is clear and of one kind for about a metre",
+            )
+            return False
         if self.fit_n + v > self.cfg.calibration.max_frames:
             why = "; ".join(f"{r.sensor}: {r.why()}" for r in failed)
             self.fault(

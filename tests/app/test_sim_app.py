@@ -144,6 +144,31 @@ def test_a_fall_is_recorded_with_its_place(tmp_path):
     assert s["exit_code"] == 3  # a fall is a fault, as a wheel drop is on the robot
 
 
+EDGE_IN_VIEW = """
+name: edge_in_view
+surface:
+  - {material: wood, rect: [-1.0, -1.0, 1.05, 1.0]}
+below: {depth_m: 0.75, material: solid_carpet}
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_calibration_does_not_drive_on_toward_an_edge_its_validation_frames_see(tmp_path, seed):
+    """The table ends 1.05 m ahead: the calibration's fit frames (the first 0.37 m) do not
+    see it, its validation frames do. Extending the calibration on them would drive the
+    caster over it at 0.92 m (a fall in seed 0 of the shipped cliff world, before): the
+    calibration stops instead, naming what it saw, or the model holds and the robot
+    avoids the edge; never a fall."""
+    world = tmp_path / "edge.yaml"
+    world.write_text(EDGE_IN_VIEW)
+    s = _run(tmp_path, seed=seed, world=world, duration=40.0)
+    assert not s["falls"], s["falls"]
+    stopped = [f for f in s["faults"] if f.startswith("calibration stopped")]
+    if stopped:
+        assert "a deviation ahead" in stopped[0] and s["exit_code"] == 3, s["faults"]
+
+
 OPEN_FLOOR = """
 name: open_floor
 surface:
