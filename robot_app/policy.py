@@ -41,7 +41,8 @@ How it decides:
   the short way round, along it), else away from the side with more points ahead; it is
   kept until the stop lane is clear by ``RELEASE_GAP_M`` more than the stop gap. An
   in-place turn lasts at most ``max_turn_s``; then the robot backs off straight for
-  ``backoff_s`` and picks the freer side again (boxed in).
+  ``backoff_s`` and picks the freer side again (boxed in), unless the map remembers
+  something in the lane behind it (seen before it turned): then it keeps turning.
 - **Going places.** The robot keeps a preferred heading: its heading when it first
   drives, and again whenever an avoidance left it more than 90 deg from it (that way is
   blocked). With both lanes clear it steers back toward it (at most ``heading_radps``),
@@ -446,10 +447,19 @@ class Policy:
             return self._turn
         return -1.0 if left > right else 1.0
 
+    def _behind(self, now: float) -> bool:
+        """A remembered point in the lane the robot would back into (the sensors look
+        forward: only what they saw before it turned): then it turns on instead."""
+        cfg = self.cfg
+        x, y, _, _ = self.map.in_robot_frame(self.pose, now)
+        r = cfg.robot_radius_m
+        reach = r + cfg.backoff_mps * cfg.backoff_s + STOP_MARGIN_M
+        return bool(np.any((x < 0) & (x > -reach) & (np.abs(y) <= r + STOP_MARGIN_M)))
+
     def _decide(self, now: float) -> Command:
         cfg = self.cfg
         if self._backoff_until is not None:
-            if now < self._backoff_until:
+            if now < self._backoff_until and not self._behind(now):
                 return Command(-cfg.backoff_mps, 0.0, "avoiding", "boxed in: backing off")
             self._backoff_until = None
             self._turn = self._freer_turn(now)
@@ -467,6 +477,7 @@ class Policy:
                 now - self._turn_since >= cfg.max_turn_s
                 and cfg.backoff_s > 0
                 and cfg.backoff_mps > 0
+                and not self._behind(now)
             ):
                 self._backoff_until = now + cfg.backoff_s
                 self._turn_since = None

@@ -332,3 +332,21 @@ def test_once_past_an_obstacle_the_robot_steers_back_to_its_heading():
     p._turn_since = 1.5
     c = p.step(det("centre", 2.0, False, None), pose=(0.3, 0.0, math.radians(120)))
     assert c.omega_radps == 0.0 and c.v_mps > 0
+
+
+def test_boxed_in_it_does_not_back_into_what_it_saw_before_it_turned():
+    """A cliff seen while facing the other way is behind the robot now: boxed in by a
+    wall ahead, it keeps turning instead of backing off into the remembered edge."""
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    cliff = located_at(MOUNTS[1], [3, 4, 5], [0.12] * 3, kind=MISSING)
+    for t in (0.0, 0.25):
+        p.step(det("centre", t, True, HOT, cliff), pose=(0.0, 0.0, math.pi))
+    x, _, kinds, _ = p.map.in_robot_frame((0.0, 0.0, 0.0), 0.5)
+    assert set(kinds) == {"missing"} and float(np.max(x)) < -0.17  # behind, facing 0
+    ahead = located_at(MOUNTS[1], [3, 4, 5], [0.09] * 3)
+    cmds, t = [], 0.5
+    while t < 0.5 + CFG.max_turn_s + CFG.backoff_s + 1.0:
+        cmds.append(p.step(det("centre", t, True, HOT, ahead), pose=(0.0, 0.0, 0.0)))
+        t += 0.25
+    assert not [c for c in cmds if c.v_mps < 0], [c.reason for c in cmds if c.v_mps < 0]
+    assert all(c.v_mps == 0.0 and c.omega_radps != 0.0 for c in cmds[1:])
