@@ -245,8 +245,8 @@ class RerunSink:
             self._proc.terminate()
             self._proc.join(wait_s)
         if self._proc.is_alive():
-            self._proc.kill()
-            self._proc.join(wait_s)
+            self._proc.kill()  # a stopped (SIGSTOP) process ignores SIGTERM, not this
+            self._proc.join(30.0)  # it dies; reaping it may take a loaded machine a while
 
     @property
     def pid(self) -> int | None:
@@ -530,7 +530,10 @@ class RerunSink:
             self.incomplete = f"{self.spec.path} was not closed by the view process" + (
                 " (it had stopped)" if self._out.dead else ""
             )
-        self._proc.join(max(0.0, min(2.0, deadline - time.monotonic())))
+        # after its reply it exits by itself (rerun's shutdown: seconds on a loaded
+        # machine), so it gets what is left of the time; without one, 2 s
+        left = max(0.0, deadline - time.monotonic())
+        self._proc.join(left if self._closed_reply is not None else min(2.0, left))
         self._kill_child()
         for c in (self._conn, self._replies):
             try:

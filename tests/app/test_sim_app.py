@@ -317,7 +317,7 @@ def test_a_sensor_gap_during_calibration_stops_then_calibration_goes_on(session,
     stops it (state 'stopped'); its next frames resume calibration, which then fits (this
     crashed with a KeyError on the first frame after the stop). Whether the replay then
     drives is not asked: its validation stretch now falls on frames the recording made
-    while speeding away from its own calibration, which may extend it."""
+    while driving on among the world's objects, which may extend it or stop it."""
     import shutil
 
     from drivers.framelog import FrameLogReader, write_frames
@@ -336,7 +336,9 @@ def test_a_sensor_gap_during_calibration_stops_then_calibration_goes_on(session,
     assert not s["check"]  # the gap changed what happened
     states = [e.data.get("new") for e in read_events(Path(s["log_dir"])) if e.kind == "state"]
     assert states[:3] == ["stopped", "calibrating", "fitting"], states
-    assert "fault" not in states, states
+    faults = [e.message for e in read_events(Path(s["log_dir"])) if e.kind == "fault"]
+    # a fault only as the calibration's own stop: the recording drove on among objects
+    assert all(m.startswith("calibration stopped: a deviation ahead") for m in faults), faults
 
 
 @pytest.mark.slow

@@ -32,6 +32,10 @@ WORLD = ROOT / "configs" / "worlds" / "default.yaml"
 
 
 # -- the flag ---------------------------------------------------------------------------
+# close() returns as soon as the view has drawn what was sent; the bound only matters on a
+# loaded machine, where the default 10 s is a matter of timing
+PATIENT_S = 300.0
+
 def test_rerun_spec_values(tmp_path):
     assert parse_rerun_spec("spawn").mode == "spawn"
     c = parse_rerun_spec("connect")
@@ -281,7 +285,7 @@ def session(tmp_path_factory):
             frames.append(fr)
             detections.append(det)
             decisions.append(dec)
-    sink.close()
+    sink.close(timeout_s=PATIENT_S)
     assert sum(sink.dropped.values()) == 0 and sink.errors == 0
     return {
         "rows": _read(path),
@@ -458,7 +462,7 @@ def test_histograms_are_drawn_at_most_once_per_interval(tmp_path):
                             0.0, sc["zone_log_likelihood"][0], "h", 0.8)  # fmt: skip
             sink.frame(2 * i + (name == "a"), fr)
             sink.detection(det, fr, m)
-    sink.close()
+    sink.close(timeout_s=PATIENT_S)
     assert sum(sink.dropped.values()) == 0
     rows = _read(path)
     assert len(_values(rows, "/hist/raw/z0/counts", "BarChart:values")) == 10
@@ -474,7 +478,7 @@ def test_the_blueprint_is_in_the_file(tmp_path):
     path = tmp_path / "bp.rrd"
     sink = RerunSink(parse_rerun_spec(f"save={path}"))
     sink.start({"mode": "robot", "sensors": [{"name": "front", "roll_deg": -90}], "world": None})
-    sink.close()
+    sink.close(timeout_s=PATIENT_S)
     reader = RrdReader(str(path))
     assert len(reader.blueprints()) == 1 and len(reader.recordings()) == 1
     entities = {ch.entity_path for ch in reader.stream()}
@@ -502,7 +506,8 @@ def test_a_stalled_view_drops_and_counts_but_keeps_events(tmp_path):
     from robot_app.viz import RerunSink
 
     path = tmp_path / "stall.rrd"
-    sink = RerunSink(parse_rerun_spec(f"save={path}"), max_pending=4)
+    # batch, not the robot's idle priority: under full load an idle view gets no CPU at all
+    sink = RerunSink(parse_rerun_spec(f"save={path}"), max_pending=4, priority="batch")
     sink.start({"mode": "robot", "sensors": [{"name": "x"}], "world": None})
     rng = np.random.default_rng(0)
     fr = _frame("x", 0.0, synthetic_frames(1, rng)[0], rng)
@@ -514,7 +519,7 @@ def test_a_stalled_view_drops_and_counts_but_keeps_events(tmp_path):
         assert sink.dropped["frame"] > n // 2  # ... it dropped and counted
     finally:
         os.kill(sink.pid, signal.SIGCONT)
-    sink.close()
+    sink.close(timeout_s=PATIENT_S)
     assert sink.errors == 0
     rows = _read(path)
     drawn = len(_values(rows, "/sensors/x/labels", "Points2D:labels"))
@@ -540,7 +545,7 @@ def test_a_headless_run_can_wait_for_the_view_instead(tmp_path):
     finally:
         os.kill(sink.pid, signal.SIGCONT)
     assert done.wait(30)  # ... and goes on when it catches up
-    sink.close()
+    sink.close(timeout_s=PATIENT_S)
     assert sum(sink.dropped.values()) == 0
     labels = _values(_read(path), "/sensors/x/labels", "Points2D:labels")
     assert len(labels) == n
@@ -557,7 +562,7 @@ def test_a_failing_draw_does_not_stop_the_view(tmp_path, caplog):
     sink.frame(1, object())  # not a frame
     sink.frame(2, object())
     sink.event(Event(1.0, "info", "still drawing"))
-    sink.close()
+    sink.close(timeout_s=PATIENT_S)
     assert sink.errors == 2
     assert sum("drawing a frame failed" in r.message for r in caplog.records) == 1
     texts = [t[0] for t in _values(_read(path), "/log", "TextLog:text")]

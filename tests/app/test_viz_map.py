@@ -122,15 +122,15 @@ def _sim_recording(tmp_path, seed, duration_s):
     return _read(path), spy, s
 
 
-# the robot calibrates for ~12 s first; the cliff's missing returns come at once, an
-# object (the edge seen from the side) only later
+# the robot calibrates for ~12 s first and then drives ~0.5 m to where it sees the edge;
+# the cliff's missing returns come at once, an object (the edge seen from the side) later
 @pytest.mark.parametrize(
     ("seed", "duration_s", "want_kinds"),
     [
-        (0, 14.0, {"missing"}),
-        pytest.param(0, 22.0, {"missing", "object"}, marks=pytest.mark.slow),
-        pytest.param(1, 22.0, {"missing", "object"}, marks=pytest.mark.slow),
-        pytest.param(2, 22.0, {"missing", "object"}, marks=pytest.mark.slow),
+        (0, 18.0, {"missing"}),
+        pytest.param(0, 26.0, {"missing", "object"}, marks=pytest.mark.slow),
+        pytest.param(1, 26.0, {"missing", "object"}, marks=pytest.mark.slow),
+        pytest.param(2, 26.0, {"missing", "object"}, marks=pytest.mark.slow),
     ],
 )
 def test_a_sim_runs_recording_shows_the_policys_map_and_zones(

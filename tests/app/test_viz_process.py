@@ -33,6 +33,11 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 # -- messages ---------------------------------------------------------------------------
+# close() returns as soon as the view has drawn what was sent; the bound only matters on a
+# loaded machine, where the default 10 s is a matter of timing
+PATIENT_S = 300.0
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_messages_round_trip_exactly(seed):
     rng = np.random.default_rng(seed)
@@ -249,11 +254,12 @@ def test_sigint_is_the_robots_not_the_views(tmp_path):
     from robot_app.viz import RerunSink
 
     path = tmp_path / "i.rrd"
-    sink = RerunSink(parse_rerun_spec(f"save={path}"))
+    # batch, not the robot's idle priority: under full load an idle view gets no CPU at all
+    sink = RerunSink(parse_rerun_spec(f"save={path}"), priority="batch")
     sink.start({"mode": "robot", "sensors": [{"name": "centre"}], "world": None})
     os.kill(sink.pid, signal.SIGINT)
     sink.event(Event(1.0, "info", "after Ctrl-C"))
-    sink.close()
+    sink.close(timeout_s=PATIENT_S)
     assert sink._proc.exitcode == 0 and sink.errors == 0 and sink.child_cpu_s is not None
     texts = [t[0] for t in _values(_read(path), "/log", "TextLog:text")]
     assert "[info] after Ctrl-C" in texts
