@@ -467,15 +467,19 @@ class Core:
 
     def _ahead(self, sensor: str) -> str:
         """Why the sensor's validation frames are not the fit frames' floor geometry
-        (``robot_app.floor_change``: an earlier return, a missing one), '' when every one
-        is: a model too tight for the floor's variety, not something ahead."""
+        (``robot_app.floor_change``: an earlier return, one that ends nearer or is
+        missing), '' when every one is: a model too tight for the floor's variety, or a
+        floor that changes far ahead, not something the next frames drive into."""
         from robot_app.detection import zone_trims_for_range
 
         frames = self.calibrator.frames[sensor]
         stops = np.array([t[1] for t in zone_trims_for_range(self.ranges_m[sensor])])
         floor = FloorGeometry.fit(stack_histograms(frames[: self.fit_n]), stops)
         for f in frames[self.fit_n :]:
-            why = floor.check(f.histograms)
+            # a return that starts or ends farther is a change of floor far ahead, or a
+            # divot seen at the far end of the view: the next frames, nearer, would show
+            # it as more than that before the robot gets there
+            why = [w for w in floor.check(f.histograms) if "farther" not in w]
             if why:
                 return f"{sensor}: {why[0]} at {f.t_s:.2f} s"
         return ""
