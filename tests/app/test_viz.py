@@ -596,7 +596,10 @@ def test_a_recording_cut_short_by_a_full_disk_makes_the_run_exit_4(tmp_path):
     run itself ends well, but the command must not exit 0 with a broken recording."""
     script = tmp_path / "full_disk.py"
     script.write_text(FULL_DISK)
-    r = subprocess.run([sys.executable, str(script), str(ROOT), str(tmp_path), str(WORLD)],
+    # an open floor: the run itself must end well (the default world's bottle cap may be
+    # touched, which would be exit 3 and not what this is about)
+    world = ROOT / "configs/worlds/bench/open_tile.yaml"
+    r = subprocess.run([sys.executable, str(script), str(ROOT), str(tmp_path), str(world)],
                        capture_output=True, text=True, cwd=ROOT, timeout=240)  # fmt: skip
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout.strip().splitlines()[-1])
