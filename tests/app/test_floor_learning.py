@@ -131,12 +131,6 @@ def test_objects_walls_and_edges_of_one_floor_are_never_learned(tmp_path, seed):
     assert not s.get("falls")
 
 
-BUDGET_NOT_MET = pytest.mark.xfail(
-    reason="known: the budget is not met on this floor (README, Measured; issue 18 open)",
-    strict=False,
-)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "material",
@@ -145,8 +139,8 @@ BUDGET_NOT_MET = pytest.mark.xfail(
         "patterned_carpet",
         "tile",
         "wood",
-        pytest.param("solid_carpet", marks=BUDGET_NOT_MET),
-        pytest.param("dark_floor", marks=BUDGET_NOT_MET),
+        "solid_carpet",
+        "dark_floor",
     ],
 )
 def test_clear_floors_stay_within_the_false_stop_budget(tmp_path, material):
@@ -155,7 +149,8 @@ def test_clear_floors_stay_within_the_false_stop_budget(tmp_path, material):
     simulated minutes (~5 min of driving) expect 0.08 false stops; more than one would
     put the budget's promise at a 0.3 % chance. (The old two-of-three rule made 31 in
     four minutes on wood.) Seeds are independent drives; frames within a drive are not,
-    which is why the unit is a run. Solid carpet and the dark floor do not meet it."""
+    which is why the unit is a run. Over longer drives the benchmark still measures more
+    false stops than the budget on some floors (README, Measured): this test is a lower bar."""
     path = ROOT / "configs/worlds/bench" / f"open_{material}.yaml"
     cfg = load_sim_config(ROOT / "configs/sim.yaml")
     avoid = 0
