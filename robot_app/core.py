@@ -320,11 +320,15 @@ class Core:
     # -- new floors --------------------------------------------------------------------
     def _fit_floors(self) -> None:
         """Each sensor's floor geometry from the frames its model is fitted on."""
+        for name, frames in self.fit_frames().items():
+            self.floors[name] = self._floor_geometry(name, frames)
+
+    def _floor_geometry(self, sensor: str, frames: list[Frame]) -> FloorGeometry:
+        """The floor geometry of ``frames`` within the sensor's detection range."""
         from robot_app.detection import zone_trims_for_range
 
-        for name, frames in self.fit_frames().items():
-            stops = np.array([t[1] for t in zone_trims_for_range(self.ranges_m[name])])
-            self.floors[name] = FloorGeometry.fit(stack_histograms(frames), stops)
+        stops = np.array([t[1] for t in zone_trims_for_range(self.ranges_m[sensor])])
+        return FloorGeometry.fit(stack_histograms(frames), stops)
 
     def _floor_step(self, frame: Frame, det: Detection, cmd: Command, t: float) -> Command:
         """Learn a new floor: start when the policy avoids and every sensor's latest frame
@@ -470,16 +474,10 @@ class Core:
         (``robot_app.floor_change``: an earlier return, one that ends nearer or is
         missing), '' when every one is: a model too tight for the floor's variety, or a
         floor that changes far ahead, not something the next frames drive into."""
-        from robot_app.detection import zone_trims_for_range
-
         frames = self.calibrator.frames[sensor]
-        stops = np.array([t[1] for t in zone_trims_for_range(self.ranges_m[sensor])])
-        floor = FloorGeometry.fit(stack_histograms(frames[: self.fit_n]), stops)
+        floor = self._floor_geometry(sensor, frames[: self.fit_n])
         for f in frames[self.fit_n :]:
-            # a return that starts or ends farther is a change of floor far ahead, or a
-            # divot seen at the far end of the view: the next frames, nearer, would show
-            # it as more than that before the robot gets there
-            why = [w for w in floor.check(f.histograms) if "farther" not in w]
+            why = floor.hazards(f.histograms)
             if why:
                 return f"{sensor}: {why[0]} at {f.t_s:.2f} s"
         return ""

@@ -42,6 +42,7 @@ MISSING_FRACTION = 0.03  # a return under 3 % of the floor's smallest is missing
 SNR = 5.0  # Poisson sigmas above ambient for a bin to count as a return
 EDGE_FRACTION = 0.05  # the return's edges: where it rises above, and last is at, 5 % of its
 # peak (a share of the peak, so a brighter or darker floor does not move them)
+FARTHER = "farther"  # a reason's word for a return later than the floor's (``hazards``)
 
 
 def _zone_features(h: np.ndarray, stops: np.ndarray, early_before: np.ndarray | None):
@@ -145,7 +146,7 @@ class FloorGeometry:
                     why.append(f"zone {z}: return missing")
                     continue
                 if abs(lead[z] - self.lead_mean[z]) > max(3 * self.lead_sd[z], LEAD_TOL_BINS):
-                    side = "nearer" if lead[z] < self.lead_mean[z] else "farther"
+                    side = "nearer" if lead[z] < self.lead_mean[z] else FARTHER
                     why.append(
                         f"zone {z}: return starts {side} (bin {lead[z]:.0f}, floor "
                         f"{self.lead_mean[z]:.1f})"
@@ -165,7 +166,7 @@ class FloorGeometry:
                 tol5 = max(3 * self.trail5_sd[z], TRAIL_TOL_BINS)
                 if trail5[z] > self.trail5_mean[z] + tol5:
                     why.append(
-                        f"zone {z}: return ends farther (bin {trail5[z]:.0f}, floor "
+                        f"zone {z}: return ends {FARTHER} (bin {trail5[z]:.0f}, floor "
                         f"{self.trail5_mean[z]:.1f})"
                     )
                     continue
@@ -174,6 +175,13 @@ class FloorGeometry:
             elif total[z] > max(3.0 * self.total_max[z], 0.0) and np.isfinite(lead[z]):
                 why.append(f"zone {z}: a return where the floor gives none")
         return why
+
+    def hazards(self, histograms: np.ndarray) -> list[str]:
+        """``check``'s reasons that something is near: an earlier return, one that ends
+        nearer, or one missing. A return that starts or ends farther is left out: a floor
+        that changes far ahead, or a divot at the far end of the view, which frames
+        nearer to it show as more than that before the robot gets there."""
+        return [w for w in self.check(histograms) if f" {FARTHER} " not in w]
 
     def _odd_zones(self, lead, trail, trail5, total, early) -> np.ndarray:
         """The zones ``check`` has something to say about (all its tests at once, so a

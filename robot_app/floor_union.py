@@ -53,7 +53,6 @@ class FloorUnion:
                 )
         self.members = list(members)
         self.sensor, self.kind, self.range_m = first.sensor, first.kind, first.range_m
-        self.template = first.template
         self.hash = union_hash([m.hash for m in self.members])
         self._chosen = 0
 
@@ -69,22 +68,21 @@ class FloorUnion:
         """The model of the floor that explained the latest frame best (for views)."""
         return self.members[self._chosen].model
 
-    @property
-    def n_floors(self) -> int:
-        return len(self.members)
-
     def detect(self, frame: Frame, seq: int) -> Detection:
-        dets = [m.detect(frame, seq) for m in self.members]
-        if len(dets) == 1:
-            return dets[0]
+        if len(self.members) == 1:
+            return self.members[0].detect(frame, seq)
+        # every floor scores the frame; only the one kept locates (as costly as scoring)
+        dets = [m.detect(frame, seq, locating=False) for m in self.members]
         lp = np.array([d.log_p_value for d in dets], dtype=np.float64)
         lp = np.where(np.isfinite(lp), lp, -np.inf)
         self._chosen = int(np.argmax(lp))
-        return dataclasses.replace(dets[self._chosen], model_hash=self.hash)
+        best = dets[self._chosen]
+        located = self.members[self._chosen].located_in(frame) if best.is_deviation else ()
+        return dataclasses.replace(best, model_hash=self.hash, located=located)
 
     def summary(self) -> dict:
         s = self.members[0].summary()
-        return {**s, "floors": self.n_floors, "hash": self.hash}
+        return {**s, "floors": len(self.members), "hash": self.hash}
 
     def save(self, directory):
         """Every floor's model: ``<sensor>.npz`` (the calibrated floor), then

@@ -111,14 +111,14 @@ class SensorDetector:
             )
         return cls(sensor, kind, range_m, model, template=template)
 
-    def detect(self, frame: Frame, seq: int) -> Detection:
+    def detect(self, frame: Frame, seq: int, *, locating: bool = True) -> Detection:
+        """The frame scored; a deviating one also located (``locating``: a caller that
+        picks among several detectors locates only the one it keeps, ``located_in``)."""
         s = self.model.score(model_input(self.kind, frame, self.range_m))
         deviating = bool(s["is_deviation"][0])
         # located only in a deviating frame (what the policy reads; it costs about as
         # much as scoring)
-        located = ()
-        if deviating and self.template is not None:
-            located = tuple(locate(frame.histograms, self.template))
+        located = self.located_in(frame) if deviating and locating else ()
         return Detection(
             sensor=self.sensor,
             t_s=float(frame.t_s),
@@ -133,6 +133,12 @@ class SensorDetector:
             log_p_value=float(s["log_p_value"][0]),
             located=located,
         )
+
+    def located_in(self, frame: Frame) -> tuple:
+        """Where the frame departs from the calibration floor (none without a template)."""
+        if self.template is None:
+            return ()
+        return tuple(locate(frame.histograms, self.template))
 
     def summary(self) -> dict:
         m = self.model
