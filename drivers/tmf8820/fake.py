@@ -186,6 +186,10 @@ class FakeTMF8820:
             next_t = self._clock.now()
             while not self._stop.is_set():
                 self._wait_until(None)
+                # the clock as this frame goes out, read before its bytes can reach a
+                # reader: what the reader does next (advance the clock) cannot change
+                # when the following frame is due
+                now = self._clock.now()
                 with self._lock:
                     pending, self._inject = self._inject, []
                 for data in pending:
@@ -204,10 +208,10 @@ class FakeTMF8820:
                 self.frames_sent += 1
                 if self.fps:
                     next_t += 1.0 / self.fps
-                    if next_t > self._clock.now():
+                    if next_t > now:
                         self._wait_until(next_t)
-                    else:
-                        next_t = self._clock.now()
+                    else:  # far behind: the pace restarts from this frame's send time
+                        next_t = now
         finally:
             self.finished.set()
 

@@ -72,3 +72,27 @@ def test_create2_deadline_runs_on_the_injected_clock():
     stamps = [h[0] for h in fake.state.history]
     assert stamps == sorted(stamps) and stamps[-1] == pytest.approx(0.51)
     assert [h[1] for h in fake.state.history][-1] == oi.STOP
+
+
+def test_fake_tmf8820_pace_does_not_depend_on_when_its_thread_runs(real_frames):
+    """The reader may get a frame and advance the clock before the fake's thread runs
+    again (a loaded machine): the next frame's due time is fixed by the clock as the frame
+    went out, so the same frames come out. Here the thread is held after every send."""
+    from drivers.errors import SensorTimeout
+
+    class SlowThread(FakeTMF8820):
+        def _send(self, data: bytes) -> bool:
+            ok = super()._send(data)
+            time.sleep(0.2)  # descheduled after the write
+            return ok
+
+    clock = ManualClock(0.0)
+    with SlowThread(real_frames[:5], fps=2.0, clock=clock) as fake, TMF8820(fake.port) as dev:
+        dev.read_frame(timeout_s=2.0)
+        clock.advance(0.5)
+        dev.read_frame(timeout_s=2.0)
+        clock.advance(10.0)  # before the fake looked at the clock after the last send
+        got = [dev.read_frame(timeout_s=2.0) for _ in range(2)]
+        with pytest.raises(SensorTimeout):
+            dev.read_frame(timeout_s=0.6)
+    assert len(got) == 2 and fake.frames_sent == 4
