@@ -208,7 +208,11 @@ def test_kill_9_leaves_a_log_that_replays(tmp_path):
             if dirs and (dirs[0] / "models" / "models.json").exists():
                 break
             time.sleep(0.2)
-        time.sleep(1.0)  # some driving decisions (the run is faster than real time)
+        while time.monotonic() < deadline:  # some driving decisions, then the kill
+            dec = list(tmp_path.glob("*-sim/decisions.jsonl"))
+            if dec and dec[0].read_bytes().count(b"\n") > 40:
+                break
+            time.sleep(0.2)
         p.send_signal(signal.SIGKILL)
         p.wait(10)
     finally:
