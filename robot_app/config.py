@@ -127,6 +127,7 @@ class PolicyConfig:
     # the local map and the path check (robot_app.local_map, Policy): see policy.py
     map_object_s: float = 3.0
     map_missing_s: float = 8.0
+    map_unseen_s: float = 20.0  # kept this long out of every sensor's view
     robot_radius_m: float = 0.17
     stop_margin_m: float = 0.03
     slow_margin_m: float = 0.10
@@ -387,6 +388,7 @@ def _policy(r: Reader | None) -> PolicyConfig:
         learn_new_floors=r.boolean("learn_new_floors", d.learn_new_floors),
         map_object_s=r.number("map_object_s", d.map_object_s, min=0.0, max=60.0),
         map_missing_s=r.number("map_missing_s", d.map_missing_s, min=0.0, max=120.0),
+        map_unseen_s=r.number("map_unseen_s", d.map_unseen_s, min=0.0, max=300.0),
         robot_radius_m=r.number("robot_radius_m", d.robot_radius_m, min=0.01, max=1.0),
         stop_margin_m=r.number("stop_margin_m", d.stop_margin_m, min=0.0, max=0.5),
         slow_margin_m=r.number("slow_margin_m", d.slow_margin_m, min=0.0, max=1.0),

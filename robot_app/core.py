@@ -368,7 +368,8 @@ class Core:
             # something that is not a floor was seen: the policy's map may remember it
             # after it left the view (under the near edge), so no learning until the map
             # has forgotten it
-            memory = max(self.cfg.policy.map_object_s, self.cfg.policy.map_missing_s)
+            pol = self.cfg.policy
+            memory = max(pol.map_object_s, pol.map_missing_s, pol.map_unseen_s)
             self._learn_cooldown_until = max(self._learn_cooldown_until, t + memory)
         if cmd.state != "avoiding" or t < self._learn_cooldown_until:
             return cmd

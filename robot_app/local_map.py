@@ -12,7 +12,14 @@ view as the robot turns is still there. Time comes only from the callers' ``t_s`
   report it again, then the new points are added.
 - Points are forgotten after ``object_s`` (objects, walls, deviations of unknown
   range), or ``missing_s`` (missing returns: cliffs and divots stay longer; an edge that
-  has gone out of view is still an edge).
+  has gone out of view is still an edge), counted from when they were last reported.
+  With ``unseen_s`` longer than those, that forgetting happens, within ``near_m`` of the
+  robot, only where a sensor looks (``forget(now, pose, looking)``, ``looking`` the view
+  of the sensor whose frame it is): it looked there for that long and did not report
+  the point again. A point near the robot and outside the view (under the view's near
+  edge, where a small object is once the robot is close; beside the robot after a turn)
+  cannot be seen again, and is kept up to ``unseen_s``. Farther out the times hold
+  everywhere: the robot turns toward a point there, and sees it, before it can reach it.
 """
 
 from __future__ import annotations
@@ -29,7 +36,8 @@ MISSING = "missing"
 class MapPoint:
     """A located deviation: ``x_m``, ``y_m`` (robot frame when given, odometry frame when
     stored), ``kind`` (``object``, ``missing``, ``unknown``), ``sigma_m``, the sensor
-    and zone that saw it, and ``t_s`` when it was seen."""
+    and zone that saw it, ``t_s`` when it was seen, and ``z_m``, how high the ray met it
+    (what the view can still see of it from nearer)."""
 
     x_m: float
     y_m: float
@@ -38,25 +46,32 @@ class MapPoint:
     sensor: str = ""
     zone: int = -1
     t_s: float = 0.0
+    z_m: float = 0.0  # height above the floor where the ray met it (0: on the floor)
 
 
 @dataclass(frozen=True)
 class View:
     """Where a sensor sees the floor, robot frame: from ``origin`` (x, y) toward
-    ``yaw_deg`` +- ``half_width_deg``, horizontally from ``near_m`` to ``far_m``."""
+    ``yaw_deg`` +- ``half_width_deg``, horizontally from ``near_m`` to ``far_m``.
+    ``height_m``: the sensor's height; with it, a point ``z`` above the floor is seen
+    from nearer (the view's bottom edge passes ``z`` high at ``near_m * (1 - z / h)``)."""
 
     origin: tuple[float, float]
     yaw_deg: float
     half_width_deg: float
     near_m: float
     far_m: float
+    height_m: float = 0.0
 
-    def contains(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def contains(self, x: np.ndarray, y: np.ndarray, z: np.ndarray | None = None) -> np.ndarray:
         dx, dy = np.asarray(x) - self.origin[0], np.asarray(y) - self.origin[1]
         r = np.hypot(dx, dy)
         az = np.degrees(np.arctan2(dy, dx)) - self.yaw_deg
         az = (az + 180.0) % 360.0 - 180.0
-        return (r >= self.near_m) & (r <= self.far_m) & (np.abs(az) <= self.half_width_deg)
+        near = self.near_m
+        if z is not None and self.height_m > 0:
+            near = near * np.clip(1.0 - np.maximum(np.asarray(z, float), 0.0) / self.height_m, 0, 1)
+        return (r >= near) & (r <= self.far_m) & (np.abs(az) <= self.half_width_deg)
 
 
 def to_odom(pose: tuple[float, float, float], x: float, y: float) -> tuple[float, float]:
@@ -75,15 +90,48 @@ def to_robot(pose: tuple[float, float, float], x: np.ndarray, y: np.ndarray):
 class LocalMap:
     """See the module docstring."""
 
-    def __init__(self, object_s: float = 3.0, missing_s: float = 8.0, max_points: int = 400):
+    def __init__(
+        self,
+        object_s: float = 3.0,
+        missing_s: float = 8.0,
+        max_points: int = 400,
+        unseen_s: float = 0.0,
+        near_m: float = 0.0,
+    ):
         self.object_s, self.missing_s, self.max_points = object_s, missing_s, max_points
+        self.unseen_s, self.near_m = unseen_s, near_m
         self.points: list[MapPoint] = []  # odometry frame
 
     def _ttl(self, p: MapPoint) -> float:
         return self.missing_s if p.kind == MISSING else self.object_s
 
-    def forget(self, now_s: float) -> None:
-        self.points = [p for p in self.points if now_s - p.t_s < self._ttl(p)]
+    def _life(self, p: MapPoint) -> float:
+        """The longest a point is kept: its TTL, or ``unseen_s`` if longer."""
+        return max(self._ttl(p), self.unseen_s)
+
+    def forget(
+        self,
+        now_s: float,
+        pose: tuple[float, float, float] | None = None,
+        looking: View | None = None,
+    ) -> None:
+        """Forget the points past their TTL inside ``looking`` (the view, at ``pose``, of
+        the sensor whose frame this is; None: everywhere) or farther than ``near_m`` from
+        the robot, and every point past ``unseen_s``."""
+        if not self.points:
+            return
+        age = np.array([now_s - p.t_s for p in self.points])
+        ttl = np.array([self._ttl(p) for p in self.points])
+        inview = np.ones(age.size, bool)
+        if looking is not None and pose is not None:
+            xs = np.array([p.x_m for p in self.points])
+            ys = np.array([p.y_m for p in self.points])
+            zs = np.array([p.z_m for p in self.points])
+            rx, ry = to_robot(pose, xs, ys)
+            inview = looking.contains(rx, ry, zs) | (np.hypot(rx, ry) > self.near_m)
+        drop = ((age >= ttl) & inview) | (age >= np.maximum(ttl, self.unseen_s))
+        if drop.any():
+            self.points = [p for p, d in zip(self.points, drop, strict=True) if not d]
 
     def observe(
         self,
@@ -91,8 +139,12 @@ class LocalMap:
         pose: tuple[float, float, float],
         points: list[MapPoint],
         view: View | None = None,
+        looking: View | None = None,
     ) -> None:
-        self.forget(t_s)
+        """One sensor's frame: forget (``forget(t_s, pose, looking)``), drop the older
+        points inside ``view`` if given (the sensor would report them again), add
+        ``points`` (robot frame)."""
+        self.forget(t_s, pose, looking)
         if view is not None and self.points:
             xs = np.array([p.x_m for p in self.points])
             ys = np.array([p.y_m for p in self.points])
@@ -101,7 +153,9 @@ class LocalMap:
             self.points = [p for p, s in zip(self.points, seen, strict=True) if not s]
         for p in points:
             ox, oy = to_odom(pose, p.x_m, p.y_m)
-            self.points.append(MapPoint(ox, oy, p.kind, p.sigma_m, p.sensor, p.zone, t_s))
+            self.points.append(
+                MapPoint(ox, oy, p.kind, p.sigma_m, p.sensor, p.zone, t_s, p.z_m)
+            )
         if len(self.points) > self.max_points:
             self.points = self.points[-self.max_points :]
 
@@ -109,7 +163,7 @@ class LocalMap:
         self, pose: tuple[float, float, float], now_s: float
     ) -> tuple[np.ndarray, np.ndarray, list[str], np.ndarray]:
         """``(x, y, kinds, age_s)`` of every point still remembered, robot frame."""
-        keep = [p for p in self.points if now_s - p.t_s < self._ttl(p)]
+        keep = [p for p in self.points if now_s - p.t_s < self._life(p)]
         if not keep:
             e = np.zeros(0)
             return e, e, [], e

@@ -23,7 +23,10 @@ How it decides:
   departs clearly) puts its marked zones (``zone_threshold``, else the most deviating
   one) where their centre rays meet the floor, within the range (kind ``unknown``).
 - **Memory.** The points go into a ``LocalMap`` in the odometry frame and are forgotten
-  after ``map_object_s`` (objects), ``map_missing_s`` (missing returns: cliffs, divots).
+  after ``map_object_s`` (objects), ``map_missing_s`` (missing returns: cliffs, divots)
+  of a sensor looking there without reporting them again; outside every sensor's view
+  (beside the robot after a turn, under the near edge of the view once it is close) they
+  are kept up to ``map_unseen_s``.
   (The map can also drop the older points inside a sensor's view at each of its frames,
   ``CLEAR_VIEW``; off: small objects the detector sees only now and then were dropped
   while still there.)
@@ -125,7 +128,7 @@ class Mount:
         lowest = math.radians(min(self.pitch_deg + HALF_FOV_DEG, 89.0))  # the view's bottom
         near = h / math.tan(lowest) if lowest > 0 else 0.0
         far = math.sqrt(max(self.range_m**2 - h**2, 0.0))
-        return View(tuple(self.position_m[:2]), self.yaw_deg, HALF_FOV_DEG, near, far)
+        return View(tuple(self.position_m[:2]), self.yaw_deg, HALF_FOV_DEG, near, far, h)
 
     def zone_azimuths_deg(self) -> np.ndarray:
         """``(9,)`` azimuth (left +) of each zone's centre ray in the robot frame."""
@@ -261,7 +264,7 @@ class Policy:
         self._floor_r = {m.name: m.floor_ranges_m() for m in mounts}
         self._views = {m.name: m.view() for m in mounts}
         self._blockers = {m.name: self._make_blocker(m.name) for m in mounts}
-        self.map = LocalMap(cfg.map_object_s, cfg.map_missing_s)
+        self.map = self._new_map()
         self.latest: dict[str, Detection] = {}
         self.pose: Pose = (0.0, 0.0, 0.0)
         self._last_t: float | None = None
@@ -270,6 +273,18 @@ class Policy:
         self._turn_since: float | None = None
         self._backoff_until: float | None = None
         self._heading: float | None = None  # the preferred heading (odometry frame)
+
+    def _new_map(self) -> LocalMap:
+        """The local map: points near the robot (within the views' near edges, the
+        farthest of them from its centre, + the stop gap) kept up to ``map_unseen_s`` out
+        of view."""
+        near = max(
+            (math.hypot(*v.origin) + v.near_m for v in self._views.values()), default=0.0
+        )
+        c = self.cfg
+        return LocalMap(
+            c.map_object_s, c.map_missing_s, unseen_s=c.map_unseen_s, near_m=near + c.stop_gap_m
+        )
 
     def _view_of(self, name: str) -> View | None:
         """The view whose older points a sensor's frame clears: None while
@@ -290,7 +305,7 @@ class Policy:
         forget the map: after a new floor is learned it holds only that floor's points
         (learning starts only once the map has forgotten anything else)."""
         self._blockers = {name: self._make_blocker(name) for name in self.mounts}
-        self.map = LocalMap(self.cfg.map_object_s, self.cfg.map_missing_s)
+        self.map = self._new_map()
 
     def commanded(self, cmd: Command) -> None:
         """The command actually sent (the core's own commands, the ramp): what the dead
@@ -338,7 +353,10 @@ class Policy:
             return []
         xyz = m.zone_points(np.array(ranges), np.array(zones))
         return [
-            MapPoint(float(p[0]), float(p[1]), k, float(s_), det.sensor, int(z), det.t_s)
+            MapPoint(
+                float(p[0]), float(p[1]), k, float(s_), det.sensor, int(z), det.t_s,
+                max(float(p[2]), 0.0),
+            )
             for p, k, s_, z in zip(xyz, kinds, sig, zones, strict=True)
         ]
 
@@ -360,10 +378,13 @@ class Policy:
         self.latest[det.sensor] = det
         blocker = self._blockers[det.sensor]
         blocker.update(det)
+        looking = self._views[det.sensor]
         if blocker.blocked and (det.is_deviation or det.located):
-            self.map.observe(det.t_s, self.pose, self.points_of(det), self._view_of(det.sensor))
+            self.map.observe(
+                det.t_s, self.pose, self.points_of(det), self._view_of(det.sensor), looking
+            )
         else:
-            self.map.forget(det.t_s)
+            self.map.forget(det.t_s, self.pose, looking)
         cmd = self._decide(det.t_s)
         self._last_cmd = cmd
         return cmd

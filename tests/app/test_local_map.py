@@ -55,3 +55,24 @@ def test_a_sensor_looking_there_again_clears_what_it_no_longer_sees():
     m.observe(3.0, pose, [MapPoint(0.2, 0.0, "object")], view)
     m.observe(3.5, pose, [], view)
     assert sorted(p.x_m for p in m.points) == [0.2, 0.3]
+
+
+def test_past_its_time_a_point_goes_only_where_a_sensor_looks_and_at_unseen_s_anywhere():
+    view = View((0.16, 0.0), 0.0, 16.8, 0.18, 0.49)
+    m = LocalMap(object_s=3.0, missing_s=8.0, unseen_s=20.0, near_m=0.35)
+    pose = (0.0, 0.0, 0.0)
+    near = MapPoint(0.17, 0.0, "object")  # under the near edge of the view
+    ahead = MapPoint(0.40, 0.0, "object")  # in it
+    cliff = MapPoint(0.40, 0.05, "missing")
+    m.observe(0.0, pose, [near, ahead, cliff], looking=view)
+    m.forget(3.5, pose, view)
+    assert sorted((p.x_m, p.kind) for p in m.points) == [(0.17, "object"), (0.4, "missing")]
+    m.forget(8.5, pose, view)
+    assert [p.x_m for p in m.points] == [0.17]
+    assert m.in_robot_frame(pose, 19.9)[2] == ["object"]
+    m.forget(20.0, pose, view)
+    assert m.points == []
+    # without a view the times hold everywhere, as before
+    m.observe(0.0, pose, [near], looking=None)
+    m.forget(3.5)
+    assert m.points == []

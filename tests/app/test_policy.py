@@ -149,9 +149,28 @@ def test_an_object_that_leaves_the_view_as_the_robot_turns_is_remembered():
             p.step(det(s, t, False, None), pose=(0.0, 0.0, math.radians(40)))
     _, y, kinds, _ = p.map.in_robot_frame(p.pose, 1.0)
     assert kinds == ["object"] and float(np.min(y)) < -0.1
-    # and forgotten after map_object_s
-    c = p.step(det("centre", 0.3 + CFG.map_object_s, False, None), pose=(0.0, 0.0, 0.7))
-    assert p.map.in_robot_frame(p.pose, 0.3 + CFG.map_object_s)[2] == [] and c.v_mps > 0
+    # out of every view it cannot be seen again: kept past map_object_s ...
+    t = 0.3 + CFG.map_object_s
+    p.step(det("centre", t, False, None), pose=(0.0, 0.0, 0.7))
+    assert p.map.in_robot_frame(p.pose, t)[2] == ["object"]
+    # ... up to map_unseen_s
+    t = 0.3 + CFG.map_unseen_s
+    c = p.step(det("centre", t, False, None), pose=(0.0, 0.0, 0.7))
+    assert p.map.in_robot_frame(p.pose, t)[2] == [] and c.v_mps > 0
+
+
+def test_an_object_a_sensor_looks_at_and_no_longer_reports_is_forgotten_after_its_time():
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    loc = located_at(MOUNTS[1], [4], [0.3])
+    for t in (0.0, 0.25):
+        p.step(det("centre", t, True, HOT, loc), pose=(0.0, 0.0, 0.0))
+    t = 0.25 + CFG.map_object_s - 0.1
+    p.step(det("centre", t, False, None), pose=(0.0, 0.0, 0.0))
+    assert p.map.in_robot_frame(p.pose, t)[2] == ["object"]
+    # the centre sensor looks straight at it: gone once its time is up
+    t = 0.25 + CFG.map_object_s + 0.1
+    p.step(det("centre", t, False, None), pose=(0.0, 0.0, 0.0))
+    assert p.map.in_robot_frame(p.pose, t)[2] == []
 
 
 def test_cliffs_are_remembered_longer_than_objects():
