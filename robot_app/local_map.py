@@ -20,6 +20,12 @@ view as the robot turns is still there. Time comes only from the callers' ``t_s`
   edge, where a small object is once the robot is close; beside the robot after a turn)
   cannot be seen again, and is kept up to ``unseen_s``. Farther out the times hold
   everywhere: the robot turns toward a point there, and sees it, before it can reach it.
+  Only a spot reported by ``CONFIRMED`` frames (each report within ``CONFIRM_M`` of an
+  earlier one, in the odometry frame) is kept so: a real object is reported frame after
+  frame where it is as the robot comes near; a false deviation seldom is, and kept out
+  of view it held the robot turning beside nothing.
+- A point under the robot's body (within ``body_m`` of its centre) is dropped: the robot
+  stands there, so nothing it could hit is (a false deviation, or a floor it drove onto).
 """
 
 from __future__ import annotations
@@ -30,6 +36,8 @@ from dataclasses import dataclass
 import numpy as np
 
 MISSING = "missing"
+CONFIRM_M = 0.06  # earlier reports this near in the odometry frame: the same spot
+CONFIRMED = 3  # reports of a spot before it is kept out of view (unseen_s)
 
 
 @dataclass(frozen=True)
@@ -47,6 +55,7 @@ class MapPoint:
     zone: int = -1
     t_s: float = 0.0
     z_m: float = 0.0  # height above the floor where the ray met it (0: on the floor)
+    seen: int = 1  # frames that reported this spot (within CONFIRM_M), this one included
 
 
 @dataclass(frozen=True)
@@ -97,9 +106,10 @@ class LocalMap:
         max_points: int = 400,
         unseen_s: float = 0.0,
         near_m: float = 0.0,
+        body_m: float = 0.0,
     ):
         self.object_s, self.missing_s, self.max_points = object_s, missing_s, max_points
-        self.unseen_s, self.near_m = unseen_s, near_m
+        self.unseen_s, self.near_m, self.body_m = unseen_s, near_m, body_m
         self.points: list[MapPoint] = []  # odometry frame
 
     def _ttl(self, p: MapPoint) -> float:
@@ -117,19 +127,25 @@ class LocalMap:
     ) -> None:
         """Forget the points past their TTL inside ``looking`` (the view, at ``pose``, of
         the sensor whose frame this is; None: everywhere) or farther than ``near_m`` from
-        the robot, and every point past ``unseen_s``."""
+        the robot, every point past ``unseen_s``, and (with a pose) those under the
+        robot's body."""
         if not self.points:
             return
         age = np.array([now_s - p.t_s for p in self.points])
         ttl = np.array([self._ttl(p) for p in self.points])
         inview = np.ones(age.size, bool)
-        if looking is not None and pose is not None:
+        under = np.zeros(age.size, bool)
+        if pose is not None:
             xs = np.array([p.x_m for p in self.points])
             ys = np.array([p.y_m for p in self.points])
-            zs = np.array([p.z_m for p in self.points])
             rx, ry = to_robot(pose, xs, ys)
-            inview = looking.contains(rx, ry, zs) | (np.hypot(rx, ry) > self.near_m)
-        drop = ((age >= ttl) & inview) | (age >= np.maximum(ttl, self.unseen_s))
+            dist = np.hypot(rx, ry)
+            under = dist < self.body_m
+            if looking is not None:
+                zs = np.array([p.z_m for p in self.points])
+                few = np.array([p.seen < CONFIRMED for p in self.points])
+                inview = looking.contains(rx, ry, zs) | (dist > self.near_m) | few
+        drop = ((age >= ttl) & inview) | (age >= np.maximum(ttl, self.unseen_s)) | under
         if drop.any():
             self.points = [p for p, d in zip(self.points, drop, strict=True) if not d]
 
@@ -151,10 +167,15 @@ class LocalMap:
             rx, ry = to_robot(pose, xs, ys)
             seen = view.contains(rx, ry)
             self.points = [p for p, s in zip(self.points, seen, strict=True) if not s]
+        old = [q for q in self.points if q.t_s < t_s]
+        ox_old = np.array([q.x_m for q in old])
+        oy_old = np.array([q.y_m for q in old])
         for p in points:
             ox, oy = to_odom(pose, p.x_m, p.y_m)
+            near = np.flatnonzero(np.hypot(ox_old - ox, oy_old - oy) <= CONFIRM_M)
+            seen = 1 + max((old[i].seen for i in near), default=0)
             self.points.append(
-                MapPoint(ox, oy, p.kind, p.sigma_m, p.sensor, p.zone, t_s, p.z_m)
+                MapPoint(ox, oy, p.kind, p.sigma_m, p.sensor, p.zone, t_s, p.z_m, min(seen, 99))
             )
         if len(self.points) > self.max_points:
             self.points = self.points[-self.max_points :]

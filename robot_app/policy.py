@@ -277,13 +277,17 @@ class Policy:
     def _new_map(self) -> LocalMap:
         """The local map: points near the robot (within the views' near edges, the
         farthest of them from its centre, + the stop gap) kept up to ``map_unseen_s`` out
-        of view."""
+        of view; points under its body (the footprint less the stop margin) dropped."""
         near = max(
             (math.hypot(*v.origin) + v.near_m for v in self._views.values()), default=0.0
         )
         c = self.cfg
         return LocalMap(
-            c.map_object_s, c.map_missing_s, unseen_s=c.map_unseen_s, near_m=near + c.stop_gap_m
+            c.map_object_s,
+            c.map_missing_s,
+            unseen_s=c.map_unseen_s,
+            near_m=near + c.stop_gap_m,
+            body_m=max(c.robot_radius_m - c.stop_margin_m, 0.0),
         )
 
     def _view_of(self, name: str) -> View | None:

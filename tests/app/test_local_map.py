@@ -64,7 +64,9 @@ def test_past_its_time_a_point_goes_only_where_a_sensor_looks_and_at_unseen_s_an
     near = MapPoint(0.17, 0.0, "object")  # under the near edge of the view
     ahead = MapPoint(0.40, 0.0, "object")  # in it
     cliff = MapPoint(0.40, 0.05, "missing")
-    m.observe(0.0, pose, [near, ahead, cliff], looking=view)
+    for t in (-0.2, -0.1, 0.0):  # three frames report the same spots
+        m.observe(t, pose, [near, ahead, cliff], looking=view)
+    m.points = m.points[-3:]  # the last report of each
     m.forget(3.5, pose, view)
     assert sorted((p.x_m, p.kind) for p in m.points) == [(0.17, "object"), (0.4, "missing")]
     m.forget(8.5, pose, view)
@@ -76,3 +78,35 @@ def test_past_its_time_a_point_goes_only_where_a_sensor_looks_and_at_unseen_s_an
     m.observe(0.0, pose, [near], looking=None)
     m.forget(3.5)
     assert m.points == []
+
+
+def test_a_point_under_the_robot_is_dropped():
+    m = LocalMap(object_s=3.0, unseen_s=20.0, near_m=0.4, body_m=0.14)
+    m.observe(0.0, (0.0, 0.0, 0.0), [MapPoint(0.30, 0.0, "object"), MapPoint(0.30, 0.3, "object")])
+    m.forget(0.5, (0.2, 0.0, 0.0))  # drove 0.2 m: the first is 0.1 m from the centre
+    assert [(p.x_m, p.y_m) for p in m.points] == [(0.30, 0.3)]
+
+
+def test_a_spot_reported_once_is_not_kept_out_of_view():
+    """A false deviation is seldom reported twice at one spot; kept out of view it held
+    the robot turning beside nothing. Three reports within CONFIRM_M: kept."""
+    from robot_app.local_map import CONFIRM_M, CONFIRMED
+
+    view = View((0.16, 0.0), 0.0, 16.8, 0.18, 0.49)
+    pose = (0.0, 0.0, 0.0)
+    once = LocalMap(object_s=3.0, unseen_s=20.0, near_m=0.4)
+    once.observe(0.0, pose, [MapPoint(0.17, 0.0, "object")], looking=view)
+    assert once.points[0].seen == 1
+    once.forget(3.5, pose, view)
+    assert once.points == []
+    again = LocalMap(object_s=3.0, unseen_s=20.0, near_m=0.4)
+    for k in range(CONFIRMED):  # reports that wander by less than CONFIRM_M
+        again.observe(0.1 * k, pose, [MapPoint(0.17 + 0.4 * CONFIRM_M * k, 0.0, "object")])
+    assert [p.seen for p in again.points] == list(range(1, CONFIRMED + 1))
+    again.forget(3.5, pose, view)
+    assert [p.seen for p in again.points] == [CONFIRMED]
+    # two frames at the same instant (two sensors) do not confirm each other
+    same = LocalMap(object_s=3.0, unseen_s=20.0, near_m=0.4)
+    same.observe(0.0, pose, [MapPoint(0.17, 0.0, "object")])
+    same.observe(0.0, pose, [MapPoint(0.17, 0.0, "object")])
+    assert [p.seen for p in same.points] == [1, 1]

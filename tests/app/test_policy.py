@@ -141,18 +141,19 @@ def test_an_object_that_leaves_the_view_as_the_robot_turns_is_remembered():
     p = Policy(MOUNTS, CFG, cruise_mps=0.15)
     loc = located_at(MOUNTS[1], [3], [0.09])
     zp = np.where(np.arange(9) == 3, 0.99, 0.0)
-    for t in (0.0, 0.25):
+    for t in (0.0, 0.1, 0.2, 0.25):  # the first blocks; the next three report the spot
         p.step(det("centre", t, True, zp, loc), pose=(0.0, 0.0, 0.0))
     # turned 40 deg: out of the centre sensor's view, still in the map (robot frame)
     for t in (0.5, 0.75, 1.0):
         for s in ("right", "centre", "left"):
             p.step(det(s, t, False, None), pose=(0.0, 0.0, math.radians(40)))
     _, y, kinds, _ = p.map.in_robot_frame(p.pose, 1.0)
-    assert kinds == ["object"] and float(np.min(y)) < -0.1
-    # out of every view it cannot be seen again: kept past map_object_s ...
+    assert set(kinds) == {"object"} and float(np.min(y)) < -0.1
+    # out of every view it cannot be seen again: kept past map_object_s (the spot was
+    # reported by three frames: a false deviation seldom is) ...
     t = 0.3 + CFG.map_object_s
     p.step(det("centre", t, False, None), pose=(0.0, 0.0, 0.7))
-    assert p.map.in_robot_frame(p.pose, t)[2] == ["object"]
+    assert set(p.map.in_robot_frame(p.pose, t)[2]) == {"object"}
     # ... up to map_unseen_s
     t = 0.3 + CFG.map_unseen_s
     c = p.step(det("centre", t, False, None), pose=(0.0, 0.0, 0.7))
