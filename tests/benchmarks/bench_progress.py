@@ -10,7 +10,10 @@ here from the decisions' true poses and states (``robot_app/progress.py`` of thi
 loaded by path), the same way for both.
 
     .venv/bin/python tests/benchmarks/bench_progress.py --before /tmp/main-checkout \\
-        [--seeds 2] [--duration 90] [--worlds configs/worlds/corridor.yaml ...] [--workers 1]
+        [--seeds 2] [--duration 90] [--worlds configs/worlds/corridor.yaml ...] [--workers 1] \\
+        [--rays 64]
+
+``--rays``: the emulator's rays per zone for both codes (default: the config's, 256).
 """
 
 from __future__ import annotations
@@ -36,7 +39,7 @@ def _progress_module():
     return mod
 
 
-def worker(world: str, seed: int, duration: float, config: str) -> None:
+def worker(world: str, seed: int, duration: float, config: str, rays: int = 0) -> None:
     """Run one simulated session with whatever ``robot_app`` is first on the path; print
     one JSON line."""
     from robot_app.commands.common import load_sim_config
@@ -50,6 +53,7 @@ def worker(world: str, seed: int, duration: float, config: str) -> None:
         duration_s=duration,
         log_dir=tempfile.mkdtemp(),
         keep_decisions=True,
+        **({"rays_per_zone": rays} if rays > 0 else {}),
     )
     decs = [d for d in s.pop("_decisions") if d.command.state in ("driving", "avoiding")]
     prog = _progress_module().progress(decs)
@@ -71,9 +75,9 @@ def worker(world: str, seed: int, duration: float, config: str) -> None:
 
 
 def run_one(job) -> dict:
-    label, root, world, seed, duration, config = job
+    label, root, world, seed, duration, config, rays = job
     env = dict(os.environ, PYTHONPATH=str(root))
-    cmd = [sys.executable, __file__, "--worker", world, str(seed), str(duration), config]
+    cmd = [sys.executable, __file__, "--worker", world, str(seed), str(duration), config, str(rays)]
     p = subprocess.run(cmd, env=env, cwd=root, capture_output=True, text=True, check=False)
     line = next((ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")), None)
     if line is None:
@@ -117,7 +121,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    ap.add_argument("--worker", nargs=4, metavar=("WORLD", "SEED", "DURATION", "CONFIG"))
+    ap.add_argument("--worker", nargs=5, metavar=("WORLD", "SEED", "DURATION", "CONFIG", "RAYS"))
     ap.add_argument("--before", type=Path, default=None, help="the checkout to compare with")
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--first-seed", type=int, default=0)
@@ -127,10 +131,11 @@ def main() -> None:
     ap.add_argument("--json", type=Path, default=None, help="append each run here")
     ap.add_argument("--only", choices=("before", "after"), default=None)
     ap.add_argument("--config", default="configs/sim.yaml")
+    ap.add_argument("--rays", type=int, default=0, help="rays per zone (0: the config's)")
     a = ap.parse_args()
     if a.worker:
-        world, seed, duration, config = a.worker
-        worker(world, int(seed), float(duration), config)
+        world, seed, duration, config, rays = a.worker
+        worker(world, int(seed), float(duration), config, int(rays))
         return
     worlds = a.worlds or sorted(
         str(p.relative_to(ROOT)) for p in ROOT.glob("configs/worlds/*.yaml")
@@ -141,7 +146,7 @@ def main() -> None:
     if a.only:
         codes = [c for c in codes if c[0] == a.only]
     jobs = [
-        (label, root, str(ROOT / w), s, a.duration, str(ROOT / a.config))
+        (label, root, str(ROOT / w), s, a.duration, str(ROOT / a.config), a.rays)
         for w in worlds
         for s in range(a.first_seed, a.first_seed + a.seeds)
         for label, root in codes
