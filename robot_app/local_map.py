@@ -55,15 +55,15 @@ class MapPoint:
     zone: int = -1
     t_s: float = 0.0
     z_m: float = 0.0  # height above the floor where the ray met it (0: on the floor)
-    seen: int = 1  # frames that reported this spot (within CONFIRM_M), this one included
+    seen: int = 1  # frames that reported this spot (within CONFIRM_M), up to CONFIRMED
 
 
 @dataclass(frozen=True)
 class View:
     """Where a sensor sees the floor, robot frame: from ``origin`` (x, y) toward
     ``yaw_deg`` +- ``half_width_deg``, horizontally from ``near_m`` to ``far_m``.
-    ``height_m``: the sensor's height; with it, a point ``z`` above the floor is seen
-    from nearer (the view's bottom edge passes ``z`` high at ``near_m * (1 - z / h)``)."""
+    ``height_m``: the sensor's height; with it, a point ``z`` (>= 0) above the floor is
+    seen from nearer (the view's bottom edge passes ``z`` high at ``near_m * (1 - z / h)``)."""
 
     origin: tuple[float, float]
     yaw_deg: float
@@ -79,7 +79,7 @@ class View:
         az = (az + 180.0) % 360.0 - 180.0
         near = self.near_m
         if z is not None and self.height_m > 0:
-            near = near * np.clip(1.0 - np.maximum(np.asarray(z, float), 0.0) / self.height_m, 0, 1)
+            near = near * np.clip(1.0 - np.asarray(z, float) / self.height_m, 0.0, 1.0)
         return (r >= near) & (r <= self.far_m) & (np.abs(az) <= self.half_width_deg)
 
 
@@ -133,7 +133,8 @@ class LocalMap:
             return
         age = np.array([now_s - p.t_s for p in self.points])
         ttl = np.array([self._ttl(p) for p in self.points])
-        inview = np.ones(age.size, bool)
+        # past its TTL a point goes where a sensor looks, farther out, or if unconfirmed
+        forgettable = np.ones(age.size, bool)
         under = np.zeros(age.size, bool)
         if pose is not None:
             xs = np.array([p.x_m for p in self.points])
@@ -144,8 +145,8 @@ class LocalMap:
             if looking is not None:
                 zs = np.array([p.z_m for p in self.points])
                 few = np.array([p.seen < CONFIRMED for p in self.points])
-                inview = looking.contains(rx, ry, zs) | (dist > self.near_m) | few
-        drop = ((age >= ttl) & inview) | (age >= np.maximum(ttl, self.unseen_s)) | under
+                forgettable = looking.contains(rx, ry, zs) | (dist > self.near_m) | few
+        drop = ((age >= ttl) & forgettable) | (age >= np.maximum(ttl, self.unseen_s)) | under
         if drop.any():
             self.points = [p for p, d in zip(self.points, drop, strict=True) if not d]
 
@@ -173,9 +174,9 @@ class LocalMap:
         for p in points:
             ox, oy = to_odom(pose, p.x_m, p.y_m)
             near = np.flatnonzero(np.hypot(ox_old - ox, oy_old - oy) <= CONFIRM_M)
-            seen = 1 + max((old[i].seen for i in near), default=0)
+            seen = min(1 + max((old[i].seen for i in near), default=0), CONFIRMED)
             self.points.append(
-                MapPoint(ox, oy, p.kind, p.sigma_m, p.sensor, p.zone, t_s, p.z_m, min(seen, 99))
+                MapPoint(ox, oy, p.kind, p.sigma_m, p.sensor, p.zone, t_s, p.z_m, seen)
             )
         if len(self.points) > self.max_points:
             self.points = self.points[-self.max_points :]

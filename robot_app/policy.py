@@ -263,6 +263,11 @@ class Policy:
             )
         self._floor_r = {m.name: m.floor_ranges_m() for m in mounts}
         self._views = {m.name: m.view() for m in mounts}
+        # the local map keeps points out of view up to here from the centre: the views'
+        # near edges (the farthest of them) + the stop gap
+        self._map_near_m = cfg.stop_gap_m + max(
+            (math.hypot(*v.origin) + v.near_m for v in self._views.values()), default=0.0
+        )
         self._blockers = {m.name: self._make_blocker(m.name) for m in mounts}
         self.map = self._new_map()
         self.latest: dict[str, Detection] = {}
@@ -275,18 +280,15 @@ class Policy:
         self._heading: float | None = None  # the preferred heading (odometry frame)
 
     def _new_map(self) -> LocalMap:
-        """The local map: points near the robot (within the views' near edges, the
-        farthest of them from its centre, + the stop gap) kept up to ``map_unseen_s`` out
-        of view; points under its body (the footprint less the stop margin) dropped."""
-        near = max(
-            (math.hypot(*v.origin) + v.near_m for v in self._views.values()), default=0.0
-        )
+        """The local map: points near the robot (``_map_near_m``) kept up to
+        ``map_unseen_s`` out of view; points under its body (the footprint less the stop
+        margin) dropped."""
         c = self.cfg
         return LocalMap(
             c.map_object_s,
             c.map_missing_s,
             unseen_s=c.map_unseen_s,
-            near_m=near + c.stop_gap_m,
+            near_m=self._map_near_m,
             body_m=max(c.robot_radius_m - c.stop_margin_m, 0.0),
         )
 
