@@ -33,7 +33,7 @@ from drivers.errors import ModelError
 from drivers.tmf8820.frame import Frame, stack_histograms
 from robot_app.calibration import Calibrator, fit_detectors, validate_detector
 from robot_app.config import AppConfig
-from robot_app.floor_change import FloorGeometry
+from robot_app.floor_change import FARTHER, FloorGeometry
 from robot_app.floor_union import MAX_FLOORS, FloorUnion
 from robot_app.policy import Policy
 from robot_app.ramp import SpeedRamp
@@ -56,32 +56,55 @@ COVER_FRAMES = 2  # at the end of the drive onto it, a new floor still deviates 
 
 
 class _Learning:
-    """The frames of a new floor, collected while driving onto it."""
+    """The frames of a new floor, collected while driving onto it: only once the robot has
+    driven ``cross_m`` from where it started (every sensor's view past the boundary that
+    was in it, ``Policy.crossing_m``), so no frame the model is fitted on holds a part of
+    the old floor. A model fitted on frames that straddle the boundary is wider than
+    either floor: it accepted a third floor and missed a bottle cap on it (the shipped
+    ``floors`` world, seed 1)."""
 
-    def __init__(self, t0_s: float, sensors: list[str]) -> None:
+    def __init__(
+        self, t0_s: float, sensors: list[str], start_xy: tuple[float, float], cross_m: float
+    ) -> None:
         self.t0_s = t0_s
+        self.start_xy = start_xy
+        self.cross_m = cross_m
+        self.crossed_m = 0.0
         self.frames: dict[str, list[Frame]] = {s: [] for s in sensors}
         self.cover: dict[str, deque[bool]] = {s: deque(maxlen=5) for s in sensors}
         self.odd: dict[str, int] = dict.fromkeys(sensors, 0)
         self.needed = LEARN_FRAMES  # per sensor; extended while the check fails
 
-    def add(self, frame: Frame, det: Detection) -> None:
+    def moved(self, xy: tuple[float, float]) -> bool:
+        """Update how far the robot has come; whether it has crossed (frames count)."""
+        self.crossed_m = math.hypot(xy[0] - self.start_xy[0], xy[1] - self.start_xy[1])
+        return self.crossed_m >= self.cross_m
+
+    def seen(self, det: Detection) -> None:
+        """Every frame of the drive, crossing or not: does the old floor still deviate?"""
+        self.cover[det.sensor].append(bool(det.is_deviation))
+
+    def add(self, frame: Frame) -> None:
         self.frames[frame.sensor].append(frame)
-        self.cover[frame.sensor].append(bool(det.is_deviation))
 
     def enough(self) -> bool:
         return all(len(f) >= self.needed for f in self.frames.values())
 
     def progress(self) -> str:
+        if self.crossed_m < self.cross_m:
+            return f"crossing: {self.crossed_m:.2f}/{self.cross_m:.2f} m"
         return f"{min(len(f) for f in self.frames.values())}/{self.needed} frames"
 
     def cover_text(self) -> str:
         return "; ".join(f"{s} {sum(c)} of {len(c)}" for s, c in self.cover.items())
 
     def covers_view(self) -> bool:
-        """A new floor is still in view after the drive onto it; a small object the
-        robot drove toward has left the view below its near edge (~15 cm ahead): at
-        least one sensor deviates in ``COVER_FRAMES`` of its last five frames."""
+        """A new floor stays in view while the robot drives onto it; a small object the
+        robot drives toward leaves the view below its near edge (~15 cm ahead): at
+        least one sensor deviates in ``COVER_FRAMES`` of its last five frames (and, at
+        the start of the drive, before every sensor has five)."""
+        if any(len(c) < c.maxlen for c in self.cover.values()):
+            return True
         return any(sum(c) >= COVER_FRAMES for c in self.cover.values())
 
 
@@ -338,23 +361,31 @@ class Core:
         lr = self.learning
         if lr is not None:
             # two frames in a row of one sensor (1.5 cm apart at the slow speed): one noisy
-            # frame does not end it, anything real does before the robot gets there
+            # frame does not end it, anything real does before the robot gets there; one
+            # deviating frame with something near (not a return that only ends or starts
+            # farther: on the new floor every frame deviates, and a bright patch of a
+            # textured carpet lengthens a zone's far tail now and then) ends it at once
             lr.odd[frame.sensor] = lr.odd[frame.sensor] + 1 if why else 0
-            if lr.odd[frame.sensor] >= 2 or (why and det.is_deviation):
+            near = [w for w in why if f" {FARTHER} " not in w]
+            if lr.odd[frame.sensor] >= 2 or (near and det.is_deviation):
                 return self._stop_learning(t, f"{frame.sensor}: {why[0]}", cmd)
             if why:
                 return Command(0.0, 0.0, "learning", f"{frame.sensor}: checking ({why[0]})")
-            lr.add(frame, det)
+            lr.seen(det)
+            if not lr.covers_view():
+                # it left the view under the near edge before the robot got there: a small
+                # thing, not a floor; the policy's map remembers it (out of view)
+                return self._stop_learning(
+                    t,
+                    "the deviation left the view: not a floor (deviating frames of the "
+                    f"last five: {lr.cover_text()})",
+                    cmd,
+                )
+            if lr.moved(self.policy.pose[:2]):
+                lr.add(frame)
             if t - lr.t0_s > LEARN_TIME_LIMIT_S:
                 return self._stop_learning(t, "the new floor did not fill the view in time", cmd)
             if lr.enough():
-                if not lr.covers_view():
-                    return self._stop_learning(
-                        t,
-                        "the deviation does not cover the view: not a floor (deviating "
-                        f"zones in the last frames: {lr.cover_text()})",
-                        cmd,
-                    )
                 self._set_state(t, "fitting", "fitting the models to the new floor")
                 return Command(0.0, 0.0, "fitting", "learning the new floor")
             return Command(
@@ -377,7 +408,13 @@ class Core:
             return cmd
         if not all(self._plane_like.get(s, False) for s in self.sensors):
             return cmd
-        self.learning = _Learning(t, self.sensors)
+        if not any(self.policy.is_blocked(s) for s in self.sensors):
+            # what the robot avoids is no longer in any sensor's view (the map remembers
+            # it under the near edge): a floor would still be in view
+            return cmd
+        self.learning = _Learning(
+            t, self.sensors, self.policy.pose[:2], self.policy.crossing_m()
+        )
         self._event(
             t,
             "floor",

@@ -82,6 +82,14 @@ class View:
             near = near * np.clip(1.0 - np.asarray(z, float) / self.height_m, 0.0, 1.0)
         return (r >= near) & (r <= self.far_m) & (np.abs(az) <= self.half_width_deg)
 
+    def x_span_m(self) -> float:
+        """How far the view reaches along the robot's x (heading), from its nearest floor
+        point to its farthest: driving straight that far moves the whole view past a line
+        across the path that was anywhere in it."""
+        az = np.radians(self.yaw_deg + np.linspace(-self.half_width_deg, self.half_width_deg, 33))
+        x = np.concatenate([self.near_m * np.cos(az), self.far_m * np.cos(az)])
+        return float(x.max() - x.min())
+
 
 def to_odom(pose: tuple[float, float, float], x: float, y: float) -> tuple[float, float]:
     px, py, th = pose

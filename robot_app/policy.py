@@ -298,6 +298,11 @@ class Policy:
         that kept small objects that the detector sees only now and then)."""
         return self._views[name] if CLEAR_VIEW else None
 
+    def crossing_m(self) -> float:
+        """How far the robot drives straight before every sensor's view has passed a
+        boundary across its path that was in view when it started (``View.x_span_m``)."""
+        return max((v.x_span_m() for v in self._views.values()), default=0.0)
+
     def _make_blocker(self, name: str) -> _Hysteresis | _Budget:
         """The per-sensor blocked state (``cfg.decision``): an object with ``update(det)``
         and ``.blocked``."""
