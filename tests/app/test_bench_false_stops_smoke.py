@@ -122,7 +122,7 @@ def test_quick_open_floor_run_has_the_reported_structure(tmp_path):
     assert 0.0 < r["driving_s"] < 30.0
     assert r["t_drive_s"] == pytest.approx(30.0 - r["driving_s"], abs=0.5)
     assert r["false_avoidances"] == r["avoid_entries"] - r["edge_entries"] >= 0
-    assert r["edge_entries"] == 0  # the edges are 60 m away
+    assert r["edge_entries"] == 0  # the edges are 100 m away
     assert r["avoid_entries"] <= r["summary_avoidance_entries"]
     assert len(r["entries"]) == r["avoid_entries"]
     assert r["falls"] == [] and r["collisions"] == []

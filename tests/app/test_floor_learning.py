@@ -35,6 +35,16 @@ WORLDS = {
         "surface": [PAPER, {"material": "patterned_carpet", "rect": [1.0, -3.0, 1.8, 3.0]}],
         "below": {"depth_m": 0.75, "material": "wood"},
     },
+    # paper, patterned carpet, solid carpet (the shipped floors world's first three, 2 m
+    # wide), a 1.2 cm bottle cap on the third: learned floors must not hide it
+    "third_floor_cap": {
+        "surface": [
+            {"material": "white_paper", "rect": [-1.0, -1.0, 1.0, 1.0]},
+            {"material": "patterned_carpet", "rect": [1.0, -1.0, 2.5, 1.0]},
+            {"material": "solid_carpet", "rect": [2.5, -1.0, 5.0, 1.0]},
+        ],
+        "obstacles": [{"type": "object", "kind": "bottle_cap", "at": [3.58, -0.06, 0]}],
+    },
     # steps and divots of another material: geometry, never a new floor
     "steps": {
         "surface": [
@@ -97,6 +107,18 @@ def test_a_new_floor_at_the_same_height_is_learned_and_crossed(tmp_path, seed):
 def test_an_object_on_the_new_floor_is_still_avoided(tmp_path, seed):
     s, _ = _run(tmp_path, "new_floor_ball", seed)
     assert not [c for c in s.get("collisions", []) if c.get("height_m", 1.0) >= 0.02], s
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_small_object_on_a_third_floor_is_not_driven_into(tmp_path, seed):
+    """Two ways a learned floor hid the cap (seed 1 here before the fix; the shipped floors
+    world, seeds 1-3): a model fitted on frames that straddled the paper-carpet boundary
+    accepted the solid carpet and the cap on it; and learning started on the cap itself
+    (plane-like: it returns no earlier than the floor) once it was under the view's near
+    edge, and drove onto it."""
+    s, _ = _run(tmp_path, "third_floor_cap", seed)
+    assert not _incidents(s), _incidents(s)
 
 
 @pytest.mark.slow

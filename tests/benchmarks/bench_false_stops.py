@@ -5,9 +5,10 @@ distances in the shipped worlds, and the trade-off between false stops and incid
 Parts (``--only``; default all four):
 
 - ``open``: one open floor per floor material (``configs/worlds/bench/open_*.yaml``,
-  nothing on it, edges 60 m away), ``--seeds`` seeds x ``--minutes`` simulated minutes per
-  detector. A run's false avoidances are its entries into the ``avoiding`` state (from the
-  decisions' ``command.state``) after calibration and fitting; entries with a floor edge
+  nothing on it, edges 100 m away: a 5.5 minute drive at cruise covers ~66 m),
+  ``--seeds`` seeds x ``--minutes`` simulated minutes per detector. A run's false
+  avoidances are its entries into the ``avoiding`` state (from the decisions'
+  ``command.state``) after calibration and fitting; entries with a floor edge
   within ``EDGE_NEAR_M`` of the robot's front inside the sensors' horizontal field of view
   are counted apart (true, not false). Per hour of driving: driving time = the simulated
   time from the first decision that is neither ``calibrating`` nor ``fitting`` to the

@@ -1,7 +1,7 @@
 # Benchmark world (tests/benchmarks/bench_false_stops.py): an open floor of patterned_carpet, nothing
-# on it, edges 60 m from the start in every direction. Every avoidance here is a false one.
+# on it, edges 100 m from the start in every direction. Every avoidance here is a false one.
 name: open_patterned_carpet
 seed: 0
 surface:
-  - {material: patterned_carpet, rect: [-60.0, -60.0, 60.0, 60.0]}
+  - {material: patterned_carpet, rect: [-100.0, -100.0, 100.0, 100.0]}
 robot: {start: [0.0, 0.0, 0]}

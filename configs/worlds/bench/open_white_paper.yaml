@@ -1,7 +1,7 @@
 # Benchmark world (tests/benchmarks/bench_false_stops.py): an open floor of white_paper, nothing
-# on it, edges 60 m from the start in every direction. Every avoidance here is a false one.
+# on it, edges 100 m from the start in every direction. Every avoidance here is a false one.
 name: open_white_paper
 seed: 0
 surface:
-  - {material: white_paper, rect: [-60.0, -60.0, 60.0, 60.0]}
+  - {material: white_paper, rect: [-100.0, -100.0, 100.0, 100.0]}
 robot: {start: [0.0, 0.0, 0]}
