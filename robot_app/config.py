@@ -138,6 +138,7 @@ class PolicyConfig:
     max_turn_s: float = 3.0
     heading_radps: float = 0.25
     heading_weight: float = 0.5
+    steer_around: bool = True  # steer round what is in the path when an arc is clear
     # speeding up, and slowing for anything but a stop, at most this (m/s^2): a base
     # pitches when it accelerates, and the sensors see the floor move (robot_app.ramp)
     accel_mps2: float = 0.1
@@ -400,6 +401,7 @@ def _policy(r: Reader | None) -> PolicyConfig:
         heading_radps=r.number("heading_radps", d.heading_radps, min=0.0, max=2.0),
         accel_mps2=r.number("accel_mps2", d.accel_mps2, min=0.0, max=20.0),
         heading_weight=r.number("heading_weight", d.heading_weight, min=0.0, max=10.0),
+        steer_around=r.boolean("steer_around", d.steer_around),
     )
     if p.enter_k > p.enter_n:
         raise r.fail("enter_k", f"must be <= enter_n ({p.enter_n}), got {p.enter_k}")

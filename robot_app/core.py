@@ -8,7 +8,9 @@ sensor is stale or disconnected: the robot waits until every sensor is fresh aga
 ``fault`` (final). Every change of state is an ``Event``. Fitting checks the models on a
 validation stretch and may go back to ``calibrating`` for more frames (or refuse: fault).
 ``learning``: the policy would avoid a plane where the floor is (another material,
-``robot_app.floor_change``): the robot drives onto it slowly, collecting frames, then
+``robot_app.floor_change``) that a sensor still sees: the robot drives onto it slowly,
+past the boundary (``Policy.crossing_m``), then collecting frames while the old floor's
+models still call them deviations (else it was something small), then
 ``fitting`` fits a model of the new floor alone, checks it on the drive's last frames (more
 frames while it does not hold), adds it to each sensor's floors (``robot_app.floor_union``)
 and it drives on (``policy.learn_new_floors``).
@@ -372,9 +374,10 @@ class Core:
             if why:
                 return Command(0.0, 0.0, "learning", f"{frame.sensor}: checking ({why[0]})")
             lr.seen(det)
-            if not lr.covers_view():
-                # it left the view under the near edge before the robot got there: a small
-                # thing, not a floor; the policy's map remembers it (out of view)
+            if not lr.covers_view() and self.policy.located_in_path(t):
+                # it left the view under the near edge before the robot got there, and a
+                # histogram showed where (an earlier or a missing return, not only a
+                # deviating zone): a small thing, not a floor; the map remembers it
                 return self._stop_learning(
                     t,
                     "the deviation left the view: not a floor (deviating frames of the "
@@ -386,6 +389,13 @@ class Core:
             if t - lr.t0_s > LEARN_TIME_LIMIT_S:
                 return self._stop_learning(t, "the new floor did not fill the view in time", cmd)
             if lr.enough():
+                if not lr.covers_view():
+                    return self._stop_learning(
+                        t,
+                        "the deviation does not cover the view: not a floor (deviating "
+                        f"frames of the last five: {lr.cover_text()})",
+                        cmd,
+                    )
                 self._set_state(t, "fitting", "fitting the models to the new floor")
                 return Command(0.0, 0.0, "fitting", "learning the new floor")
             return Command(

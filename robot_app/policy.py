@@ -76,6 +76,14 @@ CLEAR_VIEW = False  # whether a sensor's frame drops the older points in its vie
 RELEASE_GAP_M = 0.05  # once turning: the stop lane must be clear by this much more
 TURN_STEP_DEG = 10.0  # the candidate turns when picking a side
 HALF_FOV_DEG = 16.8  # the 3x3 zones' outer edge (drivers.tmf8820.zones.H_EDGES_DEG)
+# steering around what is in the path (``Policy._steer_around``): arcs of this length
+# (about how far ahead of the footprint the sensors see the floor), turning the heading by
+# at most this much over it (about the views' outer edge: the arc stays where the sensors
+# have looked), clear of every remembered point by the stop margin and this much more
+STEER_HORIZON_M = 0.45
+STEER_MAX_TURN_RAD = 1.5
+STEER_MARGIN_M = 0.03
+STEER_ARCS = 8  # candidate curvatures on each side
 
 
 @dataclass(frozen=True)
@@ -278,6 +286,7 @@ class Policy:
         self._turn_since: float | None = None
         self._backoff_until: float | None = None
         self._heading: float | None = None  # the preferred heading (odometry frame)
+        self._steered: float | None = None  # +1 / -1: the last command steered round
 
     def _new_map(self) -> LocalMap:
         """The local map: points near the robot (``_map_near_m``) kept up to
@@ -419,6 +428,15 @@ class Policy:
         )
         return gap[stop_lane], int(slow_lane.sum())
 
+    def located_in_path(self, now: float) -> bool:
+        """Whether the map holds, in the stop lane ahead, a point read from a histogram
+        (an earlier return: ``object``; a missing one: ``missing``), not only a zone
+        marked by its deviation (``unknown``)."""
+        x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
+        read = np.array([k != "unknown" for k in kinds], dtype=bool)
+        gaps, _ = self._lane_gaps(x[read], y[read], [k for k in kinds if k != "unknown"])
+        return bool(gaps.size)
+
     def lanes(self, now: float):
         """The map's points in the robot frame by lane: ``(gaps, beside)``: the gaps (m)
         from the footprint's front edge to each point ahead in the stop lane (missing
@@ -455,10 +473,45 @@ class Policy:
         cost = {}
         for sign in (1.0, -1.0):
             need = self._turn_needed_rad(now, sign)
-            cost[sign] = need + self.cfg.heading_weight * self._off_heading(sign * need)
+            off = self._off_heading(sign * need) if math.isfinite(need) else 0.0
+            cost[sign] = need + self.cfg.heading_weight * off
         if cost[1.0] != cost[-1.0] and math.isfinite(min(cost.values())):
             return 1.0 if cost[1.0] < cost[-1.0] else -1.0
         return self._freer_turn(now)
+
+    def _steer_around(self, now: float, v: float) -> tuple[float, str] | None:
+        """The gentlest arc forward (a turn rate at speed ``v``) whose swept footprint
+        stays clear of every remembered point (by ``stop_margin_m`` + ``STEER_MARGIN_M``)
+        for ``STEER_HORIZON_M``, counting how far it leaves the robot from its preferred
+        heading; None when no arc is clear (the robot then slows and turns in place)."""
+        if v <= 0:
+            return None
+        cfg = self.cfg
+        x, y, _, _ = self.map.in_robot_frame(self.pose, now)
+        if not x.size:
+            return None
+        clear = cfg.robot_radius_m + cfg.stop_margin_m + STEER_MARGIN_M
+        length = np.linspace(0.0, STEER_HORIZON_M, 19)[1:]
+        d0 = np.hypot(x, y)
+        kmax = STEER_MAX_TURN_RAD / STEER_HORIZON_M
+        best: tuple[float, float] | None = None
+        for k in np.linspace(kmax / STEER_ARCS, kmax, STEER_ARCS):
+            for sign in (1.0, -1.0):
+                kk = sign * k
+                cx = np.sin(kk * length) / kk  # the centre along the arc, robot frame
+                cy = (1.0 - np.cos(kk * length)) / kk
+                d = np.hypot(x[:, None] - cx[None, :], y[:, None] - cy[None, :]).min(axis=1)
+                # a point already nearer than the clearance (beside the body) may stay
+                # there, not come nearer
+                if np.any(d < np.minimum(clear, d0 - 1e-3)):
+                    continue
+                cost = k / kmax + cfg.heading_weight * self._off_heading(kk * STEER_HORIZON_M)
+                if best is None or cost < best[0]:
+                    best = (cost, kk)
+        if best is None:
+            return None
+        kk = best[1]
+        return v * kk, "left" if kk > 0 else "right"
 
     def _steer_home(self, beside: int, gaps: np.ndarray) -> float:
         """The turn rate that brings the robot back to its preferred heading while the
@@ -501,10 +554,16 @@ class Policy:
         # once turning, the path must be clear by a little more than the stop gap before
         # the robot drives on (no dithering at the boundary)
         limit = cfg.stop_gap_m + (RELEASE_GAP_M if self._turn_since is not None else 0.0)
+        steered, self._steered = self._steered, None
         if gaps.size and float(gaps.min()) < limit:
             if self._turn_since is None:
                 self._turn_since = now
-                self._turn = self._pick_turn(now)
+                # steering round it, the robot turns on the side it was steering to (the
+                # side the map showed free) if that frees the path
+                if steered is not None and math.isfinite(self._turn_needed_rad(now, steered)):
+                    self._turn = steered
+                else:
+                    self._turn = self._pick_turn(now)
             elif (
                 now - self._turn_since >= cfg.max_turn_s
                 and cfg.backoff_s > 0
@@ -531,6 +590,13 @@ class Policy:
             room = float(gaps.min()) - cfg.stop_gap_m
             v = min(v, max(min(cfg.slow_mps, v), room / cfg.approach_s))
             why = f"approaching: in the path {float(gaps.min()):.2f} m ahead"
+            if cfg.steer_around:
+                arc = self._steer_around(now, v)
+                if arc is not None:
+                    self._steered = 1.0 if arc[0] > 0 else -1.0
+                    return Command(
+                        v, arc[0], "driving", f"steering {arc[1]} around: {why[13:]}"
+                    )
         if beside:
             if min(v, cfg.beside_mps) < v:
                 v = cfg.beside_mps

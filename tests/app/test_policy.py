@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -112,8 +113,9 @@ def test_a_ball_in_the_path_is_approached_then_stops_and_turns_the_robot(lateral
     """A ball 0.5 m ahead of the robot's centre: the robot slows as it nears it, the
     ball leaves the view below, the map keeps it, and the robot stops and turns in place
     before its footprint reaches it. Each sensor that has the ball in its view locates it
-    in its bottom-row zone nearest in azimuth."""
-    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    in its bottom-row zone nearest in azimuth. (The pose here never turns, so steering
+    round it is off: ``test_a_ball_in_the_path_with_room_beside_is_steered_round``.)"""
+    p = Policy(MOUNTS, dataclasses.replace(CFG, steer_around=False), cruise_mps=0.15)
     ball = np.array([0.5, lateral_m])
     x, t, cmds = 0.0, 0.0, []
     for _ in range(120):
@@ -135,6 +137,68 @@ def test_a_ball_in_the_path_is_approached_then_stops_and_turns_the_robot(lateral
     assert cmds[-1].v_mps == 0.0 and cmds[-1].state == "avoiding"
     speeds = [c.v_mps for c in cmds if c.v_mps > 0]
     assert min(speeds) < 0.15  # it slowed on the way
+
+
+def _drive_among(policy, things, seconds, y0=0.0):
+    """Drive the policy's commands from (0, y0, 0) for ``seconds`` at 12 frames a second
+    (the three sensors in turn); ``things`` are points (x, y, z) on the floor that a
+    sensor with one in its view locates (kind ``object``) in its bottom-row zone nearest
+    in azimuth. Returns the commands and the poses."""
+    x, y, th, t = 0.0, y0, 0.0, 0.0
+    cmds, poses = [], []
+    for i in range(int(seconds * 12)):
+        m = MOUNTS[i % 3]
+        c, s_ = math.cos(th), math.sin(th)
+        sx, sy = x + c * m.position_m[0] - s_ * m.position_m[1], y + s_ * m.position_m[0] + c * m.position_m[1]
+        zones, ranges = [], []
+        for bx, by, bz in things:
+            rx, ry = c * (bx - x) + s_ * (by - y), -s_ * (bx - x) + c * (by - y)  # robot frame
+            if not m.view().contains(np.array([rx]), np.array([ry]), np.array([bz]))[0]:
+                continue
+            az = math.degrees(math.atan2(by - sy, bx - sx) - th)
+            az = (az + 180.0) % 360.0 - 180.0
+            bottom = np.argsort(m.zone_directions()[:, 2])[:3]
+            zones.append(int(bottom[np.argmin(np.abs(m.zone_azimuths_deg()[bottom] - az))]))
+            ranges.append(float(np.hypot(np.hypot(bx - sx, by - sy), m.position_m[2] - bz)))
+        seen = bool(zones)
+        loc = located_at(m, zones, ranges) if seen else ()
+        cmd = policy.step(det(m.name, t, seen, HOT if seen else None, loc), pose=(x, y, th))
+        cmds.append(cmd)
+        poses.append((x, y, th))
+        dt = 1.0 / 12.0
+        x += cmd.v_mps * dt * math.cos(th + 0.5 * cmd.omega_radps * dt)
+        y += cmd.v_mps * dt * math.sin(th + 0.5 * cmd.omega_radps * dt)
+        th += cmd.omega_radps * dt
+        t += dt
+    return cmds, poses
+
+
+@pytest.mark.parametrize("lateral_m", [-0.05, 0.0, 0.05])
+def test_a_ball_in_the_path_with_room_beside_is_steered_round(lateral_m):
+    """A ball 0.8 m ahead, nothing else: the robot steers round it without stopping or
+    turning in place, its footprint never within the stop margin of it, and goes on past
+    it (steering back toward its heading)."""
+    ball = (0.8, lateral_m, 0.03)
+    cmds, poses = _drive_among(Policy(MOUNTS, CFG, cruise_mps=0.15), [ball], 12.0)
+    assert any(c.reason.startswith("steering") for c in cmds)
+    assert all(c.state == "driving" and c.v_mps > 0 for c in cmds), [
+        c.reason for c in cmds if c.state != "driving"
+    ]
+    d = min(math.hypot(px - ball[0], py - ball[1]) for px, py, _ in poses)
+    assert d > CFG.robot_radius_m + CFG.stop_margin_m
+    assert poses[-1][0] > ball[0] + 0.5  # past it
+    assert abs(poses[-1][2]) < math.radians(30)  # and back toward its heading
+
+
+def test_a_row_of_objects_across_the_path_is_not_steered_through():
+    """Balls every 0.15 m across the path from y = -0.9 to 0.9 (no gap the footprint
+    fits through): no arc is clear, the robot stops and turns in place before them."""
+    row = [(0.7, float(y), 0.03) for y in np.arange(-0.9, 0.91, 0.15)]
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    cmds, poses = _drive_among(p, row, 8.0)
+    for px, py, _ in poses:
+        assert min(math.hypot(px - bx, py - by) for bx, by, _ in row) > CFG.robot_radius_m
+    assert any(c.state == "avoiding" for c in cmds)
 
 
 def test_an_object_that_leaves_the_view_as_the_robot_turns_is_remembered():
