@@ -374,10 +374,11 @@ class Core:
             if why:
                 return Command(0.0, 0.0, "learning", f"{frame.sensor}: checking ({why[0]})")
             lr.seen(det)
-            if not lr.covers_view() and self.policy.located_in_path(t):
-                # it left the view under the near edge before the robot got there, and a
-                # histogram showed where (an earlier or a missing return, not only a
-                # deviating zone): a small thing, not a floor; the map remembers it
+            if not lr.covers_view() and self.policy.kept_in_path(t, located=True):
+                # it left the view under the near edge before the robot got there, and
+                # histograms of several frames showed where (an earlier or a missing
+                # return, not only a deviating zone): a small thing, not a floor; the map
+                # keeps it
                 return self._stop_learning(
                     t,
                     "the deviation left the view: not a floor (deviating frames of the "
@@ -418,9 +419,12 @@ class Core:
             return cmd
         if not all(self._plane_like.get(s, False) for s in self.sensors):
             return cmd
-        if not any(self.policy.is_blocked(s) for s in self.sensors):
-            # what the robot avoids is no longer in any sensor's view (the map remembers
-            # it under the near edge): a floor would still be in view
+        if not any(self.policy.is_blocked(s) for s in self.sensors) and (
+            self.policy.kept_in_path(t)
+        ):
+            # what the robot avoids is no longer in any sensor's view, and the map keeps
+            # it there (reported by several frames, under the near edge): a floor would
+            # still be in view
             return cmd
         self.learning = _Learning(
             t, self.sensors, self.policy.pose[:2], self.policy.crossing_m()

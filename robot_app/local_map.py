@@ -189,11 +189,15 @@ class LocalMap:
         if len(self.points) > self.max_points:
             self.points = self.points[-self.max_points :]
 
+    def live(self, now_s: float) -> list[MapPoint]:
+        """The points still remembered at ``now_s``."""
+        return [p for p in self.points if now_s - p.t_s < self._life(p)]
+
     def in_robot_frame(
         self, pose: tuple[float, float, float], now_s: float
     ) -> tuple[np.ndarray, np.ndarray, list[str], np.ndarray]:
         """``(x, y, kinds, age_s)`` of every point still remembered, robot frame."""
-        keep = [p for p in self.points if now_s - p.t_s < self._life(p)]
+        keep = self.live(now_s)
         if not keep:
             e = np.zeros(0)
             return e, e, [], e

@@ -67,7 +67,7 @@ import numpy as np
 from drivers.tmf8820.zones import zone_centres_deg
 from robot_app.config import PolicyConfig
 from robot_app.evidence import SequentialBlocker, alarm_frames, frames_to_block
-from robot_app.local_map import LocalMap, MapPoint, View
+from robot_app.local_map import CONFIRMED, LocalMap, MapPoint, View, to_robot
 from robot_app.records import Command, Detection
 
 LEFT, CENTRE, RIGHT = "left", "centre", "right"
@@ -428,13 +428,20 @@ class Policy:
         )
         return gap[stop_lane], int(slow_lane.sum())
 
-    def located_in_path(self, now: float) -> bool:
-        """Whether the map holds, in the stop lane ahead, a point read from a histogram
-        (an earlier return: ``object``; a missing one: ``missing``), not only a zone
-        marked by its deviation (``unknown``)."""
-        x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
-        read = np.array([k != "unknown" for k in kinds], dtype=bool)
-        gaps, _ = self._lane_gaps(x[read], y[read], [k for k in kinds if k != "unknown"])
+    def kept_in_path(self, now: float, *, located: bool = False) -> bool:
+        """Whether the map holds, in the stop lane ahead, a spot reported by
+        ``local_map.CONFIRMED`` frames (one it keeps out of view; not a glimpse), with
+        ``located`` one read from a histogram (an earlier return, ``object``; a missing
+        one, ``missing``), not only a zone marked by its deviation (``unknown``)."""
+        pts = [
+            p
+            for p in self.map.live(now)
+            if p.seen >= CONFIRMED and not (located and p.kind == "unknown")
+        ]
+        if not pts:
+            return False
+        x, y = to_robot(self.pose, np.array([p.x_m for p in pts]), np.array([p.y_m for p in pts]))
+        gaps, _ = self._lane_gaps(x, y, [p.kind for p in pts])
         return bool(gaps.size)
 
     def lanes(self, now: float):
