@@ -434,3 +434,21 @@ def test_boxed_in_it_does_not_back_into_what_it_saw_before_it_turned():
         t += 0.25
     assert not [c for c in cmds if c.v_mps < 0], [c.reason for c in cmds if c.v_mps < 0]
     assert all(c.v_mps == 0.0 and c.omega_radps != 0.0 for c in cmds[1:])
+
+
+def test_only_a_spot_reported_by_several_frames_counts_as_kept_in_the_path():
+    """``kept_in_path`` (what floor learning refuses for): a spot in the stop lane that
+    three frames reported, not a glimpse; with ``located``, one read from a histogram."""
+    zp = np.zeros(9)
+    zp[4] = 0.99
+    for located, args in ((True, (HOT, located_at(MOUNTS[1], [4], [0.3]))), (False, (zp,))):
+        p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+        kept, reports = [], []
+        for i in range(6):
+            p.step(det("centre", 0.1 * i, True, *args), pose=(0.0, 0.0, 0.0))
+            reports.append(max((q.seen for q in p.map.points), default=0))
+            kept.append((p.kept_in_path(0.1 * i), p.kept_in_path(0.1 * i, located=True)))
+        first = reports.index(1)  # once the sensor is blocked
+        assert kept[first] == (False, False)  # a glimpse
+        assert reports[first + 2] == 3
+        assert kept[first + 2] == (True, located)  # unknown: not read from a histogram
