@@ -160,23 +160,13 @@ def test_objects_walls_and_edges_of_one_floor_are_never_learned(tmp_path, seed):
         "white_paper",
         "patterned_carpet",
         "tile",
-        pytest.param(
-            "wood",
-            marks=pytest.mark.xfail(
-                strict=False,
-                reason="known (issue 18): 2 false avoidances in 3 x 120 s since the local "
-                "map keeps confirmed spots near the robot out of view (a32f142): seed 2 "
-                "meets a false deviation that all three sensors report frame after frame, "
-                "and avoids it twice (once before). The benchmark's open floors, 4 seeds x "
-                "5.5 min: 9 false avoidances before, 12 after (README_false_stops.md)",
-            ),
-        ),
+        "wood",
         "solid_carpet",
         "dark_floor",
     ],
 )
 def test_clear_floors_stay_within_the_false_stop_budget(tmp_path, material):
-    """Open floors, nothing on them, edges 60 m away (the benchmark's worlds): every
+    """Open floors, nothing on them, edges 100 m away (the benchmark's worlds): every
     avoidance is a false one. At the default budget (1 an hour) three seeds of two
     simulated minutes (~5 min of driving) expect 0.08 false stops; more than one would
     put the budget's promise at a 0.3 % chance. (The old two-of-three rule made 31 in
