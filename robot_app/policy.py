@@ -39,6 +39,13 @@ How it decides:
   bounds the speed so that it is reached no sooner than ``approach_s`` (not below
   ``slow_mps``); a point in the slow lane beside the robot bounds it to ``beside_mps``
   and does not turn it.
+- **Steering round** (``steer_around``). While a point in the stop lane is still
+  beyond the stop gap, the robot drives the gentlest of ``2 * STEER_ARCS`` arcs (length
+  ``STEER_HORIZON_M``, heading change up to ``STEER_MAX_TURN_RAD``) whose swept
+  footprint keeps every remembered point ``stop_margin_m + STEER_MARGIN_M`` clear (a
+  point already nearer may not come nearer), counting how far it leaves the robot from
+  its preferred heading; chosen again at every frame. With none clear it slows and turns
+  in place (below), on the side it was steering to if that frees the lane.
 - **Turning.** The side is picked once per turn from the map: the one whose smaller
   in-place turn frees the stop lane of every remembered point (a wall met at an angle:
   the short way round, along it), else away from the side with more points ahead; it is
@@ -76,10 +83,11 @@ CLEAR_VIEW = False  # whether a sensor's frame drops the older points in its vie
 RELEASE_GAP_M = 0.05  # once turning: the stop lane must be clear by this much more
 TURN_STEP_DEG = 10.0  # the candidate turns when picking a side
 HALF_FOV_DEG = 16.8  # the 3x3 zones' outer edge (drivers.tmf8820.zones.H_EDGES_DEG)
-# steering around what is in the path (``Policy._steer_around``): arcs of this length
+# steering round what is in the path (``Policy._steer_around``): arcs of this length
 # (about how far ahead of the footprint the sensors see the floor), turning the heading by
-# at most this much over it (about the views' outer edge: the arc stays where the sensors
-# have looked), clear of every remembered point by the stop margin and this much more
+# at most this much over it (the tightest arc leaves the views: it is chosen again at
+# every frame, as the sensors turn with it), clear of every remembered point by the stop
+# margin and this much more (a missing return: ``missing_margin_m`` more again)
 STEER_HORIZON_M = 0.45
 STEER_MAX_TURN_RAD = 1.5
 STEER_MARGIN_M = 0.03
@@ -494,10 +502,13 @@ class Policy:
         if v <= 0:
             return None
         cfg = self.cfg
-        x, y, _, _ = self.map.in_robot_frame(self.pose, now)
+        x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
         if not x.size:
             return None
-        clear = cfg.robot_radius_m + cfg.stop_margin_m + STEER_MARGIN_M
+        # a missing return: the edge lies up to missing_margin_m before it (as in the lanes)
+        clear = cfg.robot_radius_m + cfg.stop_margin_m + STEER_MARGIN_M + np.where(
+            np.array(kinds) == "missing", cfg.missing_margin_m, 0.0
+        )
         length = np.linspace(0.0, STEER_HORIZON_M, 19)[1:]
         d0 = np.hypot(x, y)
         kmax = STEER_MAX_TURN_RAD / STEER_HORIZON_M
@@ -598,6 +609,8 @@ class Policy:
             v = min(v, max(min(cfg.slow_mps, v), room / cfg.approach_s))
             why = f"approaching: in the path {float(gaps.min()):.2f} m ahead"
             if cfg.steer_around:
+                if beside:  # something beside the path as well: slow, steering or not
+                    v = min(v, cfg.beside_mps)
                 arc = self._steer_around(now, v)
                 if arc is not None:
                     self._steered = 1.0 if arc[0] > 0 else -1.0

@@ -197,8 +197,10 @@ def test_a_row_of_objects_across_the_path_is_not_steered_through():
     p = Policy(MOUNTS, CFG, cruise_mps=0.15)
     cmds, poses = _drive_among(p, row, 8.0)
     for px, py, _ in poses:
-        assert min(math.hypot(px - bx, py - by) for bx, by, _ in row) > CFG.robot_radius_m
+        gap = min(math.hypot(px - bx, py - by) for bx, by, _ in row)
+        assert gap > CFG.robot_radius_m + CFG.stop_margin_m
     assert any(c.state == "avoiding" for c in cmds)
+    assert max(px for px, _, _ in poses) < 0.7 - CFG.robot_radius_m  # never through it
 
 
 def test_an_object_that_leaves_the_view_as_the_robot_turns_is_remembered():
@@ -450,5 +452,21 @@ def test_only_a_spot_reported_by_several_frames_counts_as_kept_in_the_path():
             kept.append((p.kept_in_path(0.1 * i), p.kept_in_path(0.1 * i, located=True)))
         first = reports.index(1)  # once the sensor is blocked
         assert kept[first] == (False, False)  # a glimpse
+        assert reports[first + 1] == 2 and kept[first + 1] == (False, False)
         assert reports[first + 2] == 3
         assert kept[first + 2] == (True, located)  # unknown: not read from a histogram
+
+
+def test_steering_slows_for_what_is_beside_the_path_too():
+    """A ball ahead in the path and one in the slow lane beside: steering round the first
+    is no reason to pass the second faster than ``beside_mps``."""
+    p = Policy(MOUNTS, CFG, cruise_mps=0.2)
+    ahead = located_at(MOUNTS[1], [4], [0.35])
+    side = ranges_to_line(MOUNTS[0], -0.26)
+    beside = located_at(MOUNTS[0], list(side), list(side.values()))
+    for t in (0.0, 0.1):
+        p.step(det("right", t, True, HOT, beside), pose=(0.0, 0.0, 0.0))
+    cs = [p.step(det("centre", t, True, HOT, ahead), pose=(0.0, 0.0, 0.0)) for t in (0.2, 0.3)]
+    gaps, n_beside = p.lanes(0.3)
+    assert gaps.size and n_beside
+    assert cs[-1].v_mps <= CFG.beside_mps + 1e-12, cs[-1]

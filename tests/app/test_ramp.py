@@ -47,3 +47,18 @@ def test_it_reaches_the_asked_speed_and_passes_the_command_through():
 def test_off_when_the_acceleration_is_zero():
     ramp = SpeedRamp(0.0)
     assert ramp.apply(drive(0.3), 0.0).v_mps == 0.3
+
+
+def test_an_arc_keeps_its_curvature_while_its_speed_is_ramped():
+    """Steering round something asks for an arc (a speed and a turn rate); while the
+    speed is ramped, the turn rate is scaled with it, so the path driven is the arc the
+    policy checked. An in-place turn (no forward speed) is not changed."""
+    ramp = SpeedRamp(0.1)
+    ramp.apply(Command(0.2, 0.0, "driving", "cruise"), 0.0)
+    for t in np.arange(0.1, 3.0, 0.1):
+        ramp.apply(Command(0.2, 0.0, "driving", "cruise"), float(t))
+    got = ramp.apply(Command(0.06, 0.3, "driving", "steering left around"), 3.1)
+    assert got.v_mps > 0.06  # still braking toward the asked speed
+    assert got.omega_radps / got.v_mps == pytest.approx(0.3 / 0.06, rel=1e-9)
+    turn = ramp.apply(Command(0.0, 0.8, "avoiding", "turning in place"), 3.2)
+    assert (turn.v_mps, turn.omega_radps) == (0.0, 0.8)
