@@ -51,7 +51,7 @@ LEARN_VALIDATION = 10  # the last of them check the new floor's model
 # refitted (the first frames straddle the boundary; the later ones are the floor itself),
 # up to this many frames
 LEARN_MAX_FRAMES = 60
-LEARN_TIME_LIMIT_S = 30.0
+LEARN_TIME_LIMIT_S = 30.0  # for the frames, after the crossing (its own time at slow_mps)
 LEARN_COOLDOWN_S = 10.0  # after a refusal, that long before trying to learn again
 COVER_FRAMES = 2  # at the end of the drive onto it, a new floor still deviates in this
 # many of a sensor's last five frames
@@ -61,9 +61,10 @@ class _Learning:
     """The frames of a new floor, collected while driving onto it: only once the robot has
     driven ``cross_m`` from where it started (every sensor's view past the boundary that
     was in it, ``Policy.crossing_m``), so no frame the model is fitted on holds a part of
-    the old floor. A model fitted on frames that straddle the boundary is wider than
-    either floor: it accepted a third floor and missed a bottle cap on it (the shipped
-    ``floors`` world, seed 1)."""
+    the old floor (for a boundary square to the path; one at an angle ``a`` needs
+    ``cross_m / cos a``, and the first frames may then still hold some). A model fitted
+    on frames that straddle the boundary is wider than either floor: it accepted a third
+    floor and missed a bottle cap on it (the shipped ``floors`` world, seeds 1-3)."""
 
     def __init__(
         self, t0_s: float, sensors: list[str], start_xy: tuple[float, float], cross_m: float
@@ -387,7 +388,9 @@ class Core:
                 )
             if lr.moved(self.policy.pose[:2]):
                 lr.add(frame)
-            if t - lr.t0_s > LEARN_TIME_LIMIT_S:
+            slow = min(self.cfg.policy.slow_mps, self.policy.cruise_mps)
+            crossing_s = lr.cross_m / max(slow, 1e-3)
+            if t - lr.t0_s > LEARN_TIME_LIMIT_S + crossing_s:
                 return self._stop_learning(t, "the new floor did not fill the view in time", cmd)
             if lr.enough():
                 if not lr.covers_view():
