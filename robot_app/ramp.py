@@ -12,10 +12,7 @@ still made 20 false avoidances in 2 minutes (seed 0; 0 with that pitch off); 0.1
 So the commanded forward speed moves toward what the policy
 asks by at most ``accel_mps2`` per second, both ways (Nav2's velocity smoother does the
 same), with one exception: a command to stand (``v = 0``: a stop, an in-place turn, a
-fault, a stale sensor) is passed at once. A command that drives an arc (a turn rate with a
-forward speed: steering round something) keeps its curvature while the speed is ramped
-up (the turn rate scaled down with it), never a sharper one; while braking its turn rate
-stays. Safety is not weakened: the stop distance the
+fault, a stale sensor) is passed at once. Safety is not weakened: the stop distance the
 cruise speed is bounded by (``policy.max_cruise_mps``) assumes a stop at the base's own
 deceleration, and stops are not ramped; a reversal (backing off) starts from standstill.
 
@@ -53,9 +50,4 @@ class SpeedRamp:
         self.v_mps = sign * speed
         if speed == abs(target):
             return cmd
-        # speeding up, an arc keeps its curvature (the one the policy checked for
-        # clearance): the turn rate scales down with the speed sent; braking, the turn
-        # rate stays (a gentler arc, nearer the straight path the stop lane guards: scaled
-        # up, the sharper turns at speed pitched and rolled the mount into false stops)
-        omega = cmd.omega_radps * min(speed / abs(target), 1.0)
-        return dataclasses.replace(cmd, v_mps=self.v_mps, omega_radps=omega)
+        return dataclasses.replace(cmd, v_mps=self.v_mps)

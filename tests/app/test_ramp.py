@@ -48,20 +48,3 @@ def test_off_when_the_acceleration_is_zero():
     ramp = SpeedRamp(0.0)
     assert ramp.apply(drive(0.3), 0.0).v_mps == 0.3
 
-
-def test_an_arc_is_never_sharper_than_asked_while_its_speed_is_ramped():
-    """Steering round something asks for an arc (a speed and a turn rate). Speeding up,
-    the turn rate is scaled down with the speed sent, so the arc driven is the one the
-    policy checked (not a sharper one); braking, the turn rate stays (a gentler arc). An
-    in-place turn (no forward speed) is not changed."""
-    ramp = SpeedRamp(0.1)
-    ramp.apply(Command(0.0, 0.0, "driving", "start"), 0.0)
-    got = ramp.apply(Command(0.2, 0.4, "driving", "steering left around"), 0.5)
-    assert 0 < got.v_mps < 0.2
-    assert got.omega_radps / got.v_mps == pytest.approx(0.4 / 0.2, rel=1e-9)
-    for t in np.arange(0.6, 3.0, 0.1):
-        ramp.apply(Command(0.2, 0.0, "driving", "cruise"), float(t))
-    got = ramp.apply(Command(0.06, 0.3, "driving", "steering left around"), 3.1)
-    assert got.v_mps > 0.06 and got.omega_radps == 0.3  # braking: the turn rate stays
-    turn = ramp.apply(Command(0.0, 0.8, "avoiding", "turning in place"), 3.2)
-    assert (turn.v_mps, turn.omega_radps) == (0.0, 0.8)
