@@ -67,11 +67,18 @@ class _Learning:
     floor and missed a bottle cap on it (the shipped ``floors`` world, seeds 1-3)."""
 
     def __init__(
-        self, t0_s: float, sensors: list[str], start_xy: tuple[float, float], cross_m: float
+        self,
+        t0_s: float,
+        sensors: list[str],
+        start_xy: tuple[float, float],
+        cross_m: float,
+        speed_mps: float,
     ) -> None:
         self.t0_s = t0_s
         self.start_xy = start_xy
         self.cross_m = cross_m
+        # the time limit counts from the end of the crossing (driven at ``speed_mps``)
+        self.deadline_s = t0_s + LEARN_TIME_LIMIT_S + cross_m / max(speed_mps, 1e-3)
         self.crossed_m = 0.0
         self.frames: dict[str, list[Frame]] = {s: [] for s in sensors}
         self.cover: dict[str, deque[bool]] = {s: deque(maxlen=5) for s in sensors}
@@ -388,9 +395,7 @@ class Core:
                 )
             if lr.moved(self.policy.pose[:2]):
                 lr.add(frame)
-            slow = min(self.cfg.policy.slow_mps, self.policy.cruise_mps)
-            crossing_s = lr.cross_m / max(slow, 1e-3)
-            if t - lr.t0_s > LEARN_TIME_LIMIT_S + crossing_s:
+            if t > lr.deadline_s:
                 return self._stop_learning(t, "the new floor did not fill the view in time", cmd)
             if lr.enough():
                 if not lr.covers_view():
@@ -429,8 +434,9 @@ class Core:
             # it there (reported by several frames, under the near edge): a floor would
             # still be in view
             return cmd
+        slow = min(self.cfg.policy.slow_mps, self.policy.cruise_mps)
         self.learning = _Learning(
-            t, self.sensors, self.policy.pose[:2], self.policy.crossing_m()
+            t, self.sensors, self.policy.pose[:2], self.policy.crossing_m(), slow
         )
         self._event(
             t,
@@ -441,7 +447,7 @@ class Core:
         )
         self._set_state(t, "learning", "a new floor ahead")
         return Command(
-            min(self.cfg.policy.slow_mps, self.policy.cruise_mps),
+            slow,
             0.0,
             "learning",
             "a new floor ahead: driving onto it to learn it",

@@ -607,7 +607,8 @@ class Policy:
         if gaps.size:
             room = float(gaps.min()) - cfg.stop_gap_m
             v = min(v, max(min(cfg.slow_mps, v), room / cfg.approach_s))
-            why = f"approaching: in the path {float(gaps.min()):.2f} m ahead"
+            ahead = f"in the path {float(gaps.min()):.2f} m ahead"
+            why = f"approaching: {ahead}"
             if cfg.steer_around:
                 if beside:  # something beside the path as well: slow, steering or not
                     v = min(v, cfg.beside_mps)
@@ -615,7 +616,7 @@ class Policy:
                 if arc is not None:
                     self._steered = 1.0 if arc[0] > 0 else -1.0
                     return Command(
-                        v, arc[0], "driving", f"steering {arc[1]} around: {why[13:]}"
+                        v, arc[0], "driving", f"steering {arc[1]} around: {ahead}"
                     )
         if beside:
             if min(v, cfg.beside_mps) < v:

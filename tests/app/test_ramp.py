@@ -47,4 +47,3 @@ def test_it_reaches_the_asked_speed_and_passes_the_command_through():
 def test_off_when_the_acceleration_is_zero():
     ramp = SpeedRamp(0.0)
     assert ramp.apply(drive(0.3), 0.0).v_mps == 0.3
-
