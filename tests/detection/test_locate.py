@@ -74,6 +74,19 @@ def test_uncertainty_and_range_follow_the_bin():
     assert len(got) == 1 and got[0].kind == MISSING and abs(got[0].bin - 32.5) < 0.5
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_box_at_the_sensor_is_located_no_farther_than_it_is(seed):
+    """A 12 cm box 4 cm in front of the sensor (nearer than the window's near end): every
+    zone that sees it puts it no farther than the box's true range."""
+    tpl = FloorTemplate.fit(frames(None, 0.0, 16, seed), zone_trims_for_range(0.5))
+    true_m, seen = truth("box", 0.04)
+    for f in frames("box", 0.04, 2, seed + 1000):
+        got = {g.zone: g for g in locate(f, tpl)}
+        for z in np.flatnonzero(seen):
+            assert z in got and got[z].kind == OBJECT, (z, got.get(z))
+            assert got[z].range_m <= true_m[z] + 0.02, (z, got[z].range_m, true_m[z])
+
+
 def test_a_template_needs_frames_of_the_right_shape():
     with pytest.raises(ModelError, match="floor template"):
         FloorTemplate.fit(np.zeros((1, 9, 128)), zone_trims_for_range(0.5))
