@@ -22,7 +22,7 @@ Format (lengths in metres, angles in degrees, times in seconds)::
     detector: {kind: histogram, target_fpr: 0.05, components: [1, 15], sigma: 5.0,
                random_state: 0}    # kind: histogram | peaks | distances
     calibration: {frames: 30, validation_frames: 15, max_frames: 90, speed_mps: 0.05,
-                  time_limit_s: 60}
+                  time_limit_s: 60, cruise_frames: 40}
     policy: {cruise_mps: 0.2, ...}  # see PolicyConfig
     timeouts: {sensor_timeout_s: 1.0, reconnect_min_s: 0.5, reconnect_max_s: 8.0}
     log_dir: logs
@@ -40,6 +40,7 @@ from typing import Any
 
 from drivers.errors import ConfigError
 from drivers.schema import Reader, load_yaml
+from robot_app.cruise_stretch import CRUISE_VALIDATION
 
 DETECTORS = ("histogram", "peaks", "distances")
 BASES = ("create2", "null", "sim")
@@ -82,13 +83,18 @@ class CalibrationConfig:
     models on the next ``validation_frames`` (never fitted on); a model that flags more of
     them than the budget allows is refitted with the validation frames added and checked
     on new ones, up to ``max_frames`` fitted, within ``time_limit_s`` (else refused,
-    naming the sensor). ``validation_frames: 0`` skips the check (the paper's 30)."""
+    naming the sensor). ``validation_frames: 0`` skips the check (the paper's 30).
+    ``cruise_frames``: then, driving on at cruise speed, that many frames per sensor of
+    the same floor are collected and a model of them is added to each sensor's (the last
+    10 check it): frames at cruise speed look smoother than the slow calibration's
+    (``robot_app.cruise_stretch``); 0 turns it off."""
 
     frames: int = 30
     speed_mps: float = 0.05
     time_limit_s: float = 60.0
     validation_frames: int = 15
     max_frames: int = 90
+    cruise_frames: int = 40
 
 
 @dataclass(frozen=True)
@@ -353,7 +359,14 @@ def _calibration(r: Reader | None) -> CalibrationConfig:
         time_limit_s=r.number("time_limit_s", 60.0, min=1.0, max=3600.0),
         validation_frames=r.integer("validation_frames", 15, min=0),
         max_frames=r.integer("max_frames", max(90, frames), min=5),
+        cruise_frames=r.integer("cruise_frames", 40, min=0, max=1000),
     )
+    if c.cruise_frames and c.cruise_frames <= CRUISE_VALIDATION + 4:
+        raise r.fail(
+            "cruise_frames",
+            f"0 (off) or more than {CRUISE_VALIDATION + 4} (the last {CRUISE_VALIDATION} "
+            f"check the refit), got {c.cruise_frames}",
+        )
     if c.validation_frames and c.validation_frames < 5:
         raise r.fail("validation_frames", f"0 (no check) or at least 5, got {c.validation_frames}")
     if c.max_frames < c.frames:

@@ -35,6 +35,7 @@ from drivers.errors import ModelError
 from drivers.tmf8820.frame import Frame, stack_histograms
 from robot_app.calibration import Calibrator, fit_detectors, validate_detector
 from robot_app.config import AppConfig
+from robot_app.cruise_stretch import CRUISE_SHARE, RETRIES, STRAIGHT_RADPS, CruiseStretch
 from robot_app.floor_change import FARTHER, FloorGeometry
 from robot_app.floor_union import MAX_FLOORS, FloorUnion
 from robot_app.policy import Policy
@@ -156,6 +157,11 @@ class Core:
         self.ramp = SpeedRamp(cfg.policy.accel_mps2)
         self.floors: dict[str, FloorGeometry] = {}  # each sensor's floor geometry (learning)
         self.learned: dict[str, list[Frame]] = {s: [] for s in self.sensors}
+        # frames at cruise speed after calibration (``robot_app.cruise_stretch``): collected
+        # by ``stretch``, then kept with the sensor's frames once a model of them is added
+        self.cruise: dict[str, list[Frame]] = {s: [] for s in self.sensors}
+        self.stretch: CruiseStretch | None = None
+        self._sent = Command(0.0, 0.0, "stopped", "start")  # the last command sent
         self.learning: _Learning | None = None
         self._learn_cooldown_until = -math.inf
         self._plane_like: dict[str, bool] = {}
@@ -263,6 +269,7 @@ class Core:
         cmd = self.ramp.apply(cmd, t_s)
         if self.policy is not None:
             self.policy.commanded(cmd)
+        self._sent = cmd
         return cmd
 
     def _on_frame(self, frame: Frame) -> tuple[int, Command]:
@@ -290,6 +297,8 @@ class Core:
         cmd = self.policy.step(det, self.pose_fn() if self.pose_fn is not None else None)
         if self.cfg.policy.learn_new_floors and self.floors:
             cmd = self._floor_step(frame, det, cmd, t)
+        if self.stretch is not None:
+            cmd = self._stretch_step(frame, det, cmd, t)
         stale = self._stale(t)
         if stale:
             self._hold(t, stale)
@@ -336,7 +345,10 @@ class Core:
         """This floor's frames (fitted and validation), plus any earlier floors'
         (``calibrate --append``) and the floors learned on the way."""
         return {
-            s: list(self.extra.get(s, [])) + self.calibrator.frames[s] + self.learned[s]
+            s: list(self.extra.get(s, []))
+            + self.calibrator.frames[s]
+            + self.cruise[s]
+            + self.learned[s]
             for s in self.sensors
         }
 
@@ -346,6 +358,7 @@ class Core:
         return {
             s: list(self.extra.get(s, []))
             + self.calibrator.frames[s][: self.fit_n]
+            + self.cruise[s]
             + self.learned[s]
             for s in self.sensors
         }
@@ -423,8 +436,8 @@ class Core:
             self._learn_cooldown_until = max(self._learn_cooldown_until, t + memory)
         if cmd.state != "avoiding" or t < self._learn_cooldown_until:
             return cmd
-        if self.floors_learned + 1 >= MAX_FLOORS:  # every sensor has MAX_FLOORS floors
-            return cmd
+        if any(len(FloorUnion.of(d).members) >= MAX_FLOORS for d in self.detectors.values()):
+            return cmd  # a sensor has MAX_FLOORS models (floors, and the cruise one)
         if not all(self._plane_like.get(s, False) for s in self.sensors):
             return cmd
         if not any(self.policy.is_blocked(s) for s in self.sensors) and (
@@ -452,6 +465,115 @@ class Core:
             "learning",
             "a new floor ahead: driving onto it to learn it",
         )
+
+    # -- the cruise stretch ----------------------------------------------------------
+    def _stretch_step(self, frame: Frame, det: Detection, cmd: Command, t: float) -> Command:
+        """Offer the frame to the cruise stretch (``robot_app.cruise_stretch``); once every
+        sensor has its frames, stop to refit (``fitting``)."""
+        st = self.stretch
+        assert st is not None
+        st.offer(frame, self._cruise_frame_ok(frame, det, cmd, t, st.speed_mps))
+        if not st.ready() or cmd.state != "driving":
+            return cmd
+        why = f"fitting a model of the floor at cruise speed ({st.speed_mps:.2f} m/s)"
+        self._set_state(t, "fitting", why)
+        return Command(0.0, 0.0, "fitting", why)
+
+    def _start_stretch(self, t_s: float, sensors: list[str], tries: int = 1) -> None:
+        """Collect frames of ``sensors`` at cruise speed (``robot_app.cruise_stretch``),
+        unless the calibration drove at nearly that speed already."""
+        cruise = self.policy.cruise_mps
+        if self.cfg.calibration.speed_mps >= CRUISE_SHARE * cruise:
+            return
+        self.stretch = CruiseStretch(sensors, self.cfg.calibration.cruise_frames, cruise)
+        self.stretch.tries = tries
+        self._event(
+            t_s,
+            "calibration",
+            f"collecting {self.stretch.needed} frames at cruise speed ({cruise:.2f} m/s) of "
+            f"{', '.join(sensors)} for a model of the floor at that speed",
+            speed_mps=cruise,
+            sensors=list(sensors),
+        )
+
+    def _cruise_frame_ok(
+        self, frame: Frame, det: Detection, cmd: Command, t: float, speed_mps: float
+    ) -> bool:
+        """Whether the frame qualifies on its own (``robot_app.cruise_stretch``): driven
+        straight at the stretch's speed, nothing blocked or remembered, a plane where the
+        floor is, nothing located."""
+        sent = self._sent  # what the robot did while the frame was integrated
+        if cmd.state != "driving" or self.learning is not None or det.located:
+            return False
+        if sent.v_mps < CRUISE_SHARE * speed_mps:
+            return False
+        if abs(sent.omega_radps) > STRAIGHT_RADPS or abs(cmd.omega_radps) > STRAIGHT_RADPS:
+            return False
+        if any(self.policy.is_blocked(s) for s in self.sensors) or self.policy.map.live(t):
+            return False
+        return not self.floors[frame.sensor].check(frame.histograms)
+
+    def _fit_cruise(
+        self, t_s: float, progress: Callable[[str], None] | None
+    ) -> dict[str, SensorDetector]:
+        """Fit each sensor a model of its cruise frames alone, check it on the last
+        ``CRUISE_VALIDATION`` of them, and where it holds add it to the sensor's models as
+        a floor of its own (``robot_app.floor_union``: a frame deviates when neither the
+        slow frames' model nor the cruise frames' accepts it; each one's p-value is at
+        least uniform on its own frames, so the largest of them is too). One model of both
+        would not do: its reference mixes the two, and the slow frames, more varied, then
+        rank low among the smoother cruise frames (wood: the slow drive onto a "new
+        floor" flagged in most frames)."""
+        st, self.stretch = self.stretch, None
+        assert st is not None
+        names = list(st.frames)
+        try:
+            new = fit_detectors(
+                {s: st.fit_part(s) for s in names},
+                kind=self.cfg.detector.kind,
+                cfg=self.cfg.detector,
+                ranges_m=self.ranges_m,
+                progress=progress,
+            )
+        except ModelError as err:
+            self._event(t_s, "calibration", f"kept the models: refitting on cruise frames: {err}")
+            self._set_state(t_s, "driving", "kept the models")
+            return self.detectors
+        speed = f"{st.speed_mps:.2f} m/s"
+        refit, kept, why = [], [], []
+        for s in names:
+            res = validate_detector(
+                new[s], st.held_part(s), alarm_frames=self.policy.alarm_frames,
+                clear_m=self.cfg.policy.clear_m,
+            )
+            if res.ok:
+                self.detectors[s] = FloorUnion.of(self.detectors[s]).add(new[s])
+                self.cruise[s] = list(st.frames[s])
+                refit.append(f"{s} {len(st.fit_part(s))}")
+            else:
+                kept.append(s)
+                why.append(f"{s} ({res.why()})")
+        msg = f"a model of the floor at {speed} for " + (", ".join(refit) or "none") + " frames"
+        if why:
+            msg += "; kept the earlier model for " + ", ".join(why)
+        self._event(
+            t_s, "calibration", msg, refit=len(refit), cruise_frames=st.needed,
+            speed_mps=st.speed_mps,
+        )
+        if refit:
+            self._fit_floors()
+            self.policy.reset_evidence()
+            self._emit_models(t_s)
+        if kept and st.tries <= RETRIES:  # once more, on new frames
+            self._start_stretch(t_s, kept, st.tries + 1)
+        elif kept:
+            self._event(
+                t_s, "calibration",
+                f"keeping the models of {', '.join(kept)} as they are: they did not hold on "
+                f"frames at {speed} in {st.tries} stretches",
+            )
+        self._set_state(t_s, "driving", "models refitted" if refit else "kept the models")
+        return self.detectors
 
     def _stop_learning(self, t: float, why: str, cmd: Command) -> Command:
         self.learning = None
@@ -506,6 +628,12 @@ class Core:
         for s in self.sensors:
             self.learned[s].extend(lr.frames[s])
             self.detectors[s] = FloorUnion.of(self.detectors[s]).add(new[s])
+        if self.stretch is not None:  # its frames would straddle two floors
+            self.stretch = None
+            self._event(
+                t_s, "calibration",
+                "no refit on frames at cruise speed: a new floor was learned first",
+            )
         self._fit_floors()
         self.policy.reset_evidence()
         self.floors_learned += 1
@@ -616,6 +744,8 @@ class Core:
             raise ModelError(f"fit() in state {self.state!r}")
         if self.learning is not None:
             return self._fit_learned(t_s, progress)
+        if self.stretch is not None:
+            return self._fit_cruise(t_s, progress)
         try:
             detectors = fit_detectors(
                 self.fit_frames(),
@@ -630,7 +760,9 @@ class Core:
         if not self._validate(t_s, detectors):
             return None
         self.detectors = detectors
-        if self.cfg.policy.learn_new_floors:
+        if self.cfg.calibration.cruise_frames and not self.calibrate_only:
+            self._start_stretch(t_s, self.sensors)
+        if self.cfg.policy.learn_new_floors or self.stretch is not None:
             self._fit_floors()
         self._emit_models(t_s)
         # staleness is judged afresh from the first frame after the fit: fitting takes

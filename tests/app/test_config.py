@@ -41,6 +41,7 @@ def test_round_trip_of_the_config_as_used():
         ({"base": {"deadline_s": float("nan")}}, "base.deadline_s"),
         ({"policy": {"enter_k": 4, "enter_n": 3}}, "policy.enter_k"),
         ({"calibration": {"frames": 2}}, "calibration.frames"),
+        ({"calibration": {"cruise_frames": 12}}, "calibration.cruise_frames"),
         ({"sim": {"rays_per_zone": 10}}, "sim.rays_per_zone"),
         ({"range_m": 5.0}, "range_m"),
         ({"colour": "red"}, "colour"),

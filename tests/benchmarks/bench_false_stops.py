@@ -300,7 +300,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     out["t_drive_s"] = t_drive
     out["driving_s"] = 0.0 if t_drive is None else max(0.0, t_end - t_drive)
     geo = Geometry(job["world"]) if job["part"] in ("open", "worlds") else None
-    entries, stops = [], 0
+    entries, stops, learn = [], 0, 0
     prev_state, prev_moving = None, None
     regions: list[tuple[Any, float]] = []
     seen: set = set()
@@ -316,6 +316,8 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
             entries.append(e)
         if driving and prev_moving is True and not moving and st != "fitting":
             stops += 1
+        if driving and st == "learning" and prev_state != "learning":
+            learn += 1  # on an open floor a false one: it slows, drives on, stops to fit
         if job["part"] == "floors" and d.pose is not None:
             reg = floor_region(d.pose[0], d.pose[1])
             if not seen:
@@ -330,6 +332,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
         out["max_from_start_m"] = max(math.hypot(p[0] - x0, p[1] - y0) for p in poses)
     out["avoid_entries"] = len(entries)
     out["stops"] = stops
+    out["learn_entries"] = learn
     out["entries"] = entries
     if job["part"] == "open":
         out["edge_entries"] = sum(
@@ -374,6 +377,7 @@ def open_summary(runs: list[dict]) -> dict[str, Any]:
                 "false_avoidances": sum(r["false_avoidances"] for r in mr),
                 "edge_avoidances": sum(r["edge_entries"] for r in mr),
                 "stops": sum(r["stops"] for r in mr),
+                "learnings": sum(r.get("learn_entries", 0) for r in mr),
                 "false_per_hour": _per_hour(sum(r["false_avoidances"] for r in mr), hours),
                 "stops_per_hour": _per_hour(sum(r["stops"] for r in mr), hours),
                 "max_run_per_hour": max(
@@ -392,15 +396,18 @@ def open_summary(runs: list[dict]) -> dict[str, Any]:
             "false_per_hour": _per_hour(sum(r["false_avoidances"] for r in rs), secs),
             "stops_per_hour": _per_hour(sum(r["stops"] for r in rs), secs),
             "max_run_per_hour": max(_per_hour(r["false_avoidances"], r["driving_s"]) for r in rs),
+            "learnings": sum(r.get("learn_entries", 0) for r in rs),
         }
     return out
 
 
 def print_open(summary: dict[str, Any]) -> None:
-    print("\n(a) open floors: false avoidances per hour of driving (after calibration)")
+    print("\n(a) open floors: false avoidances per hour of driving (after calibration);"
+          "\n    learn: floors 'learned' on the one clear floor (a slow drive and a stop to fit)")
     print(
         f"{'variant/detector':>22} {'material':>17} {'runs':>4} {'drive min':>9} "
-        f"{'false':>5} {'per h':>7} {'max run/h':>9} {'stops/h':>8} {'edge':>4}  per run"
+        f"{'false':>5} {'per h':>7} {'max run/h':>9} {'stops/h':>8} {'edge':>4} {'learn':>5}"
+        "  per run"
     )
     for key, g in summary.items():
         for m, c in g["materials"].items():
@@ -408,11 +415,12 @@ def print_open(summary: dict[str, Any]) -> None:
                 f"{key:>22} {m:>17} {c['runs']:4d} {c['driving_min']:9.1f} "
                 f"{c['false_avoidances']:5d} {c['false_per_hour']:7.1f} "
                 f"{c['max_run_per_hour']:9.1f} {c['stops_per_hour']:8.1f} "
-                f"{c['edge_avoidances']:4d}  {c['per_run']}"
+                f"{c['edge_avoidances']:4d} {c['learnings']:5d}  {c['per_run']}"
             )
         print(
             f"{key:>22} {'OVERALL':>17} {'':4} {g['driving_min']:9.1f} {'':5} "
             f"{g['false_per_hour']:7.1f} {g['max_run_per_hour']:9.1f} {g['stops_per_hour']:8.1f}"
+            f" {'':4} {g['learnings']:5d}"
         )
 
 
