@@ -475,6 +475,11 @@ class Core:
         st.offer(frame, self._cruise_frame_ok(frame, det, cmd, t, st.speed_mps))
         if not st.ready() or cmd.state != "driving":
             return cmd
+        slow = min(self.cfg.policy.slow_mps, self.policy.cruise_mps)
+        if self._sent.v_mps > slow + 1e-9:
+            # slow down first (ramped): a stop from cruise at once pitches the mount
+            # forward, and the frames after the fit would see the floor tilted
+            return Command(min(cmd.v_mps, slow), 0.0, "driving", "slowing down to fit a model")
         why = f"fitting a model of the floor at cruise speed ({st.speed_mps:.2f} m/s)"
         self._set_state(t, "fitting", why)
         return Command(0.0, 0.0, "fitting", why)
