@@ -426,11 +426,7 @@ class Policy:
             return np.zeros(0), 0
         edge = np.sqrt(np.maximum(r * r - y * y, 0.0))
         gap = x - edge - np.where(np.array(kinds) == "missing", cfg.missing_margin_m, 0.0)
-        # behind the centre line a driving disc never reaches a point (it is moving away),
-        # and turning in place sweeps nothing new: only points ahead of it are in a lane
-        # (one beside the body, up to the footprint's radius, held every heading's lane
-        # before, and the robot turned until it was forgotten)
-        ahead = x > 0.0
+        ahead = x > -r
         stop_lane = ahead & (np.abs(y) <= r + cfg.stop_margin_m)
         slow_lane = (
             ahead

@@ -364,10 +364,9 @@ def path_zones(policy: Mapping[str, Any], cruise_mps: float, n: int = 24) -> dic
 
     def lane(ahead_m: float) -> np.ndarray:
         """The stop lane up to ``ahead_m`` past the front edge: straight beside the
-        footprint (where ``|y| > r`` the edge is at x = 0), round in front of it; from
-        the centre line on (behind it nothing is in a lane)."""
+        footprint (where ``|y| > r`` the edge is at x = 0), round in front of it."""
         top = np.vstack([[ahead_m, w], front + [ahead_m, 0.0], [ahead_m, -w]])
-        return np.vstack([[0.0, w], top, [0.0, -w], [0.0, w]])
+        return np.vstack([[-r, w], top, [-r, -w], [-r, w]])
 
     far = r + reach + gap  # how far ahead the slow lane reaches (its points' x)
     out = {
@@ -378,6 +377,6 @@ def path_zones(policy: Mapping[str, Any], cruise_mps: float, n: int = 24) -> dic
     if slow_w > w:
         for name, s in (("beside left", 1.0), ("beside right", -1.0)):
             out[name] = np.array(
-                [[0.0, s * w], [far, s * w], [far, s * slow_w], [0.0, s * slow_w], [0.0, s * w]]
+                [[-r, s * w], [far, s * w], [far, s * slow_w], [-r, s * slow_w], [-r, s * w]]
             )
     return out

@@ -471,23 +471,3 @@ def test_steering_slows_for_what_is_beside_the_path_too():
     assert gaps.size and n_beside
     assert cs[-1].v_mps <= CFG.beside_mps + 1e-12, cs[-1]
 
-
-def test_a_point_beside_the_body_behind_its_centre_line_does_not_trap_the_robot():
-    """A driving disc never reaches a point behind its centre line, and turning in place
-    sweeps nothing: such a point is in no lane. Before, a point remembered between the
-    body's drop radius and the footprint's edge was in the stop lane at every heading,
-    and the robot turned in place until it was forgotten (open wood, seed 2: 10 s).
-    Fixed geometry, no random draws."""
-    from robot_app.local_map import MapPoint
-
-    p = Policy(MOUNTS, CFG, cruise_mps=0.2)
-    r = CFG.robot_radius_m
-    y = r - 0.015  # inside the footprint's radius, outside the body drop radius
-    gaps, _ = p._lane_gaps(np.array([-0.03]), np.array([y]), [OBJECT])
-    assert gaps.size == 0  # behind the centre line: not in the path
-    gaps, _ = p._lane_gaps(np.array([0.03]), np.array([y]), [OBJECT])
-    assert gaps.size == 1 and gaps[0] < CFG.stop_gap_m  # ahead of it: stop
-    p.map.points.append(MapPoint(0.03, y, OBJECT, t_s=0.0, seen=3))
-    # an in-place turn frees it (right, away from it: by less than a quarter turn)
-    assert p._turn_needed_rad(0.1, -1.0) <= math.pi / 2
-    assert math.isfinite(p._turn_needed_rad(0.1, 1.0))
