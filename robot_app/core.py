@@ -162,6 +162,7 @@ class Core:
         self.cruise: dict[str, list[Frame]] = {s: [] for s in self.sensors}
         self.stretch: CruiseStretch | None = None
         self._sent = Command(0.0, 0.0, "stopped", "start")  # the last command sent
+        self._checked: tuple[Frame, list[str]] | None = None  # the latest floor check
         self.learning: _Learning | None = None
         self._learn_cooldown_until = -math.inf
         self._plane_like: dict[str, bool] = {}
@@ -380,7 +381,7 @@ class Core:
         """Learn a new floor: start when the policy avoids and every sensor's latest frame
         is a plane where the floor is; drive onto it slowly while every frame stays so;
         then fit (``fitting``) on it. Anything else is the policy's command."""
-        why = self.floors[frame.sensor].check(frame.histograms)
+        why = self._floor_check(frame)
         lr = self.learning
         if lr is not None:
             # two frames in a row of one sensor (1.5 cm apart at the slow speed): one noisy
@@ -490,8 +491,9 @@ class Core:
         cruise = self.policy.cruise_mps
         if self.cfg.calibration.speed_mps >= CRUISE_SHARE * cruise:
             return
-        self.stretch = CruiseStretch(sensors, self.cfg.calibration.cruise_frames, cruise)
-        self.stretch.tries = tries
+        self.stretch = CruiseStretch(
+            sensors, self.cfg.calibration.cruise_frames, cruise, tries=tries
+        )
         self._event(
             t_s,
             "calibration",
@@ -516,7 +518,14 @@ class Core:
             return False
         if any(self.policy.is_blocked(s) for s in self.sensors) or self.policy.map.live(t):
             return False
-        return not self.floors[frame.sensor].check(frame.histograms)
+        return not self._floor_check(frame)
+
+    def _floor_check(self, frame: Frame) -> list[str]:
+        """``FloorGeometry.check`` of the frame, computed once per frame (the floor step
+        and the cruise stretch both ask)."""
+        if self._checked is None or self._checked[0] is not frame:
+            self._checked = (frame, self.floors[frame.sensor].check(frame.histograms))
+        return self._checked[1]
 
     def _fit_cruise(
         self, t_s: float, progress: Callable[[str], None] | None

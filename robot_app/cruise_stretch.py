@@ -55,23 +55,23 @@ class CruiseStretch:
     ``2 * NEIGHBOURS + 1`` qualify.
     """
 
-    def __init__(self, sensors: list[str], needed: int, speed_mps: float) -> None:
+    def __init__(
+        self, sensors: list[str], needed: int, speed_mps: float, tries: int = 1
+    ) -> None:
         if needed <= CRUISE_VALIDATION:
             raise ValueError(f"needed must exceed {CRUISE_VALIDATION}, got {needed}")
         self.needed = int(needed)
         self.speed_mps = float(speed_mps)
-        self.tries = 1
+        self.tries = int(tries)  # which stretch this is for these sensors (1: the first)
         self.frames: dict[str, list[Frame]] = {s: [] for s in sensors}
         self._recent: dict[str, deque[tuple[Frame, bool]]] = {
             s: deque(maxlen=2 * NEIGHBOURS + 1) for s in sensors
         }
-        self.offered = dict.fromkeys(sensors, 0)
 
     def offer(self, frame: Frame, ok: bool) -> None:
         name = frame.sensor
         if name not in self.frames or len(self.frames[name]) >= self.needed:
             return
-        self.offered[name] += 1
         recent = self._recent[name]
         recent.append((frame, bool(ok)))
         if len(recent) == recent.maxlen and all(q for _, q in recent):
@@ -85,6 +85,3 @@ class CruiseStretch:
 
     def held_part(self, name: str) -> list[Frame]:
         return self.frames[name][-CRUISE_VALIDATION:]
-
-    def progress(self) -> str:
-        return ", ".join(f"{s} {len(f)}/{self.needed}" for s, f in self.frames.items())

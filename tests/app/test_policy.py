@@ -470,4 +470,3 @@ def test_steering_slows_for_what_is_beside_the_path_too():
     gaps, n_beside = p.lanes(0.3)
     assert gaps.size and n_beside
     assert cs[-1].v_mps <= CFG.beside_mps + 1e-12, cs[-1]
-
