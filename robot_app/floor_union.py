@@ -13,7 +13,9 @@ Why this keeps the budget: on a floor the sensor learned, that floor's p-value i
 least uniform, so the largest of several is too (``max_k p_k >= p_true``): the per-frame
 false-positive rate on any learned floor is at most the target. What it costs: a frame
 that some floor's model accepts is planar, so each floor added widens what is accepted,
-by that floor's own model only; scoring takes one pass per floor (``MAX_FLOORS``).
+by that floor's own model only; scoring costs more with each floor (``MAX_FLOORS``), if
+less than a pass each: the floors' features are computed once and all their mixtures
+scored together (``robot_app.detection.scoring_group``).
 """
 
 from __future__ import annotations
@@ -24,8 +26,9 @@ import hashlib
 import numpy as np
 
 from drivers.tmf8820.frame import Frame
+from robot_app.detection.scoring_group import ScoringGroup
 from robot_app.records import Detection
-from robot_app.sensor_models import SensorDetector
+from robot_app.sensor_models import SensorDetector, model_input
 
 MAX_FLOORS = 8  # floors per sensor (the calibrated one included); more are not learned
 
@@ -55,6 +58,7 @@ class FloorUnion:
         self.sensor, self.kind, self.range_m = first.sensor, first.kind, first.range_m
         self.hash = union_hash([m.hash for m in self.members])
         self._chosen = 0
+        self._group = ScoringGroup([])
 
     @classmethod
     def of(cls, det: SensorDetector | FloorUnion) -> FloorUnion:
@@ -71,13 +75,19 @@ class FloorUnion:
     def detect(self, frame: Frame, seq: int) -> Detection:
         if len(self.members) == 1:
             return self.members[0].detect(frame, seq)
-        # every floor scores the frame; only the one kept locates (as costly as scoring)
-        dets = [m.detect(frame, seq, locating=False) for m in self.members]
-        lp = np.array([d.log_p_value for d in dets], dtype=np.float64)
+        # every floor scores the frame, in one pass (the features once: the floors share
+        # sensor, kind and range); only the one kept locates (as costly as scoring)
+        models = [m.model for m in self.members]
+        held = self._group.models
+        if len(held) != len(models) or any(a is not b for a, b in zip(held, models, strict=True)):
+            self._group = ScoringGroup(models)  # (again if a member's model was replaced)
+        scores = self._group.score(model_input(self.kind, frame, self.range_m))
+        lp = np.array([float(s["log_p_value"][0]) for s in scores], dtype=np.float64)
         lp = np.where(np.isfinite(lp), lp, -np.inf)
         self._chosen = int(np.argmax(lp))
-        best = dets[self._chosen]
-        located = self.members[self._chosen].located_in(frame) if best.is_deviation else ()
+        chosen = self.members[self._chosen]
+        best = chosen.detection(frame, seq, scores[self._chosen], locating=False)
+        located = chosen.located_in(frame) if best.is_deviation else ()
         return dataclasses.replace(best, model_hash=self.hash, located=located)
 
     def summary(self) -> dict:

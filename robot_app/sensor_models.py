@@ -115,6 +115,11 @@ class SensorDetector:
         """The frame scored; a deviating one also located (``locating``: a caller that
         picks among several detectors locates only the one it keeps, ``located_in``)."""
         s = self.model.score(model_input(self.kind, frame, self.range_m))
+        return self.detection(frame, seq, s, locating=locating)
+
+    def detection(self, frame: Frame, seq: int, s: dict, *, locating: bool = True) -> Detection:
+        """The Detection of ``frame`` from its ``score`` dict ``s`` (one row), made by this
+        detector's model (``detect``, or several floors scored together: ``floor_union``)."""
         deviating = bool(s["is_deviation"][0])
         # located only in a deviating frame (what the policy reads; it costs about as
         # much as scoring)

@@ -170,6 +170,12 @@ class MixtureDetector:
         """How the features split into zones: a count of equal groups, or their sizes."""
         return self.n_zones_
 
+    def _feature_key(self) -> tuple | None:
+        """What ``_features(x, fitting=False)`` depends on besides ``x``, as a value:
+        detectors with equal keys make the same features of the same input, so a group of
+        them can compute the features once (``scoring_group``). None: never shared."""
+        return None
+
     def _histogram_shape(self, h: np.ndarray, *, fitting: bool) -> None:
         """Check ``h (n, zones, bins)``; remember the shape when fitting, else compare."""
         if h.ndim != 3:
@@ -434,9 +440,18 @@ class MixtureDetector:
           the same per zone, each valid for its zone alone (for steering).
         """
         self._check_fitted()
-        feats = self._features(x, fitting=False)
-        sc = self._scorer()
-        zone_all, joint_all = sc.stack.scores(feats)  # every model, one pass
+        zone_all, joint_all = self._scorer().stack.scores(self._features(x, fitting=False))
+        return self._score_rows(zone_all, joint_all)
+
+    def _score_rows(
+        self, zone_all: np.ndarray, joint_all: np.ndarray, sc: _Scorer | None = None
+    ) -> dict[str, np.ndarray]:
+        """``score``'s dict from every model's scores of the batch: ``zone_all (1 + folds,
+        n, zones)`` and ``joint_all (1 + folds, n)``, ``mixture_`` first, then the fold
+        models (what ``_scorer().stack.scores`` returns, or this model's rows of a larger
+        stack: ``robot_app.detection.scoring_group``). ``sc``: ``_scorer()``, if the
+        caller has it."""
+        sc = self._scorer() if sc is None else sc
         zone, joint = zone_all[0], joint_all[0]  # mixture_
         zk, jk = zone_all[1:], joint_all[1:]  # the fold models, (folds, n, zones)
         t = self._frame_stat(zk, jk, sc.center, sc.scale)  # (folds, n)
@@ -444,12 +459,11 @@ class MixtureDetector:
         n_ref = self.calibration_log_likelihood_.shape[0]
         p = (1.0 + count) / (n_ref + 1.0)
         zone_p = (1.0 + zone_count) / (n_ref + 1.0)
-        weights = np.bincount(self.calibration_fold_, minlength=t.shape[0]) / n_ref
         return {
             "log_likelihood": joint,
             "zone_log_likelihood": zone,
             "p_value": p,
-            "log_p_value": log_p_values(p, t.T, weights, self._tail()),
+            "log_p_value": log_p_values(p, t.T, sc.weights, self._tail()),
             "zone_p_value": zone_p,
             "deviation_probability": 1.0 - p,
             "is_deviation": p <= self.target_fpr,
@@ -622,6 +636,9 @@ class _Scorer:
             np.sort(det.calibration_zone_log_likelihood_[fold == k], axis=0) for k in range(n_folds)
         ]
         self.ref, self.zone_ref = stat, zone
+        # each fold's share of the references (the tail's weights)
+        n_ref = det.calibration_log_likelihood_.shape[0]
+        self.weights = np.bincount(fold, minlength=n_folds) / n_ref
         m = max(len(r) for r in stat)
         n_zones = zone[0].shape[1]
         self.ref_pad = np.full((n_folds, m), np.inf)

@@ -237,6 +237,7 @@ class MixtureStack:
         self._mm = np.einsum("ck,ck->c", means, means)
         self._log_w = np.log(np.concatenate([m.weights for m in mixtures]))
         self._half_log_norm = -0.5 * (_LOG_2PI + np.log(variances))
+        self._joint_norm = k * self._half_log_norm  # (C,): the joint's log-normaliser
         self._half_precision = 0.5 / variances
         # zones: a gather of each zone's bins, padded with a zero feature (index k)
         width = max(sizes)
@@ -269,9 +270,9 @@ class MixtureStack:
         return zone, joint
 
     def _chunk(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        n, k = x.shape
+        n = x.shape[0]
         sq = np.einsum("ns,ns->n", x, x)[:, None] - 2.0 * (x @ self._means_t) + self._mm
-        comp = k * self._half_log_norm - self._half_precision * np.maximum(sq, 0.0)
+        comp = self._joint_norm - self._half_precision * np.maximum(sq, 0.0)
         joint = self._segment_logsumexp(comp + self._log_w)  # (n, m)
         if self._equal:
             xg = x.reshape(n, len(self.sizes), -1).transpose(1, 0, 2)  # (groups, n, size)

@@ -182,7 +182,7 @@ def zone_features(
     if not sigma > 0:
         raise ModelError(f"sigma must be > 0 counts, got {sigma!r}")
     n, n_zones, n_bins = h.shape
-    take, starts, widths = _zone_gather(_check_each_trim(trims, n_bins), n_bins)
+    take, starts, widths = _zone_gather(_checked_trims(trims, n_bins), n_bins)
     out = h - kde_mode(h, sigma)[..., None] if ambient else h
     kept = out.reshape(n, n_zones * n_bins).take(take, axis=1)  # C order (``[:, take]`` is F)
     if not normalize:
@@ -191,9 +191,11 @@ def zone_features(
         basis = kept if norm == "ambient_removed" else h.reshape(n, -1).take(take, axis=1)
         # window by window: numpy's pairwise sum in the very order of a zone-by-zone loop
         # (a segmented sum rounds the last bit otherwise, and the mixtures' EM can carry
-        # that to 1e-9)
-        windows = zip(starts, starts + widths, strict=True)
-        l1 = np.stack([np.abs(basis[:, a:b]).sum(axis=1) for a, b in windows], axis=1)
+        # that to 1e-9); one abs for all windows, each window's sum into its column
+        mag = np.abs(basis)
+        l1 = np.empty((n, n_zones))
+        for z, (a, b) in enumerate(zip(starts.tolist(), (starts + widths).tolist(), strict=True)):
+            np.add.reduce(mag[:, a:b], axis=1, out=l1[:, z])
     else:
         basis = out if norm == "ambient_removed" else h
         l1 = np.abs(basis).sum(axis=-1)
@@ -201,6 +203,20 @@ def zone_features(
     l1[l1 == 0] = 1.0
     kept /= np.repeat(l1, widths, axis=1)
     return kept
+
+
+def _checked_trims(trims, n_bins: int) -> tuple[tuple[int, int], ...]:
+    """``_check_each_trim``, remembered for windows given as tuples (a model's ``trim_``:
+    every frame it scores asks again)."""
+    try:
+        return _checked_trims_cached(trims, n_bins)
+    except TypeError:  # unhashable (lists): checked every time
+        return _check_each_trim(trims, n_bins)
+
+
+@functools.lru_cache(maxsize=32)
+def _checked_trims_cached(trims, n_bins: int) -> tuple[tuple[int, int], ...]:
+    return _check_each_trim(trims, n_bins)
 
 
 @functools.lru_cache(maxsize=32)

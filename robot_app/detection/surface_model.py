@@ -153,6 +153,12 @@ class SurfaceModel(MixtureDetector):
         p = preprocess(h, trim=tuple(self.trim_), **opts)
         return p.reshape(p.shape[0], -1)
 
+    def _feature_key(self) -> tuple:
+        """The class, the learned window(s) and histogram shape, and the pre-processing
+        switches: everything ``_features`` reads besides the input."""
+        opts = (float(self.sigma), bool(self.ambient), bool(self.normalize), self.norm)
+        return (type(self), self.trim_, self.n_zones_, self.n_bins_, *opts, self.norm_range)
+
     def _per_zone(self) -> bool:
         return np.ndim(self.trim_[0]) > 0
 

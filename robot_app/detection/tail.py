@@ -100,9 +100,11 @@ def log_p_values(
     logp = np.log(p)
     if tail is None:
         return logp
+    in_tail = p <= (tail.m + 1.0) / (tail.n + 1.0)
+    if not in_tail.any():  # (most frames on the robot: the tail is not computed at all)
+        return logp
     w = np.asarray(fold_weights, dtype=np.float64)
     lc = tail.log_cdf(np.asarray(fold_statistics, dtype=np.float64)) + np.log(w)[None, :]
     top = lc.max(axis=1, keepdims=True)
     log_tail = (top + np.log(np.exp(lc - top).sum(axis=1, keepdims=True)))[:, 0]
-    in_tail = p <= (tail.m + 1.0) / (tail.n + 1.0)
     return np.where(in_tail, np.minimum(logp, log_tail), logp)

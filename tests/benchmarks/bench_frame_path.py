@@ -30,12 +30,12 @@ from pathlib import Path
 
 import numpy as np
 
-from drivers.tmf8820.frame import Frame
 from robot_app.config import DetectorConfig
 from robot_app.detection import zone_trims_for_range
 from robot_app.floor_change import FloorGeometry
 from robot_app.sensor_models import SensorDetector
 from tests.benchmarks.bench_detection import interleaved
+from tests.benchmarks.bench_scoring import as_frames
 from tests.detection.sim_frames import floor_frames
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -97,21 +97,6 @@ def swapped(old: dict[str, types.ModuleType]):
     finally:
         for m, key, value in changed:
             setattr(m, key, value)
-
-
-def as_frames(sensor: str, h: np.ndarray) -> list[Frame]:
-    zeros = np.zeros(9)
-    return [
-        Frame(
-            sensor,
-            0.25 * i,
-            hh,
-            np.zeros(128, np.uint32),
-            zeros.astype(np.uint16),
-            zeros.astype(np.uint8),
-        )
-        for i, hh in enumerate(h)
-    ]
 
 
 def per_frame(detectors, floors, frames, check_floor: bool):
