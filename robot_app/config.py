@@ -87,10 +87,17 @@ class CalibrationConfig:
     ``cruise_frames``: then, driving on at cruise speed, that many frames per sensor of
     the same floor are collected and a model of them is added to each sensor's (the last
     10 check it): frames at cruise speed look smoother than the slow calibration's
-    (``robot_app.cruise_stretch``); 0 turns it off."""
+    (``robot_app.cruise_stretch``); 0 turns it off. ``speed_swing``: the drive holds
+    ``(1 -+ speed_swing) * speed_mps`` in turn, the changes ramped as the robot's later
+    ones are, so the models see the base pitch as it speeds up and brakes
+    (``robot_app.calibration_speed``); 0: one speed. ``weave_deg``: the drive's heading
+    weaves this much either side of the start's, so the models see more of the floor
+    than one line of it (``robot_app.calibration_weave``); 0: straight."""
 
     frames: int = 30
     speed_mps: float = 0.05
+    speed_swing: float = 0.6
+    weave_deg: float = 0.0
     time_limit_s: float = 60.0
     validation_frames: int = 15
     max_frames: int = 90
@@ -356,6 +363,8 @@ def _calibration(r: Reader | None) -> CalibrationConfig:
     c = CalibrationConfig(
         frames=frames,
         speed_mps=r.number("speed_mps", 0.05, min=0.0, max=0.3),
+        speed_swing=r.number("speed_swing", 0.6, min=0.0, max=0.9),
+        weave_deg=r.number("weave_deg", 0.0, min=0.0, max=45.0),
         time_limit_s=r.number("time_limit_s", 60.0, min=1.0, max=3600.0),
         validation_frames=r.integer("validation_frames", 15, min=0),
         max_frames=r.integer("max_frames", max(90, frames), min=5),

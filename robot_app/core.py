@@ -34,6 +34,8 @@ import numpy as np
 from drivers.errors import ModelError
 from drivers.tmf8820.frame import Frame, stack_histograms
 from robot_app.calibration import Calibrator, fit_detectors, validate_detector
+from robot_app.calibration_speed import CalibrationSpeed
+from robot_app.calibration_weave import CalibrationWeave
 from robot_app.config import AppConfig
 from robot_app.cruise_stretch import CRUISE_SHARE, RETRIES, STRAIGHT_RADPS, CruiseStretch
 from robot_app.floor_change import FARTHER, FloorGeometry
@@ -54,6 +56,12 @@ LEARN_VALIDATION = 10  # the last of them check the new floor's model
 LEARN_MAX_FRAMES = 60
 LEARN_TIME_LIMIT_S = 30.0  # for the frames, after the crossing (its own time at slow_mps)
 LEARN_COOLDOWN_S = 10.0  # after a refusal, that long before trying to learn again
+# before a fit the robot stands still: it slows (ramped) to this speed first, then stops; a
+# stop at once from the slow speed pitches the mount forward (0.06 m/s to rest within
+# 0.06 s at the base's 1 m/s^2), and the first frames after the fit saw the floor tilted
+# (white paper: three false "new floors" in 8 runs, each 2.7 s after a fit); the
+# calibration drive too (blind, as the rest of it, for the ~0.4 s it takes)
+FIT_FROM_MPS = 0.01
 COVER_FRAMES = 2  # at the end of the drive onto it, a new floor still deviates in this
 # many of a sensor's last five frames
 
@@ -155,6 +163,10 @@ class Core:
         )
         self.fault_reason: str | None = None
         self.ramp = SpeedRamp(cfg.policy.accel_mps2)
+        self._cal_cycle = CalibrationSpeed(
+            cfg.calibration.speed_mps, cfg.calibration.speed_swing
+        )
+        self._cal_weave = CalibrationWeave(cfg.calibration.weave_deg)
         self.floors: dict[str, FloorGeometry] = {}  # each sensor's floor geometry (learning)
         self.learned: dict[str, list[Frame]] = {s: [] for s in self.sensors}
         # frames at cruise speed after calibration (``robot_app.cruise_stretch``): collected
@@ -263,7 +275,14 @@ class Core:
         """Process one frame; returns its sequence number and the command for now (its
         forward speed ramped: ``robot_app.ramp``)."""
         seq, cmd = self._on_frame(frame)
-        return seq, self._send(cmd, float(frame.t_s))
+        cmd = self._send(cmd, float(frame.t_s))
+        self._cal_weave.note(cmd.v_mps, cmd.omega_radps, float(frame.t_s))
+        return seq, cmd
+
+    def held(self, cmd: Command) -> None:
+        """The runner sent ``cmd`` (a stop: the base's sensors are silent) instead of the
+        command ``on_frame`` just returned: the calibration's weave counts that one."""
+        self._cal_weave.replace_last(cmd.v_mps, cmd.omega_radps)
 
     def _send(self, cmd: Command, t_s: float) -> Command:
         """The command as sent: ramped, and told to the policy (its dead reckoning)."""
@@ -310,7 +329,7 @@ class Core:
 
     def _current_command(self, t: float) -> Command:
         if self.state == "calibrating":
-            return Command(self.cfg.calibration.speed_mps, 0.0, "calibrating", "collecting frames")
+            return Command(self._cal_speed(t), self._cal_turn(), "calibrating", "collecting frames")
         return Command(0.0, 0.0, self.state, "no change")
 
     def _calibrating(self, frame: Frame, t: float) -> Command:
@@ -323,6 +342,9 @@ class Core:
                 t, "calibration", f"{frame.sensor}: {n}/{cal.needed} frames", counts=cal.counts()
             )
         if cal.done:
+            slowing = self._slow_to_fit("calibrating", "slowing down to fit the surface models")
+            if slowing is not None:
+                return slowing
             self._set_state(t, "fitting", "every sensor has its calibration frames")
             return Command(0.0, 0.0, "fitting", "fitting the surface models")
         if cal.timed_out(t):
@@ -336,11 +358,27 @@ class Core:
         if self.state == "stopped":
             self._set_state(t, "calibrating", "every sensor is fresh again")
         return Command(
-            self.cfg.calibration.speed_mps,
-            0.0,
+            self._cal_speed(t),
+            self._cal_turn(),
             "calibrating",
             f"collecting frames ({cal.shortfall()})",
         )
+
+    def _slow_to_fit(self, state: str, why: str, asked_mps: float = math.inf) -> Command | None:
+        """Before any fit: the command that slows the robot (ramped) to ``FIT_FROM_MPS`` (or
+        to ``asked_mps`` if lower), or None once the speed sent is that low (then it may
+        stop and fit)."""
+        if self._sent.v_mps > FIT_FROM_MPS + 1e-9:
+            return Command(min(asked_mps, FIT_FROM_MPS), 0.0, state, why)
+        return None
+
+    def _cal_speed(self, t: float) -> float:
+        """The calibration drive's speed now (``robot_app.calibration_speed``)."""
+        return self._cal_cycle.target(t, self._sent.v_mps)
+
+    def _cal_turn(self) -> float:
+        """The calibration drive's turn rate now (``robot_app.calibration_weave``)."""
+        return self._cal_weave.turn(self._sent.v_mps)
 
     def calibration_frames(self) -> dict[str, list[Frame]]:
         """This floor's frames (fitted and validation), plus any earlier floors'
@@ -419,6 +457,9 @@ class Core:
                         f"frames of the last five: {lr.cover_text()})",
                         cmd,
                     )
+                slowing = self._slow_to_fit("learning", "slowing down to fit")
+                if slowing is not None:
+                    return slowing
                 self._set_state(t, "fitting", "fitting the models to the new floor")
                 return Command(0.0, 0.0, "fitting", "learning the new floor")
             return Command(
@@ -476,11 +517,9 @@ class Core:
         st.offer(frame, self._cruise_frame_ok(frame, det, cmd, t, st.speed_mps))
         if not st.ready() or cmd.state != "driving":
             return cmd
-        slow = min(self.cfg.policy.slow_mps, self.policy.cruise_mps)
-        if self._sent.v_mps > slow + 1e-9:
-            # slow down first (ramped): a stop from cruise at once pitches the mount
-            # forward, and the frames after the fit would see the floor tilted
-            return Command(min(cmd.v_mps, slow), 0.0, "driving", "slowing down to fit a model")
+        slowing = self._slow_to_fit("driving", "slowing down to fit a model", cmd.v_mps)
+        if slowing is not None:
+            return slowing
         why = f"fitting a model of the floor at cruise speed ({st.speed_mps:.2f} m/s)"
         self._set_state(t, "fitting", why)
         return Command(0.0, 0.0, "fitting", why)
@@ -774,6 +813,8 @@ class Core:
         if not self._validate(t_s, detectors):
             return None
         self.detectors = detectors
+        if self.policy is not None:  # the weave left the robot off the start's heading
+            self.policy.start_heading(-self._cal_weave.heading)
         if self.cfg.calibration.cruise_frames and not self.calibrate_only:
             self._start_stretch(t_s, self.sensors)
         if self.cfg.policy.learn_new_floors or self.stretch is not None:

@@ -54,10 +54,11 @@ How it decides:
   ``backoff_s`` and picks the freer side again (boxed in), unless the map remembers
   something in the lane behind it (seen before it turned): then it keeps turning.
 - **Going places.** The robot keeps a preferred heading: its heading when it first
-  drives, and again whenever an avoidance left it more than 90 deg from it (that way is
-  blocked). With both lanes clear it steers back toward it (at most ``heading_radps``),
-  and a turn's side counts ``heading_weight`` times how far it leaves the robot from it,
-  so it passes an obstacle and goes on rather than wander back where it came from.
+  drives (less what the calibration's weave turned it, ``start_heading``), and again
+  whenever an avoidance left it more than 90 deg from it (that way is blocked). With
+  both lanes clear it steers back toward it (at most ``heading_radps``), and a turn's
+  side counts ``heading_weight`` times how far it leaves the robot from it, so it
+  passes an obstacle and goes on rather than wander back where it came from.
 - **How fast.** ``max_cruise_mps`` bounds the cruise speed so that the stopping distance
   - the frames the hysteresis waits, the loop's latency, and braking - is shorter than
   how far ahead the detection range reaches. The runner applies it.
@@ -79,6 +80,7 @@ from robot_app.records import Command, Detection
 
 LEFT, CENTRE, RIGHT = "left", "centre", "right"
 STOP_MARGIN_M = 0.05
+LATERAL_M = 0.03  # how far a located point may lie nearer the centre line (the lanes)
 CLEAR_VIEW = False  # whether a sensor's frame drops the older points in its view
 RELEASE_GAP_M = 0.05  # once turning: the stop lane must be clear by this much more
 TURN_STEP_DEG = 10.0  # the candidate turns when picking a side
@@ -294,6 +296,7 @@ class Policy:
         self._turn_since: float | None = None
         self._backoff_until: float | None = None
         self._heading: float | None = None  # the preferred heading (odometry frame)
+        self._heading_offset = 0.0  # the first preferred heading: the heading then + this
         self._steered: float | None = None  # +1 / -1: the last command steered round
 
     def _new_map(self) -> LocalMap:
@@ -334,6 +337,12 @@ class Policy:
         (learning starts only once the map has forgotten anything else)."""
         self._blockers = {name: self._make_blocker(name) for name in self.mounts}
         self.map = self._new_map()
+
+    def start_heading(self, offset_rad: float) -> None:
+        """The preferred heading, once the robot first drives, is its heading then plus
+        ``offset_rad``: the calibration drive weaves (``robot_app.calibration_weave``) and
+        ends off the heading it started with, which is the one to go on with."""
+        self._heading_offset = float(offset_rad)
 
     def commanded(self, cmd: Command) -> None:
         """The command actually sent (the core's own commands, the ramp): what the dead
@@ -424,7 +433,12 @@ class Policy:
         r = cfg.robot_radius_m
         if x.size == 0:
             return np.zeros(0), 0
-        edge = np.sqrt(np.maximum(r * r - y * y, 0.0))
+        # a located point's lateral place is uncertain (a zone is several cm wide at its
+        # range): beside the centre line the footprint's edge is taken where the point may
+        # be, up to LATERAL_M nearer it (a 1.2 cm cap mapped 4 cm wide of where it was read
+        # a 0.07 m gap at ~0.01 m: touched twice in 49 shipped-world runs, none with this)
+        side = np.maximum(np.abs(y) - LATERAL_M, 0.0)
+        edge = np.sqrt(np.maximum(r * r - side * side, 0.0))
         gap = x - edge - np.where(np.array(kinds) == "missing", cfg.missing_margin_m, 0.0)
         ahead = x > -r
         stop_lane = ahead & (np.abs(y) <= r + cfg.stop_margin_m)
@@ -602,7 +616,7 @@ class Policy:
             self._heading = self.pose[2]  # turned far from it: that way is blocked
         self._turn_since = None
         if self._heading is None:
-            self._heading = self.pose[2]
+            self._heading = self.pose[2] + self._heading_offset
         v, why = self.cruise_mps, "clear"
         if gaps.size:
             room = float(gaps.min()) - cfg.stop_gap_m

@@ -447,6 +447,8 @@ class Runner:
         stream lost or silent past ``base_silent_wait_s``): ``DriverError`` ends the run."""
         if self._check_base(for_seq):
             cmd = Command(0.0, 0.0, "stopped", BASE_HELD)
+            if for_seq is not None:
+                self.core.held(cmd)  # a frame's command, held: replay holds the same
         self.base.drive(cmd.v_mps, cmd.omega_radps)
         self.last_command = cmd
         return cmd
@@ -582,7 +584,12 @@ class Runner:
 
     def _hazard_fault(self, t_s: float, result: RunResult) -> bool:
         """The base's hazards (bump, wheel drop, cliff): motors stopped first, then a
-        fault naming them. True when there were any."""
+        fault naming them. True when there were any. While the base's sensors are held
+        silent they are checked first, so that a stream that came back with a bump pressed
+        says so (the ``reconnect`` event) before the fault, whichever of a frame or a
+        wakeup sees it first."""
+        if self._base_silent_since is not None:
+            self._check_base()
         hazards = self.base.hazards() if hasattr(self.base, "hazards") else ()
         if not hazards:
             return False

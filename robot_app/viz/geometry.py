@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from drivers.tmf8820 import zones
+from robot_app.policy import LATERAL_M
 
 N_ZONES = zones.N_ZONES
 
@@ -359,13 +360,23 @@ def path_zones(policy: Mapping[str, Any], cruise_mps: float, n: int = 24) -> dic
     slow_w = r + float(policy["slow_margin_m"])
     gap = float(policy["stop_gap_m"])
     reach = float(policy["approach_s"]) * max(float(cruise_mps), 0.0)
-    phi = np.linspace(math.pi / 2, -math.pi / 2, 2 * n + 1)  # the front edge, left to right
-    front = np.stack([r * np.cos(phi), r * np.sin(phi)], axis=1)
+    # the front edge, left to right, as the policy counts it: the footprint's circle with
+    # each half moved LATERAL_M out from the centre line (a point there counts that much
+    # nearer it), flat between; within the lane (|y| <= w)
+    lat = LATERAL_M
+    phi = np.linspace(math.pi / 2, 0.0, n + 1)
+    half = np.stack([r * np.cos(phi), r * np.sin(phi) + lat], axis=1)
+    front = np.vstack([half, half[::-1] * [1.0, -1.0]])
+    front = front[np.abs(front[:, 1]) < w]
+    side = max(w - lat, 0.0)
+    edge_w = math.sqrt(max(r * r - side * side, 0.0))  # the edge's x at the lane's sides
 
     def lane(ahead_m: float) -> np.ndarray:
         """The stop lane up to ``ahead_m`` past the front edge: straight beside the
-        footprint (where ``|y| > r`` the edge is at x = 0), round in front of it."""
-        top = np.vstack([[ahead_m, w], front + [ahead_m, 0.0], [ahead_m, -w]])
+        footprint (where ``|y| > r + LATERAL_M`` the edge is at x = 0), round in front."""
+        top = np.vstack(
+            [[ahead_m + edge_w, w], front + [ahead_m, 0.0], [ahead_m + edge_w, -w]]
+        )
         return np.vstack([[-r, w], top, [-r, -w], [-r, w]])
 
     far = r + reach + gap  # how far ahead the slow lane reaches (its points' x)

@@ -66,6 +66,27 @@ def test_open_floor_worlds_are_one_material_with_far_edges():
         assert np.min(np.abs(poly)) >= 50.0  # every edge >= 50 m from the start (0, 0)
 
 
+def test_turn_worlds_end_in_one_edge_ahead_that_the_attribution_sees():
+    """``--only turn``: one material, nothing on it, an edge 3 m ahead of the start (the
+    others >= 50 m away); an avoidance facing it from 0.5 m counts as the edge's, one
+    facing away from it as nothing (a false one)."""
+    from sim.world import load_world
+
+    b = _bench()
+    for m in b.MATERIALS:
+        path = b.BENCH / f"turn_{m}.yaml"
+        w = load_world(path)
+        assert [r.material for r in w.regions] == [m]
+        assert w.obstacles == []
+        poly = np.asarray(w.regions[0].polygon)
+        assert np.max(poly[:, 0]) == pytest.approx(3.0, abs=1e-9)
+        assert np.min(poly[:, 0]) <= -50 and np.min(np.abs(poly[:, 1])) >= 50
+        geo = b.Geometry(str(path))
+        facing = b.attribute(geo, (3.0 - 0.17 - 0.5, 0.0, 0.0))
+        assert facing["what"] == "edge" and facing["distance_m"] == pytest.approx(0.5, abs=0.02)
+        assert b.attribute(geo, (2.0, 0.0, np.pi))["what"] == "nothing"
+
+
 def test_overrides_are_applied_and_unknown_keys_refused(tmp_path):
     import yaml
 

@@ -27,6 +27,7 @@ from robot_app.cruise_stretch import CRUISE_VALIDATION, NEIGHBOURS, CruiseStretc
 from robot_app.detection.locate import OBJECT
 from robot_app.logbook import read_events
 from robot_app.sim_run import run_sim
+from tests.app.fit_stops import assert_fits_start_near_rest
 
 ROOT = Path(__file__).resolve().parents[2]
 SEEDS = [0, 1, 2]
@@ -102,6 +103,7 @@ def test_a_model_of_cruise_frames_is_added_and_the_frames_are_kept(tmp_path):
     s, events = _drive(tmp_path, world, 0, 40.0)
     refits = _refits(events)
     assert len(refits) == 1 and refits[0].data["refit"] == 3, [e.message for e in events]
+    assert assert_fits_start_near_rest(s["_decisions"]) == 2  # the calibration's, the stretch's
     models = Path(s["log_dir"]) / "models"
     index = yaml.safe_load((models / "models.json").read_text())
     per_sensor = cfg.calibration.frames + cfg.calibration.validation_frames + n

@@ -15,6 +15,7 @@ import yaml
 from robot_app.commands.common import load_sim_config
 from robot_app.logbook import read_events
 from robot_app.sim_run import run_sim
+from tests.app.fit_stops import assert_fits_start_near_rest
 
 ROOT = Path(__file__).resolve().parents[2]
 SEEDS = [0, 1, 2]
@@ -98,6 +99,7 @@ def test_a_new_floor_at_the_same_height_is_learned_and_crossed(tmp_path, seed):
     s, learned = _run(tmp_path, "new_floor", seed)
     assert learned, "the robot never learned the carpet"
     assert not _incidents(s)
+    assert assert_fits_start_near_rest(s["_decisions"]) >= 2  # calibration, the new floor
     xs = [d.pose[0] for d in s["_decisions"] if d.pose is not None]
     assert max(xs) > 1.3, f"never on the carpet (x reached {max(xs):.2f} m)"
 

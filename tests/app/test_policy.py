@@ -470,3 +470,22 @@ def test_steering_slows_for_what_is_beside_the_path_too():
     gaps, n_beside = p.lanes(0.3)
     assert gaps.size and n_beside
     assert cs[-1].v_mps <= CFG.beside_mps + 1e-12, cs[-1]
+
+
+def test_beside_the_centre_line_a_point_counts_up_to_lateral_m_nearer_it():
+    """The corridor's cap (seed 0): mapped at (0.18, 0.16) in the robot frame, 4 cm wide
+    of where it was. The stop lane's gap is taken with the footprint's edge at
+    ``|y| - LATERAL_M``: 0.07 m here (a stop), not the 0.12 m of the point's own place;
+    on the centre line and at the lane's edge nothing changes."""
+    from robot_app.local_map import MapPoint
+    from robot_app.policy import LATERAL_M
+
+    r = CFG.robot_radius_m
+    p = Policy(MOUNTS, CFG, cruise_mps=0.2)
+    for y, want in ((0.16, 0.18 - math.sqrt(r * r - (0.16 - LATERAL_M) ** 2)), (0.0, 0.18 - r)):
+        p.map.points = [MapPoint(0.18, y, OBJECT, t_s=0.0)]
+        gaps, _ = p.lanes(0.0)
+        assert gaps.size == 1 and gaps[0] == pytest.approx(want, abs=1e-12)
+    p.map.points = [MapPoint(0.18, 0.16, OBJECT, t_s=0.0)]
+    # under the stop gap (the robot stops and turns), where the point's own place is not
+    assert p.lanes(0.0)[0][0] < CFG.stop_gap_m < 0.18 - math.sqrt(r * r - 0.16**2)

@@ -9,6 +9,7 @@ import numpy as np
 
 from drivers.base import NullBase
 from drivers.clock import ManualClock
+from drivers.errors import BaseSensorsSilent
 from drivers.tmf8820.frame import N_BINS, N_ZONES, Frame
 from robot_app.config import config_from_dict
 from robot_app.core import Core
@@ -115,3 +116,43 @@ def test_the_runner_sleeps_until_the_deadline_and_then_stops_the_robot():
     assert len(source.waits) == 6 and source.waits[4] == 1.0
     assert math.isclose(source.waits[5], 3.0 - 1.6 - TICK_SLACK_S - 1.0, abs_tol=1e-9)
     assert base.commands[-1] == (0.0, 0.0)
+
+
+class SilentThenBumped(NullBase):
+    """A base whose sensor stream is silent until ``back_s`` on the clock, and back then
+    with the left bumper pressed (pressed while nothing was seen)."""
+
+    def __init__(self, clock, back_s):
+        super().__init__()
+        self.clock, self.back_s = clock, back_s
+
+    def check(self):
+        if self.clock.now() < self.back_s:
+            raise BaseSensorsSilent("test base: no sensor stream frame")
+
+    def hazards(self):
+        return ("bump left",) if self.clock.now() >= self.back_s else ()
+
+
+def test_a_stream_back_with_a_bump_seen_at_a_wakeup_says_so_before_the_fault():
+    """The CI run of 2026-12-24 failed here once, in the pty version of this test: when
+    the first look at the returned stream was a wakeup without a frame (not a frame's
+    command), the bump's fault came without the ``reconnect`` event. No frames at all
+    here, so every look is a wakeup."""
+    clock = ManualClock(0.0)
+    source = ScriptedSource(clock, [])
+    base = SilentThenBumped(clock, back_s=2.0)
+    sink = Events()
+    runner = Runner(core := _core(), source, base, clock, [sink], duration_s=10.0, poll_s=0.5)
+    result = runner.run()
+    assert result.reason == "fault" and core.state == "fault", result
+    kinds = [(e.kind, e.data.get("device")) for e in sink.events if e.kind != "state"]
+    assert kinds[:2] == [("stale", "base"), ("reconnect", "base")], kinds
+    back = next(e for e in sink.events if e.kind == "reconnect")
+    assert "bump left" in back.message and "driving on" not in back.message
+    assert any("bump left" in f for f in result.faults), result.faults
+    assert base.commands and all(c == (0.0, 0.0) for c in base.commands)
+    # first seen silent at the first wakeup (0.5 s), back at 2.0 s
+    (gap,) = runner.base_silences
+    assert gap["resumed"] and math.isclose(gap["from_s"], 0.5, abs_tol=1e-9)
+    assert math.isclose(gap["for_s"], 1.5, abs_tol=1e-9)

@@ -14,6 +14,11 @@ Parts (``--only``; default all four):
   time from the first decision that is neither ``calibrating`` nor ``fitting`` to the
   run's end. Also the stops (moving -> standing, as the app's counter counts them: an
   in-place turn is a stop).
+- ``turn`` (not in the default parts): as ``open``, but each floor ends in a table edge
+  3 m ahead of the start (``configs/worlds/bench/turn_*.yaml``): the robot turns there
+  and drives on over the same floor at places and headings its calibration did not see
+  (``open`` drives one straight line, the calibration's, for the whole run). The base
+  config only (``--set``), not the ``--variant`` points.
 - ``floors``: ``configs/worlds/bench/floor_changes.yaml``, a checkerboard of 2 m squares
   of the six floor materials centred on the start. A floor region is a square (or the
   outer floor); a new one is entered when the robot's centre (the true pose) is first in
@@ -137,6 +142,16 @@ def write_config(base: Path, sets: list[tuple[str, Any]], out_dir: Path, label: 
     except ConfigError as e:
         raise SystemExit(f"variant {label!r}: the app refuses the config: {e}") from None
     return path
+
+
+def variant_config(sets: list[tuple[str, Any]], label: str, base: Path | None = None):
+    """The ``AppConfig`` of ``base`` (``configs/sim.yaml``) with ``sets`` applied, through
+    ``write_config`` and the app's own loader (for benchmarks that run in-process)."""
+    from robot_app.commands.common import load_sim_config
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = write_config(base or ROOT / "configs/sim.yaml", sets, Path(tmp), label)
+        return load_sim_config(path)
 
 
 # ---------------------------------------------------------------- geometry of a run
@@ -299,7 +314,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     t_end = decisions[-1].t_s if decisions else 0.0
     out["t_drive_s"] = t_drive
     out["driving_s"] = 0.0 if t_drive is None else max(0.0, t_end - t_drive)
-    geo = Geometry(job["world"]) if job["part"] in ("open", "worlds") else None
+    geo = Geometry(job["world"]) if job["part"] in ("open", "turn", "worlds") else None
     entries, stops, learn = [], 0, 0
     prev_state, prev_moving = None, None
     regions: list[tuple[Any, float]] = []
@@ -334,7 +349,7 @@ def run_one(job: dict[str, Any]) -> dict[str, Any]:
     out["stops"] = stops
     out["learn_entries"] = learn
     out["entries"] = entries
-    if job["part"] == "open":
+    if job["part"] in ("open", "turn"):
         out["edge_entries"] = sum(
             1 for e in entries if e.get("what") == "edge" and e["distance_m"] <= EDGE_NEAR_M
         )
@@ -358,8 +373,9 @@ def _per_hour(n: float, seconds: float) -> float:
     return 3600.0 * n / seconds if seconds > 0 else float("nan")
 
 
-def open_summary(runs: list[dict]) -> dict[str, Any]:
-    """Per (variant, detector): per material and overall false avoidances per hour."""
+def open_summary(runs: list[dict], prefix: str = "open") -> dict[str, Any]:
+    """Per (variant, detector): per material and overall false avoidances per hour
+    (the worlds ``{prefix}_{material}``)."""
     out: dict[str, Any] = {}
     groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
     for r in runs:
@@ -367,7 +383,7 @@ def open_summary(runs: list[dict]) -> dict[str, Any]:
     for (variant, det), rs in sorted(groups.items()):
         per_mat = {}
         for m in MATERIALS:
-            mr = [r for r in rs if r["world_name"] == f"open_{m}"]
+            mr = [r for r in rs if r["world_name"] == f"{prefix}_{m}"]
             if not mr:
                 continue
             hours = sum(r["driving_s"] for r in mr)
@@ -401,8 +417,8 @@ def open_summary(runs: list[dict]) -> dict[str, Any]:
     return out
 
 
-def print_open(summary: dict[str, Any]) -> None:
-    print("\n(a) open floors: false avoidances per hour of driving (after calibration);"
+def print_open(summary: dict[str, Any], title: str | None = None) -> None:
+    print(title or "\n(a) open floors: false avoidances per hour of driving (after calibration);"
           "\n    learn: floors 'learned' on the one clear floor (a slow drive and a stop to fit)")
     print(
         f"{'variant/detector':>22} {'material':>17} {'runs':>4} {'drive min':>9} "
@@ -668,11 +684,16 @@ def build_jobs(args, configs: dict[str, Path]) -> list[dict]:
     # so that a benchmark cut short has whole seeds, every material and detector alike
     labels = list(configs) if "tradeoff" in parts else [args.base_label]
     for label in labels:
+        floors = []  # the one-material worlds: open floors, and those ending in an edge
         if "open" in parts or "tradeoff" in parts:
+            floors.append("open")
+        if "turn" in parts and label == args.base_label:
+            floors.append("turn")
+        for part in floors:
             for s in seeds(None):
                 for det in args.detectors:
                     for m in materials:
-                        add("open", BENCH / f"open_{m}.yaml", s, det, label, duration)
+                        add(part, BENCH / f"{part}_{m}.yaml", s, det, label, duration)
         if "floors" in parts and label == args.base_label:
             for s in seeds(args.floors_seeds):
                 for det in args.detectors:
@@ -720,7 +741,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "--only",
         nargs="*",
         default=["open", "floors", "worlds", "tradeoff"],
-        choices=["open", "floors", "worlds", "tradeoff"],
+        choices=["open", "turn", "floors", "worlds", "tradeoff"],
     )
     ap.add_argument("--config", type=Path, default=ROOT / "configs/sim.yaml")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="sets")
@@ -805,7 +826,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 jsonl.write(json.dumps(r, default=str) + "\n")
                 jsonl.flush()
             extra = ""
-            if r["part"] == "open":
+            if r["part"] in ("open", "turn"):
                 extra = f"false {r['false_avoidances']}, edge {r['edge_entries']}"
             elif r["part"] == "floors":
                 extra = f"new floors {r['n_new_regions']}, 4th at {r['t_4th_s']}"
@@ -828,6 +849,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     if "open" in args.only:
         result["open"] = open_summary([r for r in base if r["part"] == "open"])
         print_open(result["open"])
+    if "turn" in args.only:
+        result["turn"] = open_summary([r for r in base if r["part"] == "turn"], prefix="turn")
+        print_open(
+            result["turn"],
+            "\n(a') open floors with one table edge 3 m ahead (turn_*.yaml): false avoidances "
+            "per hour of driving;\n    avoidances with the edge within "
+            f"{EDGE_NEAR_M:g} m in view are counted apart (edge)",
+        )
     if "floors" in args.only:
         result["floors"] = floors_summary([r for r in runs if r["part"] == "floors"])
         print_floors(result["floors"])

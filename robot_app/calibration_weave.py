@@ -1,0 +1,70 @@
+"""The calibration drive's heading: it weaves, so the models see more of the floor than
+one line of it.
+
+A floor's look changes from place to place (wood's planks, tile's grout, a carpet's
+pattern), and a side sensor looking 30 deg off the drive sees the same stripe of it
+for the whole of a straight drive. On simulated wood (planks of 12 cm along the drive)
+models fitted on a straight 0.56 m drive flagged 80-98 % of a side sensor's still
+frames at random places on the same floor, and none on the line they were fitted on
+(``tests/benchmarks/bench_floor_cover.py``). Weaving, the sensors' views sweep sideways
+by ``range * sin(amplitude)`` (17 cm at 0.5 m and 20 deg), wider than a plank, and look
+across the floor at more angles. The price: a wider area must be clear at the start,
+and the models of patterned floors get wider (README, "The calibration drive can
+weave"); off by default.
+
+The heading follows ``weave_deg * sin(2 pi s / WAVELENGTH_M)`` of the distance ``s``
+driven (so a stop during calibration does not turn it), with a proportional pull back
+onto the curve. Distance and heading are the commands integrated: those the core sends
+in answer to frames (``Core.on_frame``; a replay gives the same ones), each held until
+the next but for at most ``MAX_GAP_S`` (a Create 2 stops by itself when no command
+comes for 0.3 s; an assumption for other bases), and replaced by the runner's zero
+command when it held the robot (``Core.held``). Mean heading: that of the start.
+``weave_deg: 0`` drives straight (as before).
+"""
+
+from __future__ import annotations
+
+import math
+
+WAVELENGTH_M = 0.3  # one left-right-left cycle of the drive
+GAIN_PER_S = 2.0  # pull back onto the curve (a heading error of 0.1 rad: 0.2 rad/s)
+MAX_RADPS = 1.0  # bounds the turn rate (blur within a 0.23 s frame: ~13 deg at most)
+MAX_GAP_S = 0.3  # a command counts for at most this long (the Create 2's own deadline)
+
+
+class CalibrationWeave:
+    """``note(v, omega, t_s)`` each command sent (``replace_last`` when the one just
+    noted was not what the base got); ``turn(v_mps)``: the turn rate to command with
+    forward speed ``v_mps`` now."""
+
+    def __init__(self, weave_deg: float) -> None:
+        self.amp = math.radians(weave_deg)
+        self.s_m = 0.0  # distance driven (commanded)
+        self.heading = 0.0  # heading turned (commanded), relative to the start
+        self._last: tuple[float, float, float] | None = None  # v, omega, t of the last sent
+
+    def note(self, v_mps: float, omega_radps: float, t_s: float) -> None:
+        if self.amp <= 0:  # straight: nothing to follow (every frame's command passes here)
+            return
+        t_s = float(t_s)
+        if self._last is not None:
+            v, w, t0 = self._last
+            dt = min(max(0.0, t_s - t0), MAX_GAP_S)
+            self.s_m += abs(v) * dt
+            self.heading += w * dt
+            t_s = max(t_s, t0)  # a time that went back: the next gap counts from the later
+        self._last = (float(v_mps), float(omega_radps), t_s)
+
+    def replace_last(self, v_mps: float, omega_radps: float) -> None:
+        """The command last noted was replaced by this one (the runner held the robot)."""
+        if self._last is not None:
+            self._last = (float(v_mps), float(omega_radps), self._last[2])
+
+    def turn(self, v_mps: float) -> float:
+        if self.amp <= 0:
+            return 0.0
+        k = 2.0 * math.pi / WAVELENGTH_M
+        goal = self.amp * math.sin(k * self.s_m)
+        slope = self.amp * k * math.cos(k * self.s_m)  # d(heading)/ds
+        w = v_mps * slope + GAIN_PER_S * (goal - self.heading) * (1.0 if v_mps > 0 else 0.0)
+        return max(-MAX_RADPS, min(MAX_RADPS, w))
