@@ -20,6 +20,14 @@ the next but for at most ``MAX_GAP_S`` (a Create 2 stops by itself when no comma
 comes for 0.3 s; an assumption for other bases), and replaced by the runner's zero
 command when it held the robot (``Core.held``). Mean heading: that of the start.
 ``weave_deg: 0`` drives straight (as before).
+
+The weave is guarded (``robot_app.core``): it begins only once every sensor has
+``GUARD_FRAMES`` frames of the straight start (``begin``), from which each sensor's floor
+geometry is taken (``robot_app.floor_change``); a frame taken while weaving that is not a
+plane where that floor is (a wall or an object coming into the wider view, an edge, the
+floor ending) is left out, and the drive goes on straight (``stop``: pulled back onto the
+start's heading). A wider view than the straight drive's must not put into the models
+what the straight drive would not have.
 """
 
 from __future__ import annotations
@@ -30,6 +38,7 @@ WAVELENGTH_M = 0.3  # one left-right-left cycle of the drive
 GAIN_PER_S = 2.0  # pull back onto the curve (a heading error of 0.1 rad: 0.2 rad/s)
 MAX_RADPS = 1.0  # bounds the turn rate (blur within a 0.23 s frame: ~13 deg at most)
 MAX_GAP_S = 0.3  # a command counts for at most this long (the Create 2's own deadline)
+GUARD_FRAMES = 8  # straight frames per sensor before the weave begins (the guard's floor)
 
 
 class CalibrationWeave:
@@ -38,13 +47,27 @@ class CalibrationWeave:
     forward speed ``v_mps`` now."""
 
     def __init__(self, weave_deg: float) -> None:
-        self.amp = math.radians(weave_deg)
+        self._asked = math.radians(weave_deg)
+        self.wanted = self._asked > 0
+        self.amp = 0.0  # the amplitude now: 0 until ``begin``, and after ``stop``
+        self.weaving = False
+        self.stopped = False
         self.s_m = 0.0  # distance driven (commanded)
+        self._s0 = 0.0  # where the weave began
         self.heading = 0.0  # heading turned (commanded), relative to the start
         self._last: tuple[float, float, float] | None = None  # v, omega, t of the last sent
 
+    def begin(self) -> None:
+        """Start weaving from here (the straight start is behind)."""
+        if self.wanted and not self.stopped and not self.weaving:
+            self.amp, self.weaving, self._s0 = self._asked, True, self.s_m
+
+    def stop(self) -> None:
+        """Weave no more: back onto the start's heading, then straight."""
+        self.amp, self.weaving, self.stopped = 0.0, False, True
+
     def note(self, v_mps: float, omega_radps: float, t_s: float) -> None:
-        if self.amp <= 0:  # straight: nothing to follow (every frame's command passes here)
+        if not self.wanted:  # straight: nothing to follow (every frame's command passes here)
             return
         t_s = float(t_s)
         if self._last is not None:
@@ -61,10 +84,11 @@ class CalibrationWeave:
             self._last = (float(v_mps), float(omega_radps), self._last[2])
 
     def turn(self, v_mps: float) -> float:
-        if self.amp <= 0:
+        if not self.wanted:
             return 0.0
         k = 2.0 * math.pi / WAVELENGTH_M
-        goal = self.amp * math.sin(k * self.s_m)
-        slope = self.amp * k * math.cos(k * self.s_m)  # d(heading)/ds
+        s = self.s_m - self._s0
+        goal = self.amp * math.sin(k * s)  # 0 before the weave begins and once it stopped
+        slope = self.amp * k * math.cos(k * s)  # d(heading)/ds
         w = v_mps * slope + GAIN_PER_S * (goal - self.heading) * (1.0 if v_mps > 0 else 0.0)
         return max(-MAX_RADPS, min(MAX_RADPS, w))

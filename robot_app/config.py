@@ -92,12 +92,14 @@ class CalibrationConfig:
     ones are, so the models see the base pitch as it speeds up and brakes
     (``robot_app.calibration_speed``); 0: one speed. ``weave_deg``: the drive's heading
     weaves this much either side of the start's, so the models see more of the floor
-    than one line of it (``robot_app.calibration_weave``); 0: straight."""
+    than one line of it, once the straight start has shown each sensor's floor, and for
+    as long as every frame stays a plane where that floor is (``robot_app.calibration_weave``);
+    0: straight."""
 
     frames: int = 30
     speed_mps: float = 0.05
     speed_swing: float = 0.6
-    weave_deg: float = 0.0
+    weave_deg: float = 30.0
     time_limit_s: float = 60.0
     validation_frames: int = 15
     max_frames: int = 90
@@ -364,7 +366,7 @@ def _calibration(r: Reader | None) -> CalibrationConfig:
         frames=frames,
         speed_mps=r.number("speed_mps", 0.05, min=0.0, max=0.3),
         speed_swing=r.number("speed_swing", 0.6, min=0.0, max=0.9),
-        weave_deg=r.number("weave_deg", 0.0, min=0.0, max=45.0),
+        weave_deg=r.number("weave_deg", 30.0, min=0.0, max=45.0),
         time_limit_s=r.number("time_limit_s", 60.0, min=1.0, max=3600.0),
         validation_frames=r.integer("validation_frames", 15, min=0),
         max_frames=r.integer("max_frames", max(90, frames), min=5),

@@ -35,7 +35,7 @@ from drivers.errors import ModelError
 from drivers.tmf8820.frame import Frame, stack_histograms
 from robot_app.calibration import Calibrator, fit_detectors, validate_detector
 from robot_app.calibration_speed import CalibrationSpeed
-from robot_app.calibration_weave import CalibrationWeave
+from robot_app.calibration_weave import GUARD_FRAMES, CalibrationWeave
 from robot_app.config import AppConfig
 from robot_app.cruise_stretch import CRUISE_SHARE, RETRIES, STRAIGHT_RADPS, CruiseStretch
 from robot_app.floor_change import FARTHER, FloorGeometry
@@ -167,6 +167,7 @@ class Core:
             cfg.calibration.speed_mps, cfg.calibration.speed_swing
         )
         self._cal_weave = CalibrationWeave(cfg.calibration.weave_deg)
+        self._cal_guard: dict[str, FloorGeometry] = {}  # the straight start's floors
         self.floors: dict[str, FloorGeometry] = {}  # each sensor's floor geometry (learning)
         self.learned: dict[str, list[Frame]] = {s: [] for s in self.sensors}
         # frames at cruise speed after calibration (``robot_app.cruise_stretch``): collected
@@ -335,7 +336,8 @@ class Core:
     def _calibrating(self, frame: Frame, t: float) -> Command:
         cal = self.calibrator
         before = cal.counts()[frame.sensor]
-        cal.add(frame)
+        if self._weave_frame_ok(frame, t):
+            cal.add(frame)
         n = cal.counts()[frame.sensor]
         if n != before and (n % 10 == 0 or n == cal.needed):
             self._event(
@@ -363,6 +365,35 @@ class Core:
             "calibrating",
             f"collecting frames ({cal.shortfall()})",
         )
+
+    def _weave_frame_ok(self, frame: Frame, t: float) -> bool:
+        """The calibration weave's guard (``robot_app.calibration_weave``): begin weaving
+        once every sensor has ``GUARD_FRAMES`` straight frames (each sensor's floor
+        geometry from them); while weaving, a frame that is not a plane where that floor
+        is stops the weave and is left out of the calibration."""
+        w = self._cal_weave
+        if not w.wanted or w.stopped:
+            return True
+        if not w.weaving:
+            counts = self.calibrator.counts()
+            if all(n >= GUARD_FRAMES for n in counts.values()):
+                self._cal_guard = {
+                    s: self._floor_geometry(s, fs) for s, fs in self.calibrator.frames.items()
+                }
+                w.begin()
+            return True
+        why = self._cal_guard[frame.sensor].check(frame.histograms)
+        if not why:
+            return True
+        w.stop()
+        self._event(
+            t,
+            "calibration",
+            f"{frame.sensor}: {why[0]} while weaving (not the floor of the straight start): "
+            "the frame left out, the calibration drives on straight",
+            weave=False,
+        )
+        return False
 
     def _slow_to_fit(self, state: str, why: str, asked_mps: float = math.inf) -> Command | None:
         """Before any fit: the command that slows the robot (ramped) to ``FIT_FROM_MPS`` (or

@@ -27,6 +27,7 @@ validates, before it trusts the result.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -108,11 +109,19 @@ class FloorGeometry:
         has = np.mean(np.isfinite(lead), axis=0) >= 0.9
         lead_c = np.where(np.isfinite(lead), lead, np.nan)
         trail_c = np.where(np.isfinite(trail), trail, np.nan)
-        with np.errstate(all="ignore"):
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            # a zone with no return in any frame (a dead sensor, a zone past an edge): its
+            # statistics are NaN, and ``has_return`` is False for it
+            warnings.simplefilter("ignore", RuntimeWarning)
             lm, ls = np.nanmean(lead_c, axis=0), np.nanstd(lead_c, axis=0)
             tm, ts = np.nanmean(trail_c, axis=0), np.nanstd(trail_c, axis=0)
             t5m, t5s = np.nanmean(trail5, axis=0), np.nanstd(trail5, axis=0)
             lmin = np.nanmin(np.where(np.isfinite(lead_c), lead_c, np.inf), axis=0)
+            total_min = (
+                np.where(has, np.nanmin(np.where(total > 0, total, np.nan), axis=0), 0.0)
+                if np.any(total > 0)
+                else np.zeros(z)
+            )
         early_before = np.where(has, np.floor(lmin) - 2.0, stops.astype(np.float64))
         early = _zone_features(h, stops, early_before)[4]
         return cls(
@@ -126,9 +135,7 @@ class FloorGeometry:
             trail5_sd=np.nan_to_num(t5s),
             early_before=early_before,
             early_max=early.max(axis=0),
-            total_min=np.where(has, np.nanmin(np.where(total > 0, total, np.nan), axis=0), 0.0)
-            if np.any(total > 0)
-            else np.zeros(z),
+            total_min=total_min,
             total_max=total.max(axis=0),
         )
 

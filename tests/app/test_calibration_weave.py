@@ -1,6 +1,7 @@
 """The calibration drive weaves (``robot_app.calibration_weave``): its heading follows a
 sine of the distance driven, a stop does not turn it, 0 drives straight; and in a
-simulated calibration the robot's true heading does so too."""
+simulated calibration the robot's true heading does so too, after a straight start, and
+until a frame is not a plane where the start's floor is (the guard)."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 def _drive(weave_deg, speeds, dt=0.05):
     """Commands applied exactly (a perfect base): (s, heading) after each step."""
     w = CalibrationWeave(weave_deg)
+    w.begin()
     s = th = 0.0
     out = []
     for k, v in enumerate(speeds):
@@ -61,6 +63,30 @@ def test_weave_0_drives_straight():
     assert all(th == 0.0 for _, th in path)
 
 
+def test_it_drives_straight_until_it_begins_and_after_it_stops_it_returns_to_the_start_heading():
+    w = CalibrationWeave(20.0)
+    dt, th, k = 0.05, 0.0, 0
+    for _ in range(100):  # not begun: straight
+        assert w.turn(0.05) == 0.0
+        w.note(0.05, 0.0, k * dt)
+        k += 1
+    w.begin()
+    s0 = w.s_m
+    for _ in range(30):  # a quarter wavelength: it turns to the amplitude
+        om = w.turn(0.05)
+        w.note(0.05, om, k * dt)
+        th, k = th + om * dt, k + 1
+    assert th > math.radians(10) and w.s_m > s0
+    w.stop()
+    w.begin()  # once stopped, it does not begin again
+    assert not w.weaving
+    for _ in range(200):
+        om = w.turn(0.05)
+        w.note(0.05, om, k * dt)
+        th, k = th + om * dt, k + 1
+    assert abs(th) < math.radians(0.5)
+
+
 @pytest.mark.parametrize("value", [-1, 46, "a"])
 def test_a_bad_weave_names_the_file_and_key(value):
     with pytest.raises(ConfigError) as e:
@@ -68,20 +94,53 @@ def test_a_bad_weave_names_the_file_and_key(value):
     assert "robot.yaml" in str(e.value) and "calibration.weave_deg" in str(e.value)
 
 
-def _headings(weave_deg: float, duration_s: float = 14.0, state: str = "calibrating"):
-    """The true headings of the decisions in ``state`` of a simulated drive on open wood
-    (the calibration drive: 14 s)."""
+def _run(weave_deg: float, duration_s: float, world: str, seed: int = 0):
+    """A simulated drive: its decisions and events."""
     import dataclasses
 
     from robot_app.commands.common import load_sim_config
+    from robot_app.logbook import read_events
     from robot_app.sim_run import run_sim
 
     cfg = load_sim_config(ROOT / "configs/sim.yaml")
     cfg = cfg.replace(calibration=dataclasses.replace(cfg.calibration, weave_deg=weave_deg))
     with tempfile.TemporaryDirectory() as tmp:
-        s = run_sim(cfg, world_path=ROOT / "configs/worlds/bench/open_wood.yaml", seed=0,
-                    duration_s=duration_s, log_dir=tmp, rays_per_zone=16, keep_decisions=True)
-    return [d.pose[2] for d in s["_decisions"] if d.command.state == state]
+        s = run_sim(cfg, world_path=ROOT / world, seed=seed, duration_s=duration_s,
+                    log_dir=tmp, rays_per_zone=16, keep_decisions=True)
+        events = read_events(next(Path(tmp).iterdir()))
+    return s["_decisions"], events
+
+
+def _headings(weave_deg: float, duration_s: float = 14.0, state: str = "calibrating"):
+    """The true headings of the decisions in ``state`` of a simulated drive on open wood
+    (the calibration drive: 14 s)."""
+    decisions, events = _run(weave_deg, duration_s, "configs/worlds/bench/open_wood.yaml")
+    assert not [e for e in events if e.data.get("weave") is False]  # the guard kept quiet
+    return [d.pose[2] for d in decisions if d.command.state == state]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_wall_in_the_weaves_wider_view_stops_it_and_that_frame_is_left_out(seed):
+    """In the corridor (walls 0.6 m either side) the straight start does not see the
+    walls, the weave's wider view does: before, its frames went into the models, which
+    then missed the corridor's bottle cap (7 of 7 seeds); now the first such frame stops
+    the weave and the drive goes on straight."""
+    from robot_app.config import CalibrationConfig
+
+    default = CalibrationConfig().weave_deg
+    assert default > 0  # the default weaves
+    decisions, events = _run(default, 14.0, "configs/worlds/corridor.yaml", seed)
+    stopped = [e for e in events if e.data.get("weave") is False]
+    assert len(stopped) == 1, [e.message for e in events]
+    assert "while weaving" in stopped[0].message and "zone" in stopped[0].message
+    cal = [d for d in decisions if d.command.state == "calibrating"]
+    before = [d.pose[2] for d in cal if d.t_s < stopped[0].t_s]
+    late = [d.pose[2] for d in cal if d.t_s > stopped[0].t_s + 4.0]
+    assert before and late
+    # straight again, back near the start's heading (the weave counts the commands sent;
+    # the simulated base's true heading drifts from them by a few degrees)
+    assert max(late) - min(late) < math.radians(1.0)
+    assert max(abs(h) for h in late) < math.radians(6.0)
 
 
 def test_the_simulated_calibration_drive_weaves_within_its_amplitude():

@@ -149,7 +149,11 @@ def test_with_the_cruise_model_the_flag_rate_at_cruise_holds_its_bound(tmp_path,
     flagged most): with the model of cruise frames every sensor flags at most 10 % of
     its cruise frames (the target is 5 %; cross-conformal p-values keep at most twice
     it), in each seed where it was fitted; and the worst sensor, over the three seeds,
-    flags less than with the stretch off. A seed where a floor was learned first (the
+    flags less than with the stretch off, or no more than the target. (With the straight
+    calibration drive the slow models flagged 8-18 % of wood's cruise frames and the
+    stretch cut that; since the drive weaves, ``calibration.weave_deg``, they flag 1-2 %
+    on wood without the stretch, and the stretch's runs, another path, 2-3 %: both within
+    the target, which is what is asked of it then.) A seed where a floor was learned first (the
     slow models' false block on the same floor, taken for a new floor: wood) has no
     cruise model (``robot_app.cruise_stretch``); at least one seed of each has one."""
     world = ROOT / "configs/worlds/bench" / f"open_{material}.yaml"
@@ -166,7 +170,8 @@ def test_with_the_cruise_model_the_flag_rate_at_cruise_holds_its_bound(tmp_path,
         off, _ = _drive(tmp_path, world, seed, 100.0, cruise_frames=0)
         worst_off.append(max(_cruise_flag_rates(off).values()))
     assert fitted >= 1
-    assert np.mean(worst_on) < np.mean(worst_off), (worst_on, worst_off)
+    target = _config(None).detector.target_fpr
+    assert np.mean(worst_on) < max(np.mean(worst_off), target), (worst_on, worst_off)
 
 
 @pytest.mark.slow
