@@ -7,10 +7,10 @@ for the whole of a straight drive. On simulated wood (planks of 12 cm along the 
 models fitted on a straight 0.56 m drive flagged 80-98 % of a side sensor's still
 frames at random places on the same floor, and none on the line they were fitted on
 (``tests/benchmarks/bench_floor_cover.py``). Weaving, the sensors' views sweep sideways
-by ``range * sin(amplitude)`` (17 cm at 0.5 m and 20 deg), wider than a plank, and look
-across the floor at more angles. The price: a wider area must be clear at the start,
-and the models of patterned floors get wider (README, "The calibration drive can
-weave"); off by default.
+by ``range * sin(amplitude)`` (25 cm at 0.5 m and the default 30 deg), wider than a
+plank, and look across the floor at more angles. The price: a wider area must be clear
+at the start, and the models get wider, so small things are seen later (README, "The
+calibration drive weaves").
 
 The heading follows ``weave_deg * sin(2 pi s / WAVELENGTH_M)`` of the distance ``s``
 driven (so a stop during calibration does not turn it), with a proportional pull back
