@@ -26,8 +26,11 @@ The weave is guarded (``robot_app.core``): it begins only once every sensor has
 geometry is taken (``robot_app.floor_change``); a frame taken while weaving that is not a
 plane where that floor is (a wall or an object coming into the wider view, an edge, the
 floor ending) is left out, and the drive goes on straight (``stop``: pulled back onto the
-start's heading). A wider view than the straight drive's must not put into the models
-what the straight drive would not have.
+start's heading; the frames on the way back, until within ``BACK_RAD`` of it, are left
+out too). A return that only ends farther than the floor's is left out, and stops the
+weave when the sensor's next frame shows it again: textured floors give one such frame
+now and then (floor learning treats it the same way). A wider view than the straight
+drive's must not put into the models what the straight drive would not have.
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ GAIN_PER_S = 2.0  # pull back onto the curve (a heading error of 0.1 rad: 0.2 ra
 MAX_RADPS = 1.0  # bounds the turn rate (blur within a 0.23 s frame: ~13 deg at most)
 MAX_GAP_S = 0.3  # a command counts for at most this long (the Create 2's own deadline)
 GUARD_FRAMES = 8  # straight frames per sensor before the weave begins (the guard's floor)
+BACK_RAD = math.radians(2.0)  # once stopped: frames count again within this of the start
 
 
 class CalibrationWeave:
@@ -83,12 +87,17 @@ class CalibrationWeave:
         if self._last is not None:
             self._last = (float(v_mps), float(omega_radps), self._last[2])
 
-    def turn(self, v_mps: float) -> float:
+    def turn(self, v_mps: float, heading: float | None = None) -> float:
+        """``heading``: the heading turned since the start as measured (a pose: the
+        simulator's, odometry), if there is one; else the commands' (``self.heading``).
+        The base follows a turn command late (its angular acceleration), so the commands'
+        heading can end a few degrees off the true one."""
         if not self.wanted:
             return 0.0
         k = 2.0 * math.pi / WAVELENGTH_M
         s = self.s_m - self._s0
         goal = self.amp * math.sin(k * s)  # 0 before the weave begins and once it stopped
         slope = self.amp * k * math.cos(k * s)  # d(heading)/ds
-        w = v_mps * slope + GAIN_PER_S * (goal - self.heading) * (1.0 if v_mps > 0 else 0.0)
+        now = self.heading if heading is None else heading
+        w = v_mps * slope + GAIN_PER_S * (goal - now) * (1.0 if v_mps > 0 else 0.0)
         return max(-MAX_RADPS, min(MAX_RADPS, w))

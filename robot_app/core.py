@@ -35,7 +35,7 @@ from drivers.errors import ModelError
 from drivers.tmf8820.frame import Frame, stack_histograms
 from robot_app.calibration import Calibrator, fit_detectors, validate_detector
 from robot_app.calibration_speed import CalibrationSpeed
-from robot_app.calibration_weave import GUARD_FRAMES, CalibrationWeave
+from robot_app.calibration_weave import BACK_RAD, GUARD_FRAMES, CalibrationWeave
 from robot_app.config import AppConfig
 from robot_app.cruise_stretch import CRUISE_SHARE, RETRIES, STRAIGHT_RADPS, CruiseStretch
 from robot_app.floor_change import FARTHER, FloorGeometry
@@ -168,6 +168,8 @@ class Core:
         )
         self._cal_weave = CalibrationWeave(cfg.calibration.weave_deg)
         self._cal_guard: dict[str, FloorGeometry] = {}  # the straight start's floors
+        self._cal_odd: dict[str, bool] = {}  # each sensor's last weave frame failed it
+        self._cal_pose0: float | None = None  # the heading (pose) calibration began with
         self.floors: dict[str, FloorGeometry] = {}  # each sensor's floor geometry (learning)
         self.learned: dict[str, list[Frame]] = {s: [] for s in self.sensors}
         # frames at cruise speed after calibration (``robot_app.cruise_stretch``): collected
@@ -372,8 +374,10 @@ class Core:
         geometry from them); while weaving, a frame that is not a plane where that floor
         is stops the weave and is left out of the calibration."""
         w = self._cal_weave
-        if not w.wanted or w.stopped:
+        if not w.wanted:
             return True
+        if w.stopped:  # on the way back to the start's heading: not yet the straight drive
+            return abs(self._cal_heading()) <= BACK_RAD
         if not w.weaving:
             counts = self.calibrator.counts()
             if all(n >= GUARD_FRAMES for n in counts.values()):
@@ -383,8 +387,12 @@ class Core:
                 w.begin()
             return True
         why = self._cal_guard[frame.sensor].check(frame.histograms)
+        odd, self._cal_odd[frame.sensor] = self._cal_odd.get(frame.sensor, 0), bool(why)
         if not why:
             return True
+        near = [r for r in why if f" {FARTHER} " not in r]
+        if not near and not odd:
+            return False  # only farther, once: left out (a textured floor's odd frame)
         w.stop()
         self._event(
             t,
@@ -409,7 +417,19 @@ class Core:
 
     def _cal_turn(self) -> float:
         """The calibration drive's turn rate now (``robot_app.calibration_weave``)."""
-        return self._cal_weave.turn(self._sent.v_mps)
+        return self._cal_weave.turn(self._sent.v_mps, self._cal_heading())
+
+    def _cal_heading(self) -> float:
+        """The heading turned since calibration began: from the pose when the core has
+        one (``pose_fn``: the simulator's, or the recorded one in replay), else from the
+        commands sent (the weave's own count)."""
+        p = self.pose_fn() if self.pose_fn is not None else None
+        if p is None:
+            return self._cal_weave.heading
+        if self._cal_pose0 is None:
+            self._cal_pose0 = float(p[2])
+        d = float(p[2]) - self._cal_pose0
+        return (d + math.pi) % (2.0 * math.pi) - math.pi
 
     def calibration_frames(self) -> dict[str, list[Frame]]:
         """This floor's frames (fitted and validation), plus any earlier floors'
@@ -845,7 +865,7 @@ class Core:
             return None
         self.detectors = detectors
         if self.policy is not None:  # the weave left the robot off the start's heading
-            self.policy.start_heading(-self._cal_weave.heading)
+            self.policy.start_heading(-self._cal_heading())
         if self.cfg.calibration.cruise_frames and not self.calibrate_only:
             self._start_stretch(t_s, self.sensors)
         if self.cfg.policy.learn_new_floors or self.stretch is not None:
