@@ -22,7 +22,7 @@ Format (lengths in metres, angles in degrees, times in seconds)::
     detector: {kind: histogram, target_fpr: 0.05, components: [1, 15], sigma: 5.0,
                random_state: 0}    # kind: histogram | peaks | distances
     calibration: {frames: 30, validation_frames: 15, max_frames: 90, speed_mps: 0.05,
-                  time_limit_s: 60, cruise_frames: 40}
+                  speed_swing: 0.6, weave_deg: 30, time_limit_s: 60, cruise_frames: 40}
     policy: {cruise_mps: 0.2, ...}  # see PolicyConfig
     timeouts: {sensor_timeout_s: 1.0, reconnect_min_s: 0.5, reconnect_max_s: 8.0}
     log_dir: logs

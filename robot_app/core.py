@@ -385,6 +385,14 @@ class Core:
                     s: self._floor_geometry(s, fs) for s, fs in self.calibrator.frames.items()
                 }
                 w.begin()
+                self._event(
+                    t,
+                    "calibration",
+                    f"every sensor has {GUARD_FRAMES} straight frames: weaving "
+                    f"{self.cfg.calibration.weave_deg:g} deg either side from here while "
+                    "every frame stays a plane where that floor is",
+                    weave=True,
+                )
             return True
         why = self._cal_guard[frame.sensor].check(frame.histograms)
         odd, self._cal_odd[frame.sensor] = self._cal_odd.get(frame.sensor, 0), bool(why)

@@ -10,14 +10,17 @@ from robot_app.commands import common
 
 DRIVE_DOC = """\
 the robot (three TMF8820s and a Create 2, or a null base) starts in a clear area, drives
-forward slowly collecting frames, fits one surface model per sensor, then drives and
+forward slowly collecting frames (weaving up to calibration.weave_deg, 30 deg, either
+side after a straight start, so about 1.3 m ahead and 0.5 m either side of the start
+must be clear), fits one surface model per sensor, then drives and
 avoids whatever the models call a deviation, until Ctrl-C. --models DIR reuses saved
 models (a session's models/ folder) and skips calibration.
 """
 
 CALIBRATE_DOC = """\
-only the calibration: the robot drives forward slowly collecting frames and fits one
-surface model per sensor; the models (with their calibration frames) are saved in the
+only the calibration: the robot drives forward slowly collecting frames (weaving, as
+calibrate-then-drive does: keep about 1.3 m ahead and 0.5 m either side clear) and fits
+one surface model per sensor; the models (with their calibration frames) are saved in the
 session log, and with --append DIR this floor's frames are added to the models in DIR
 and the models refitted there: one model per sensor for several floors (the paper's
 "All" model). Without it a change of floor is a deviation (the paper's Table II). The

@@ -1,7 +1,9 @@
 """``robot-app sim``: calibrate, then drive, in the simulator.
 
-The robot starts in the world's clear area, drives forward slowly collecting frames, fits
-one surface model per sensor, then drives and avoids whatever the models call a deviation.
+The robot starts in the world's clear area, drives forward slowly collecting frames
+(weaving up to calibration.weave_deg either side after a straight start; a wall or an
+object in the wider view stops the weave), fits one surface model per sensor, then
+drives and avoids whatever the models call a deviation.
 Headless and as fast as it can unless --realtime. Ends with a short summary; the whole
 session (config, models, frames, decisions, events, summary) is in the log folder.
 """

@@ -116,6 +116,7 @@ def _headings(weave_deg: float, duration_s: float = 14.0, state: str = "calibrat
     (the calibration drive: 14 s)."""
     decisions, events = _run(weave_deg, duration_s, "configs/worlds/bench/open_wood.yaml")
     assert not [e for e in events if e.data.get("weave") is False]  # the guard kept quiet
+    assert len([e for e in events if e.data.get("weave") is True]) == (weave_deg > 0)
     return [d.pose[2] for d in decisions if d.command.state == state]
 
 
