@@ -398,9 +398,13 @@ class Core:
         odd, self._cal_odd[frame.sensor] = self._cal_odd.get(frame.sensor, 0), bool(why)
         if not why:
             return True
-        near = [r for r in why if f" {FARTHER} " not in r]
-        if not near and not odd:
-            return False  # only farther, once: left out (a textured floor's odd frame)
+        # a return that ends elsewhere (farther: a textured floor's bright patch, a wall's
+        # foot; nearer: a plank's darker far part, an edge) stops the weave when the
+        # sensor's next frame shows it again; one that starts nearer (an object, a wall)
+        # or is missing (an edge) at once
+        at_once = [r for r in why if " ends " not in r]
+        if not at_once and not odd:
+            return False  # once: left out
         w.stop()
         self._event(
             t,
