@@ -14,11 +14,13 @@ calibration drive weaves").
 
 The heading follows ``weave_deg * sin(2 pi s / WAVELENGTH_M)`` of the distance ``s``
 driven (so a stop during calibration does not turn it), with a proportional pull back
-onto the curve. Distance and heading are the commands integrated: those the core sends
-in answer to frames (``Core.on_frame``; a replay gives the same ones), each held until
-the next but for at most ``MAX_GAP_S`` (a Create 2 stops by itself when no command
-comes for 0.3 s; an assumption for other bases), and replaced by the runner's zero
-command when it held the robot (``Core.held``). Mean heading: that of the start.
+onto the curve. Distance is the commands integrated: those the core sends in answer to
+frames (``Core.on_frame``; a replay gives the same ones), each held until the next but
+for at most ``MAX_GAP_S`` (a Create 2 stops by itself when no command comes for 0.3 s;
+an assumption for other bases), and replaced by the runner's zero command when it held
+the robot (``Core.held``). The heading pulled on is the measured one where the core has
+a pose (``turn``'s ``heading``), else the same commands integrated. Mean heading: that
+of the start.
 ``weave_deg: 0`` drives straight (as before).
 
 The weave is guarded (``robot_app.core``): it begins only once every sensor has
@@ -27,9 +29,10 @@ geometry is taken (``robot_app.floor_change``); a frame taken while weaving that
 plane where that floor is (a wall or an object coming into the wider view, an edge, the
 floor ending) is left out, and the drive goes on straight (``stop``: pulled back onto the
 start's heading; the frames on the way back, until within ``BACK_RAD`` of it, are left
-out too). A return that only ends farther than the floor's is left out, and stops the
-weave when the sensor's next frame shows it again: textured floors give one such frame
-now and then (floor learning treats it the same way). A wider view than the straight
+out too). A return that only ends elsewhere than the floor's (nearer or farther) is
+left out, and stops the weave when the sensor's next frame shows it again: textured
+floors give one such frame now and then (``FloorGeometry.ends_only``); one that starts
+nearer or is missing stops it at once. A wider view than the straight
 drive's must not put into the models what the straight drive would not have.
 """
 
@@ -54,21 +57,24 @@ class CalibrationWeave:
         self._asked = math.radians(weave_deg)
         self.wanted = self._asked > 0
         self.amp = 0.0  # the amplitude now: 0 until ``begin``, and after ``stop``
-        self.weaving = False
         self.stopped = False
         self.s_m = 0.0  # distance driven (commanded)
         self._s0 = 0.0  # where the weave began
         self.heading = 0.0  # heading turned (commanded), relative to the start
         self._last: tuple[float, float, float] | None = None  # v, omega, t of the last sent
 
+    @property
+    def weaving(self) -> bool:
+        return self.amp > 0
+
     def begin(self) -> None:
         """Start weaving from here (the straight start is behind)."""
         if self.wanted and not self.stopped and not self.weaving:
-            self.amp, self.weaving, self._s0 = self._asked, True, self.s_m
+            self.amp, self._s0 = self._asked, self.s_m
 
     def stop(self) -> None:
         """Weave no more: back onto the start's heading, then straight."""
-        self.amp, self.weaving, self.stopped = 0.0, False, True
+        self.amp, self.stopped = 0.0, True
 
     def note(self, v_mps: float, omega_radps: float, t_s: float) -> None:
         if not self.wanted:  # straight: nothing to follow (every frame's command passes here)

@@ -395,15 +395,14 @@ class Core:
                 )
             return True
         why = self._cal_guard[frame.sensor].check(frame.histograms)
-        odd, self._cal_odd[frame.sensor] = self._cal_odd.get(frame.sensor, 0), bool(why)
+        odd, self._cal_odd[frame.sensor] = self._cal_odd.get(frame.sensor, False), bool(why)
         if not why:
             return True
         # a return that ends elsewhere (farther: a textured floor's bright patch, a wall's
         # foot; nearer: a plank's darker far part, an edge) stops the weave when the
         # sensor's next frame shows it again; one that starts nearer (an object, a wall)
         # or is missing (an edge) at once
-        at_once = [r for r in why if " ends " not in r]
-        if not at_once and not odd:
+        if FloorGeometry.ends_only(why) and not odd:
             return False  # once: left out
         w.stop()
         self._event(
@@ -433,8 +432,9 @@ class Core:
 
     def _cal_heading(self) -> float:
         """The heading turned since calibration began: from the pose when the core has
-        one (``pose_fn``: the simulator's, or the recorded one in replay), else from the
-        commands sent (the weave's own count)."""
+        one (``pose_fn``: the simulator's, or the recorded one in replay; the first call,
+        at the first calibration frame, takes the start's), else from the commands sent
+        (the weave's own count)."""
         p = self.pose_fn() if self.pose_fn is not None else None
         if p is None:
             return self._cal_weave.heading

@@ -44,6 +44,7 @@ SNR = 5.0  # Poisson sigmas above ambient for a bin to count as a return
 EDGE_FRACTION = 0.05  # the return's edges: where it rises above, and last is at, 5 % of its
 # peak (a share of the peak, so a brighter or darker floor does not move them)
 FARTHER = "farther"  # a reason's word for a return later than the floor's (``hazards``)
+ENDS = "ends"  # a reason's word for a return that ends elsewhere (nearer or farther)
 
 
 def _zone_features(h: np.ndarray, stops: np.ndarray, early_before: np.ndarray | None):
@@ -164,7 +165,7 @@ class FloorGeometry:
                 tol = max(3 * self.trail_sd[z], TRAIL_TOL_BINS)
                 if total[z] >= self.total_min[z] and trail[z] < self.trail_mean[z] - tol:
                     why.append(
-                        f"zone {z}: return ends nearer (bin {trail[z]:.0f}, floor "
+                        f"zone {z}: return {ENDS} nearer (bin {trail[z]:.0f}, floor "
                         f"{self.trail_mean[z]:.1f})"
                     )
                     continue
@@ -173,7 +174,7 @@ class FloorGeometry:
                 tol5 = max(3 * self.trail5_sd[z], TRAIL_TOL_BINS)
                 if trail5[z] > self.trail5_mean[z] + tol5:
                     why.append(
-                        f"zone {z}: return ends {FARTHER} (bin {trail5[z]:.0f}, floor "
+                        f"zone {z}: return {ENDS} {FARTHER} (bin {trail5[z]:.0f}, floor "
                         f"{self.trail5_mean[z]:.1f})"
                     )
                     continue
@@ -189,6 +190,13 @@ class FloorGeometry:
         that changes far ahead, or a divot at the far end of the view, which frames
         nearer to it show as more than that before the robot gets there."""
         return [w for w in self.check(histograms) if f" {FARTHER} " not in w]
+
+    @staticmethod
+    def ends_only(reasons: list[str]) -> bool:
+        """Whether ``check``'s reasons all say only that a return ends elsewhere (nearer or
+        farther), which a textured floor's frame does now and then; not an earlier
+        return, nor a missing one."""
+        return all(f" {ENDS} " in r for r in reasons)
 
     def _odd_zones(self, lead, trail, trail5, total, early) -> np.ndarray:
         """The zones ``check`` has something to say about (all its tests at once, so a

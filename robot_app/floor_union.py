@@ -58,7 +58,7 @@ class FloorUnion:
         self.sensor, self.kind, self.range_m = first.sensor, first.kind, first.range_m
         self.hash = union_hash([m.hash for m in self.members])
         self._chosen = 0
-        self._group = ScoringGroup([])
+        self._group = ScoringGroup([m.model for m in self.members])  # (members never change)
 
     @classmethod
     def of(cls, det: SensorDetector | FloorUnion) -> FloorUnion:
@@ -77,10 +77,6 @@ class FloorUnion:
             return self.members[0].detect(frame, seq)
         # every floor scores the frame, in one pass (the features once: the floors share
         # sensor, kind and range); only the one kept locates (as costly as scoring)
-        models = [m.model for m in self.members]
-        held = self._group.models
-        if len(held) != len(models) or any(a is not b for a, b in zip(held, models, strict=True)):
-            self._group = ScoringGroup(models)  # (again if a member's model was replaced)
         scores = self._group.score(model_input(self.kind, frame, self.range_m))
         lp = np.array([float(s["log_p_value"][0]) for s in scores], dtype=np.float64)
         lp = np.where(np.isfinite(lp), lp, -np.inf)
