@@ -111,10 +111,10 @@ def _run(weave_deg: float, duration_s: float, world: str, seed: int = 0):
     return s["_decisions"], events
 
 
-def _headings(weave_deg: float, duration_s: float = 14.0, state: str = "calibrating"):
+def _headings(weave_deg: float, duration_s: float = 14.0, state: str = "calibrating", seed=0):
     """The true headings of the decisions in ``state`` of a simulated drive on open wood
     (the calibration drive: 14 s)."""
-    decisions, events = _run(weave_deg, duration_s, "configs/worlds/bench/open_wood.yaml")
+    decisions, events = _run(weave_deg, duration_s, "configs/worlds/bench/open_wood.yaml", seed)
     assert not [e for e in events if e.data.get("weave") is False]  # the guard kept quiet
     assert len([e for e in events if e.data.get("weave") is True]) == (weave_deg > 0)
     return [d.pose[2] for d in decisions if d.command.state == state]
@@ -144,18 +144,20 @@ def test_a_wall_in_the_weaves_wider_view_stops_it_and_that_frame_is_left_out(see
     assert max(abs(h) for h in late) < math.radians(6.0)
 
 
-def test_the_simulated_calibration_drive_weaves_within_its_amplitude():
-    th = np.array(_headings(20.0))
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_simulated_calibration_drive_weaves_within_its_amplitude(seed):
+    th = np.array(_headings(20.0, seed=seed))
     assert th.size > 60
     assert np.max(th) > math.radians(15) and np.min(th) < -math.radians(15)
     assert np.max(np.abs(th)) < math.radians(25)
-    assert np.all(np.array(_headings(0.0)) == 0.0)
+    assert np.all(np.array(_headings(0.0, seed=seed)) == 0.0)
 
 
-def test_after_the_weave_the_robot_goes_on_along_the_start_heading():
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_after_the_weave_the_robot_goes_on_along_the_start_heading(seed):
     """The weave ends where it ends (up to 20 deg off); driving, the robot steers back
     to the heading it started calibrating with (the policy's preferred heading)."""
-    th = np.array(_headings(20.0, duration_s=40.0, state="driving"))
+    th = np.array(_headings(20.0, duration_s=40.0, state="driving", seed=seed))
     assert th.size > 40
     assert abs(th[-1]) < math.radians(2.0), math.degrees(th[-1])
 
