@@ -142,7 +142,7 @@ class PolicyConfig:
     # the local map and the path check (robot_app.local_map, Policy): see policy.py
     map_object_s: float = 3.0
     map_missing_s: float = 8.0
-    map_unseen_s: float = 20.0  # kept this long out of every sensor's view
+    map_unseen_s: float = 20.0  # a confirmed spot near the robot is kept this long
     robot_radius_m: float = 0.17
     stop_margin_m: float = 0.03
     slow_margin_m: float = 0.10

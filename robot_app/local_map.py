@@ -13,17 +13,19 @@ view as the robot turns is still there. Time comes only from the callers' ``t_s`
 - Points are forgotten after ``object_s`` (objects, walls, deviations of unknown
   range), or ``missing_s`` (missing returns: cliffs and divots stay longer; an edge that
   has gone out of view is still an edge), counted from when they were last reported.
-  With ``unseen_s`` longer than those, that forgetting happens, within ``near_m`` of the
-  robot, only where a sensor looks (``forget(now, pose, looking)``, ``looking`` the view
-  of the sensor whose frame it is): it looked there for that long and did not report
-  the point again. A point near the robot and outside the view (under the view's near
-  edge, where a small object is once the robot is close; beside the robot after a turn)
-  cannot be seen again, and is kept up to ``unseen_s``. Farther out the times hold
+  With ``unseen_s`` longer than those, a spot reported by ``CONFIRMED`` frames (each
+  report within ``CONFIRM_M`` of an earlier one, in the odometry frame) and within
+  ``near_m`` of the robot is kept up to ``unseen_s``, in a sensor's view or out of it:
+  out of view (under the view's near edge, where a small object is once the robot is
+  close; beside the robot after a turn) it cannot be seen again, and in view a sensor at
+  its detection limit (a 1.2 cm cap 0.2-0.3 m away) misses it in some frames, so its not
+  reporting the spot for ``object_s`` does not show that it has gone (with that rule,
+  caps reported in two frames were forgotten 3 s later while beside the robot, and
+  touched, in 3 of 49 shipped-world runs; none with this). Farther out the times hold
   everywhere: the robot turns toward a point there, and sees it, before it can reach it.
-  Only a spot reported by ``CONFIRMED`` frames (each report within ``CONFIRM_M`` of an
-  earlier one, in the odometry frame) is kept so: a real object is reported frame after
-  frame where it is as the robot comes near; a false deviation seldom is, and kept out
-  of view it held the robot turning beside nothing.
+  A spot reported once is not kept so: a false deviation seldom is reported twice at one
+  spot, and kept it held the robot turning beside nothing. Without a pose (``forget``
+  called with the time only) the times hold everywhere.
 - A point under the robot's body (within ``body_m`` of its centre) is dropped: the robot
   stands there, so nothing it could hit is (a false deviation, or a floor it drove onto).
 """
@@ -36,8 +38,9 @@ from dataclasses import dataclass
 import numpy as np
 
 MISSING = "missing"
+UNKNOWN = "unknown"  # a deviating zone with no range read (Policy.points_of)
 CONFIRM_M = 0.06  # earlier reports this near in the odometry frame: the same spot
-CONFIRMED = 3  # reports of a spot before it is kept out of view (unseen_s)
+CONFIRMED = 2  # reports of a spot before it is kept near the robot (unseen_s)
 
 
 @dataclass(frozen=True)
@@ -127,21 +130,15 @@ class LocalMap:
         """The longest a point is kept: its TTL, or ``unseen_s`` if longer."""
         return max(self._ttl(p), self.unseen_s)
 
-    def forget(
-        self,
-        now_s: float,
-        pose: tuple[float, float, float] | None = None,
-        looking: View | None = None,
-    ) -> None:
-        """Forget the points past their TTL inside ``looking`` (the view, at ``pose``, of
-        the sensor whose frame this is; None: everywhere) or farther than ``near_m`` from
-        the robot, every point past ``unseen_s``, and (with a pose) those under the
-        robot's body."""
+    def forget(self, now_s: float, pose: tuple[float, float, float] | None = None) -> None:
+        """Forget the points past their TTL, except (with a pose) a confirmed spot within
+        ``near_m`` of the robot, kept up to ``unseen_s``; every point past ``unseen_s``;
+        and (with a pose) those under the robot's body."""
         if not self.points:
             return
         age = np.array([now_s - p.t_s for p in self.points])
         ttl = np.array([self._ttl(p) for p in self.points])
-        # past its TTL a point goes where a sensor looks, farther out, or if unconfirmed
+        # past its TTL a point goes unless it is a confirmed spot near the robot
         forgettable = np.ones(age.size, bool)
         under = np.zeros(age.size, bool)
         if pose is not None:
@@ -150,10 +147,8 @@ class LocalMap:
             rx, ry = to_robot(pose, xs, ys)
             dist = np.hypot(rx, ry)
             under = dist < self.body_m
-            if looking is not None:
-                zs = np.array([p.z_m for p in self.points])
-                few = np.array([p.seen < CONFIRMED for p in self.points])
-                forgettable = looking.contains(rx, ry, zs) | (dist > self.near_m) | few
+            few = np.array([p.seen < CONFIRMED for p in self.points])
+            forgettable = (dist > self.near_m) | few
         drop = ((age >= ttl) & forgettable) | (age >= np.maximum(ttl, self.unseen_s)) | under
         if drop.any():
             self.points = [p for p, d in zip(self.points, drop, strict=True) if not d]
@@ -164,12 +159,11 @@ class LocalMap:
         pose: tuple[float, float, float],
         points: list[MapPoint],
         view: View | None = None,
-        looking: View | None = None,
     ) -> None:
-        """One sensor's frame: forget (``forget(t_s, pose, looking)``), drop the older
-        points inside ``view`` if given (the sensor would report them again), add
-        ``points`` (robot frame)."""
-        self.forget(t_s, pose, looking)
+        """One sensor's frame: forget (``forget(t_s, pose)``), drop the older points
+        inside ``view`` if given (the sensor would report them again), add ``points``
+        (robot frame)."""
+        self.forget(t_s, pose)
         if view is not None and self.points:
             xs = np.array([p.x_m for p in self.points])
             ys = np.array([p.y_m for p in self.points])
@@ -182,7 +176,13 @@ class LocalMap:
         for p in points:
             ox, oy = to_odom(pose, p.x_m, p.y_m)
             near = np.flatnonzero(np.hypot(ox_old - ox, oy_old - oy) <= CONFIRM_M)
-            seen = min(1 + max((old[i].seen for i in near), default=0), CONFIRMED)
+            # a zone marked but not located is put where its ray meets the floor, the
+            # same place frame after frame: two such reports do not confirm each other
+            # (one beside a located report does)
+            base = (
+                q.seen for q in (old[i] for i in near) if p.kind != UNKNOWN or q.kind != UNKNOWN
+            )
+            seen = min(1 + max(base, default=0), CONFIRMED)
             self.points.append(
                 MapPoint(ox, oy, p.kind, p.sigma_m, p.sensor, p.zone, t_s, p.z_m, seen)
             )

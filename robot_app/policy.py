@@ -23,10 +23,11 @@ How it decides:
   departs clearly) puts its marked zones (``zone_threshold``, else the most deviating
   one) where their centre rays meet the floor, within the range (kind ``unknown``).
 - **Memory.** The points go into a ``LocalMap`` in the odometry frame and are forgotten
-  after ``map_object_s`` (objects), ``map_missing_s`` (missing returns: cliffs, divots)
-  of a sensor looking there without reporting them again; outside every sensor's view
-  (beside the robot after a turn, under the near edge of the view once it is close) they
-  are kept up to ``map_unseen_s``.
+  ``map_object_s`` (objects), ``map_missing_s`` (missing returns: cliffs, divots) after
+  they were last reported; a spot reported in two frames and near the robot (the views'
+  near edges plus the stop gap) is kept up to ``map_unseen_s``: beside the robot after
+  a turn, or under the near edge of the view once it is close, no sensor sees it again,
+  and in view a small object at the detection limit is missed in some frames.
   (The map can also drop the older points inside a sensor's view at each of its frames,
   ``CLEAR_VIEW``; off: small objects the detector sees only now and then were dropped
   while still there.)
@@ -415,13 +416,10 @@ class Policy:
         self.latest[det.sensor] = det
         blocker = self._blockers[det.sensor]
         blocker.update(det)
-        looking = self._views[det.sensor]
         if blocker.blocked and (det.is_deviation or det.located):
-            self.map.observe(
-                det.t_s, self.pose, self.points_of(det), self._view_of(det.sensor), looking
-            )
+            self.map.observe(det.t_s, self.pose, self.points_of(det), self._view_of(det.sensor))
         else:
-            self.map.forget(det.t_s, self.pose, looking)
+            self.map.forget(det.t_s, self.pose)
         cmd = self._decide(det.t_s)
         self._last_cmd = cmd
         return cmd
@@ -452,7 +450,7 @@ class Policy:
 
     def kept_in_path(self, now: float, *, located: bool = False) -> bool:
         """Whether the map holds, in the stop lane ahead, a spot reported by
-        ``local_map.CONFIRMED`` frames (one it keeps out of view; not a glimpse), with
+        ``local_map.CONFIRMED`` frames (one it keeps near the robot; not a glimpse), with
         ``located`` one read from a histogram (an earlier return, ``object``; a missing
         one, ``missing``), not only a zone marked by its deviation (``unknown``)."""
         pts = [

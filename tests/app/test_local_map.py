@@ -57,25 +57,35 @@ def test_a_sensor_looking_there_again_clears_what_it_no_longer_sees():
     assert sorted(p.x_m for p in m.points) == [0.2, 0.3]
 
 
-def test_past_its_time_a_point_goes_only_where_a_sensor_looks_and_at_unseen_s_anywhere():
+def test_past_its_time_a_point_goes_except_a_confirmed_spot_near_the_robot():
+    """A spot reported twice and within ``near_m`` is kept up to ``unseen_s`` whether a
+    sensor's view holds it or not (in view, a small object at the detection limit is
+    missed in some frames); farther out, and without a pose, the times hold."""
     view = View((0.16, 0.0), 0.0, 16.8, 0.18, 0.49)
     m = LocalMap(object_s=3.0, missing_s=8.0, unseen_s=20.0, near_m=0.35)
     pose = (0.0, 0.0, 0.0)
     near = MapPoint(0.17, 0.0, "object")  # under the near edge of the view
-    ahead = MapPoint(0.40, 0.0, "object")  # in it
+    in_view = MapPoint(0.345, 0.0, "object")  # in the view, near the robot
+    ahead = MapPoint(0.40, 0.0, "object")  # in it, farther than near_m
     cliff = MapPoint(0.40, 0.05, "missing")
-    for t in (-0.2, -0.1, 0.0):  # three frames report the same spots
-        m.observe(t, pose, [near, ahead, cliff], looking=view)
-    m.points = m.points[-3:]  # the last report of each
-    m.forget(3.5, pose, view)
-    assert sorted((p.x_m, p.kind) for p in m.points) == [(0.17, "object"), (0.4, "missing")]
-    m.forget(8.5, pose, view)
-    assert [p.x_m for p in m.points] == [0.17]
-    assert m.in_robot_frame(pose, 19.9)[2] == ["object"]
-    m.forget(20.0, pose, view)
+    assert not view.contains(np.array([0.17]), np.array([0.0]))[0]
+    assert view.contains(np.array([0.345]), np.array([0.0]))[0]
+    for t in (-0.1, 0.0):  # two frames report the same spots
+        m.observe(t, pose, [near, in_view, ahead, cliff])
+    m.points = m.points[-4:]  # the last report of each
+    assert [p.seen for p in m.points] == [2, 2, 2, 2]
+    m.forget(3.5, pose)
+    assert sorted((p.x_m, p.kind) for p in m.points) == [
+        (0.17, "object"), (0.345, "object"), (0.4, "missing")
+    ]
+    m.forget(8.5, pose)
+    assert sorted(p.x_m for p in m.points) == [0.17, 0.345]
+    assert m.in_robot_frame(pose, 19.9)[2] == ["object", "object"]
+    m.forget(20.0, pose)
     assert m.points == []
-    # without a view the times hold everywhere, as before
-    m.observe(0.0, pose, [near], looking=None)
+    # without a pose the times hold everywhere, as before
+    m.observe(0.0, pose, [near])
+    m.observe(0.1, pose, [near])
     m.forget(3.5)
     assert m.points == []
 
@@ -87,26 +97,45 @@ def test_a_point_under_the_robot_is_dropped():
     assert [(p.x_m, p.y_m) for p in m.points] == [(0.30, 0.3)]
 
 
-def test_a_spot_reported_once_is_not_kept_out_of_view():
-    """A false deviation is seldom reported twice at one spot; kept out of view it held
-    the robot turning beside nothing. Three reports within CONFIRM_M: kept."""
+def test_a_spot_reported_once_is_not_kept_near_the_robot():
+    """A false deviation is seldom reported twice at one spot; kept, it held the robot
+    turning beside nothing. CONFIRMED (two) reports within CONFIRM_M: kept."""
     from robot_app.local_map import CONFIRM_M, CONFIRMED
 
     view = View((0.16, 0.0), 0.0, 16.8, 0.18, 0.49)
     pose = (0.0, 0.0, 0.0)
     once = LocalMap(object_s=3.0, unseen_s=20.0, near_m=0.4)
-    once.observe(0.0, pose, [MapPoint(0.17, 0.0, "object")], looking=view)
+    once.observe(0.0, pose, [MapPoint(0.17, 0.0, "object")])
     assert once.points[0].seen == 1
-    once.forget(3.5, pose, view)
+    once.forget(3.5, pose)
     assert once.points == []
     again = LocalMap(object_s=3.0, unseen_s=20.0, near_m=0.4)
     for k in range(CONFIRMED):  # reports that wander by less than CONFIRM_M
         again.observe(0.1 * k, pose, [MapPoint(0.17 + 0.4 * CONFIRM_M * k, 0.0, "object")])
     assert [p.seen for p in again.points] == list(range(1, CONFIRMED + 1))
-    again.forget(3.5, pose, view)
+    again.forget(3.5, pose)
     assert [p.seen for p in again.points] == [CONFIRMED]
     # two frames at the same instant (two sensors) do not confirm each other
     same = LocalMap(object_s=3.0, unseen_s=20.0, near_m=0.4)
     same.observe(0.0, pose, [MapPoint(0.17, 0.0, "object")])
     same.observe(0.0, pose, [MapPoint(0.17, 0.0, "object")])
     assert [p.seen for p in same.points] == [1, 1]
+
+
+def test_reports_of_unknown_range_do_not_confirm_each_other():
+    """A zone that deviates with no range read is mapped where its ray meets the floor:
+    the same spot in every frame, real object or not. Two such reports stay unconfirmed
+    (forgotten after ``object_s`` even near the robot); one beside a located report (an
+    earlier return read from the histogram) confirms it."""
+    pose = (0.0, 0.0, 0.0)
+    m = LocalMap(object_s=3.0, unseen_s=20.0, near_m=0.4)
+    for t in (0.0, 0.25, 0.5):
+        m.observe(t, pose, [MapPoint(0.3, 0.0, "unknown")])
+    assert [p.seen for p in m.points] == [1, 1, 1]
+    m.forget(3.6, pose)
+    assert m.points == []
+    m.observe(4.0, pose, [MapPoint(0.3, 0.0, "object")])
+    m.observe(4.25, pose, [MapPoint(0.31, 0.0, "unknown")])
+    assert [p.seen for p in m.points] == [1, 2]
+    m.forget(7.4, pose)
+    assert [(p.kind, p.seen) for p in m.points] == [("unknown", 2)]

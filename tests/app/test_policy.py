@@ -440,7 +440,12 @@ def test_boxed_in_it_does_not_back_into_what_it_saw_before_it_turned():
 
 def test_only_a_spot_reported_by_several_frames_counts_as_kept_in_the_path():
     """``kept_in_path`` (what floor learning refuses for): a spot in the stop lane that
-    three frames reported, not a glimpse; with ``located``, one read from a histogram."""
+    ``CONFIRMED`` (two) frames reported, not a glimpse. A zone marked with no range read
+    (``unknown``) is put where its ray meets the floor, the same place in every frame:
+    such reports never confirm each other."""
+    from robot_app.local_map import CONFIRMED
+
+    assert CONFIRMED == 2
     zp = np.zeros(9)
     zp[4] = 0.99
     for located, args in ((True, (HOT, located_at(MOUNTS[1], [4], [0.3]))), (False, (zp,))):
@@ -452,9 +457,10 @@ def test_only_a_spot_reported_by_several_frames_counts_as_kept_in_the_path():
             kept.append((p.kept_in_path(0.1 * i), p.kept_in_path(0.1 * i, located=True)))
         first = reports.index(1)  # once the sensor is blocked
         assert kept[first] == (False, False)  # a glimpse
-        assert reports[first + 1] == 2 and kept[first + 1] == (False, False)
-        assert reports[first + 2] == 3
-        assert kept[first + 2] == (True, located)  # unknown: not read from a histogram
+        if located:
+            assert reports[first + 1] == 2 and kept[first + 1] == (True, True)
+        else:
+            assert set(reports[first:]) == {1} and set(kept) == {(False, False)}
 
 
 def test_steering_slows_for_what_is_beside_the_path_too():
