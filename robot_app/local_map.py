@@ -189,6 +189,12 @@ class LocalMap:
         if len(self.points) > self.max_points:
             self.points = self.points[-self.max_points :]
 
+    def drop_guesses(self, sensor: str) -> None:
+        """Drop ``sensor``'s points of unknown range (zones it marked as deviating, put
+        where their rays meet the floor): called when the sensor is released, no longer
+        deviating, so its guesses of where the deviation was go with it."""
+        self.points = [p for p in self.points if not (p.sensor == sensor and p.kind == UNKNOWN)]
+
     def live(self, now_s: float) -> list[MapPoint]:
         """The points still remembered at ``now_s``."""
         return [p for p in self.points if now_s - p.t_s < self._life(p)]

@@ -28,6 +28,9 @@ How it decides:
   near edges plus the stop gap) is kept up to ``map_unseen_s``: beside the robot after
   a turn, or under the near edge of the view once it is close, no sensor sees it again,
   and in view a small object at the detection limit is missed in some frames.
+  A sensor's points of unknown range (zones marked, put where their rays meet the floor)
+  go when it is released: they were guesses of where its deviation was (after a false
+  block on wood they turned the robot a second time).
   (The map can also drop the older points inside a sensor's view at each of its frames,
   ``CLEAR_VIEW``; off: small objects the detector sees only now and then were dropped
   while still there.)
@@ -415,7 +418,10 @@ class Policy:
         self._advance(det.t_s, pose)
         self.latest[det.sensor] = det
         blocker = self._blockers[det.sensor]
+        was_blocked = blocker.blocked
         blocker.update(det)
+        if was_blocked and not blocker.blocked:
+            self.map.drop_guesses(det.sensor)
         if blocker.blocked and (det.is_deviation or det.located):
             self.map.observe(det.t_s, self.pose, self.points_of(det), self._view_of(det.sensor))
         else:

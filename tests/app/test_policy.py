@@ -495,3 +495,27 @@ def test_beside_the_centre_line_a_point_counts_up_to_lateral_m_nearer_it():
     p.map.points = [MapPoint(0.18, 0.16, OBJECT, t_s=0.0)]
     # under the stop gap (the robot stops and turns), where the point's own place is not
     assert p.lanes(0.0)[0][0] < CFG.stop_gap_m < 0.18 - math.sqrt(r * r - 0.16**2)
+
+
+def test_a_released_sensor_takes_its_guesses_of_unknown_range_with_it():
+    """A sensor blocked by frames that deviate with no range read puts its marked zones
+    where their rays meet the floor (``unknown``); once its clear frames release it,
+    those guesses go, while what another sensor located stays (the range was read)."""
+    zp = np.zeros(9)
+    zp[4] = 0.99
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    pose = (0.0, 0.0, 0.0)
+    ball = located_at(MOUNTS[0], [4], [0.3])
+    t = 0.0
+    for _ in range(CFG.enter_k):
+        p.step(det("centre", t, True, zp), pose=pose)
+        p.step(det("right", t + 0.01, True, HOT, ball), pose=pose)
+        t += 0.1
+    assert p.is_blocked("centre") and p.is_blocked("right")
+    kinds = {(q.sensor, q.kind) for q in p.map.points}
+    assert kinds == {("centre", "unknown"), ("right", "object")}
+    for _ in range(CFG.clear_m):
+        p.step(det("centre", t), pose=pose)
+        t += 0.1
+    assert not p.is_blocked("centre")
+    assert {(q.sensor, q.kind) for q in p.map.points} == {("right", "object")}
