@@ -102,7 +102,6 @@ def test_a_spot_reported_once_is_not_kept_near_the_robot():
     turning beside nothing. CONFIRMED (two) reports within CONFIRM_M: kept."""
     from robot_app.local_map import CONFIRM_M, CONFIRMED
 
-    view = View((0.16, 0.0), 0.0, 16.8, 0.18, 0.49)
     pose = (0.0, 0.0, 0.0)
     once = LocalMap(object_s=3.0, unseen_s=20.0, near_m=0.4)
     once.observe(0.0, pose, [MapPoint(0.17, 0.0, "object")])
