@@ -40,6 +40,7 @@ from robot_app.config import AppConfig
 from robot_app.cruise_stretch import CRUISE_SHARE, RETRIES, STRAIGHT_RADPS, CruiseStretch
 from robot_app.floor_change import FARTHER, FloorGeometry
 from robot_app.floor_union import MAX_FLOORS, FloorUnion
+from robot_app.local_map import wrap_rad
 from robot_app.policy import Policy
 from robot_app.ramp import SpeedRamp
 from robot_app.records import Command, Decision, Detection, Event
@@ -440,8 +441,7 @@ class Core:
             return self._cal_weave.heading
         if self._cal_pose0 is None:
             self._cal_pose0 = float(p[2])
-        d = float(p[2]) - self._cal_pose0
-        return (d + math.pi) % (2.0 * math.pi) - math.pi
+        return wrap_rad(float(p[2]) - self._cal_pose0)
 
     def calibration_frames(self) -> dict[str, list[Frame]]:
         """This floor's frames (fitted and validation), plus any earlier floors'

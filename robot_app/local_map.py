@@ -100,6 +100,11 @@ def to_odom(pose: tuple[float, float, float], x: float, y: float) -> tuple[float
     return px + c * x - s * y, py + s * x + c * y
 
 
+def wrap_rad(a: float) -> float:
+    """An angle (rad) brought into [-pi, pi)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
 def to_robot(pose: tuple[float, float, float], x: np.ndarray, y: np.ndarray):
     px, py, th = pose
     c, s = math.cos(th), math.sin(th)

@@ -79,7 +79,7 @@ import numpy as np
 from drivers.tmf8820.zones import zone_centres_deg
 from robot_app.config import PolicyConfig
 from robot_app.evidence import SequentialBlocker, alarm_frames, frames_to_block
-from robot_app.local_map import CONFIRMED, LocalMap, MapPoint, View, to_robot
+from robot_app.local_map import CONFIRMED, UNKNOWN, LocalMap, MapPoint, View, to_robot, wrap_rad
 from robot_app.records import Command, Detection
 
 LEFT, CENTRE, RIGHT = "left", "centre", "right"
@@ -387,7 +387,7 @@ class Policy:
         for z in self._marked(np.asarray(det.zone_probability)) if guess else ():
             if int(z) not in loc:
                 zones.append(int(z))
-                kinds.append("unknown")
+                kinds.append(UNKNOWN)
                 ranges.append(float(self._floor_r[det.sensor][z]))
                 sig.append(float("nan"))
         if not zones:
@@ -462,7 +462,7 @@ class Policy:
         pts = [
             p
             for p in self.map.live(now)
-            if p.seen >= CONFIRMED and not (located and p.kind == "unknown")
+            if p.seen >= CONFIRMED and not (located and p.kind == UNKNOWN)
         ]
         if not pts:
             return False
@@ -497,7 +497,7 @@ class Policy:
         if self._heading is None:
             return 0.0
         d = self.pose[2] + turn_rad - self._heading
-        return abs((d + math.pi) % (2 * math.pi) - math.pi)
+        return abs(wrap_rad(d))
 
     def _pick_turn(self, now: float) -> float:
         """+1 (left) or -1 (right): the side that frees the path with the smaller turn,
@@ -554,8 +554,7 @@ class Policy:
         lanes are clear (0 with anything in them)."""
         if self._heading is None or beside or gaps.size:
             return 0.0
-        d = self.pose[2] - self._heading
-        d = (d + math.pi) % (2 * math.pi) - math.pi
+        d = wrap_rad(self.pose[2] - self._heading)
         lim = self.cfg.heading_radps
         return float(min(lim, max(-lim, -2.0 * d)))
 
