@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout's code and tests
+
 from robot_app.config import DetectorConfig
 from robot_app.detection import zone_trims_for_range
 from robot_app.floor_change import FloorGeometry

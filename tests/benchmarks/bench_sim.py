@@ -29,9 +29,13 @@ frame-to-frame spread driving on carpet adds against the scale of the amplitudes
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout's code and tests
 import pymunk
 
 from sim import zones

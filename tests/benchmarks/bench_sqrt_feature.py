@@ -24,9 +24,13 @@ per-frame one. A benchmark, not a test; run from the repository root:
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # this checkout's code and tests
 
 from robot_app.config import DetectorConfig
 from robot_app.detection.surface_model import SurfaceModel
