@@ -7,7 +7,12 @@ JSON capture file (``dist_to_plane`` captures: planes within ``--band`` of
 
 ``--all`` regenerates the committed report: the three simulated datasets (seed
 ``--seed``) into a temporary directory, each evaluated, one report; the forward study's
-time (dataset and eval) is measured and written into it.
+time (dataset and eval) is measured and written into it. With ``--seeds N`` it does that
+for seeds ``--seed`` .. ``--seed + N - 1``: the tables and plots are the first seed's, the
+"where they disagree" sentences quote the seeds' means, and a section gives every
+headline figure's mean, spread and per-seed values and how many seeds each of the paper's
+conclusions holds on (also in ``seeds.json``). ``--baseline FILE`` adds one earlier run's
+``metrics.json`` (e.g. another emulator's) as a column.
 """
 
 from __future__ import annotations
@@ -47,6 +52,15 @@ def add_parser(sub) -> None:
     p.add_argument("--out", type=Path, required=True, help="report directory")
     p.add_argument("--all", action="store_true", help="generate and evaluate all three datasets")
     p.add_argument("--seed", type=int, default=0, help="--all: dataset seed (0)")
+    p.add_argument(
+        "--seeds", type=int, default=1, help="--all: how many dataset seeds, from --seed (1)"
+    )
+    p.add_argument(
+        "--baseline",
+        type=Path,
+        default=None,
+        help="--all: an earlier run's metrics.json, shown beside the seeds' figures",
+    )
     p.add_argument("--rays", type=int, default=256, help="--all: emulator rays per zone (256)")
     p.add_argument(
         "--repeats", type=int, default=100, help="fitting-samples repeats (100; 0: skip)"
@@ -73,14 +87,14 @@ def _clean(x):
     return x
 
 
-def _write(out: Path, metrics: dict, header: str) -> None:
+def _write(out: Path, metrics: dict, header: str, **extra) -> None:
     from robot_app.evaluation.plots import write_plots  # matplotlib: only here
     from robot_app.evaluation.report import report_md
 
     out.mkdir(parents=True, exist_ok=True)
     plots = {kind: write_plots(kind, sec, out) for kind, sec in metrics.items()}
     (out / "metrics.json").write_text(json.dumps(_clean(metrics), indent=1) + "\n")
-    (out / "report.md").write_text(report_md(metrics, plots, header))
+    (out / "report.md").write_text(report_md(metrics, plots, header, **extra))
 
 
 def _header(title: str, lines: list[str]) -> str:
@@ -92,6 +106,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError("give either a DATASET or --all")
     check_flags(args)
     common.check_min("--repeats", args.repeats, 0)
+    common.check_min("--seeds", args.seeds, 1)
+    if not args.all and (args.seeds != 1 or args.baseline is not None):
+        raise ConfigError("--seeds and --baseline go with --all")
+    baseline = _load_baseline(args.baseline) if args.baseline is not None else None
     if args.verbose == 0:
         # the study fits small models on purpose (15 frames, the fitting-samples curve);
         # their "is_deviation can never fire" warnings would bury the progress bar
@@ -115,29 +133,53 @@ def run(args: argparse.Namespace) -> int:
         _write(args.out, {kind: sec}, header)
         _summary(args.out, {kind: sec})
         return 0
-    return _run_all(args, bar)
+    return _run_all(args, bar, baseline)
 
 
-def _run_all(args: argparse.Namespace, bar: ProgressBar) -> int:
+def _load_baseline(path: Path) -> dict:
+    """An earlier run's ``metrics.json``: a dict of dataset kinds, each with its AUROCs."""
+    try:
+        m = json.loads(path.read_text())
+    except OSError as e:
+        raise ConfigError(f"--baseline {path}: cannot read it ({e.strerror or e})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ConfigError(f"--baseline {path}: not JSON ({e})") from None
+    if not isinstance(m, dict) or not any(
+        isinstance(v, dict) and isinstance(v.get("auroc"), dict) for v in m.values()
+    ):
+        raise ConfigError(
+            f"--baseline {path}: not an eval metrics.json (no dataset with an 'auroc')"
+        )
+    return m
+
+
+def _run_all(args: argparse.Namespace, bar: ProgressBar, baseline: dict | None = None) -> int:
     from robot_app.commands.dataset import make
+    from robot_app.evaluation import seeds as over_seeds
     from robot_app.evaluation.run import evaluate
 
-    metrics, timing = {}, {}
+    per_seed, timing = [], {}
+    seeds = list(range(args.seed, args.seed + args.seeds))
     load = os.getloadavg()
     # before anything is written: the report's own files must not mark the checkout modified
     checkout = git_commit(Path(robot_app.__file__).resolve().parent.parent)
     args.workers = n_workers(args.workers)
     with tempfile.TemporaryDirectory(prefix="robot-app-eval-") as tmp:
-        for kind in KINDS:
-            path = Path(tmp) / kind
-            _, t_data = make(kind, path, args.seed, args.rays, args.workers)
-            t0 = time.perf_counter()
-            ds = load_dataset(path)
-            metrics[kind] = evaluate(ds, repeats=args.repeats, workers=args.workers, progress=bar)
-            metrics[kind]["source"] = (
-                f"robot-app dataset {kind} --seed {args.seed} --rays {args.rays}"
-            )
-            timing[kind] = (t_data, time.perf_counter() - t0)
+        for seed in seeds:
+            if len(seeds) > 1:
+                print(f"seed {seed} ({seeds.index(seed) + 1} of {len(seeds)})", file=sys.stderr)
+            m = {}
+            for kind in KINDS:
+                path = Path(tmp) / f"{kind}-{seed}"
+                _, t_data = make(kind, path, seed, args.rays, args.workers)
+                t0 = time.perf_counter()
+                ds = load_dataset(path)
+                m[kind] = evaluate(ds, repeats=args.repeats, workers=args.workers, progress=bar)
+                m[kind]["source"] = f"robot-app dataset {kind} --seed {seed} --rays {args.rays}"
+                if seed == seeds[0]:
+                    timing[kind] = (t_data, time.perf_counter() - t0)
+            per_seed.append(m)
+    metrics = per_seed[0]
     fw_data, fw_eval = timing["forward"]
     total = fw_data + fw_eval
     verdict = "within" if total < FORWARD_BUDGET_S else "OVER"
@@ -145,13 +187,16 @@ def _run_all(args: argparse.Namespace, bar: ProgressBar) -> int:
         "Reproducing the paper's experiments in simulation",
         [
             f"Regenerate: `python -m robot_app.cli eval --all --out {args.out} --seed "
-            f"{args.seed} --rays {args.rays} --repeats {args.repeats}` (about "
-            f"{sum(a + b for a, b in timing.values()) / 60:.0f} min on this machine).",
+            f"{args.seed} --seeds {args.seeds} --rays {args.rays} --repeats {args.repeats}"
+            + (f" --baseline {args.baseline}" if baseline is not None else "")
+            + f"` (about {len(seeds) * sum(a + b for a, b in timing.values()) / 60:.0f} min "
+            "on this machine).",
             f"Emulator: commit `{emulator_commit()}` of `sim/`; the checkout: "
             f"`{checkout}`; generated "
             f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC on "
             f"{platform.python_implementation()} {platform.python_version()}.",
-            f"Forward-facing study: dataset {fw_data:.1f} s + eval {fw_eval:.1f} s = "
+            f"Forward-facing study (seed {seeds[0]}): dataset {fw_data:.1f} s + eval "
+            f"{fw_eval:.1f} s = "
             f"{total:.1f} s ({verdict} the {FORWARD_BUDGET_S:.0f} s budget), with "
             f"{args.workers} worker process(es) on {os.cpu_count()} cores shared "
             f"with other jobs (load average {load[0]:.1f} before, {os.getloadavg()[0]:.1f} "
@@ -165,13 +210,38 @@ def _run_all(args: argparse.Namespace, bar: ProgressBar) -> int:
             "Each cell reads `ours (paper)`.",
         ],
     )
+    if baseline is not None:
+        header += f"- Baseline column: `{args.baseline}`, {_baseline_source(baseline)}.\n"
     for kind, (a, b) in timing.items():
         metrics[kind]["timing_s"]["dataset"] = a
         metrics[kind]["timing_s"]["eval"] = b
-    _write(args.out, metrics, header)
+    extra = {}
+    if len(seeds) > 1 or baseline is not None:
+        extra = {
+            "notes_metrics": over_seeds.mean_metrics(per_seed),
+            "notes_label": f"means over {len(seeds)} seeds" if len(seeds) > 1 else None,
+            "seeds_section": over_seeds.seeds_md(per_seed, seeds, baseline),
+        }
+        args.out.mkdir(parents=True, exist_ok=True)
+        record = {
+            "seeds": seeds,
+            "per_seed": [over_seeds.headline(m) for m in per_seed],
+            "summary": over_seeds.summary(per_seed),
+            "conclusions": over_seeds.conclusions(per_seed),
+        }
+        (args.out / "seeds.json").write_text(json.dumps(_clean(record), indent=1) + "\n")
+    _write(args.out, metrics, header, **extra)
     _summary(args.out, metrics)
     print(f"forward study: {total:.1f} s (dataset {fw_data:.1f} s, eval {fw_eval:.1f} s)")
     return 0
+
+
+def _baseline_source(m: dict) -> str:
+    meta = next((v.get("meta", {}) for v in m.values() if isinstance(v, dict)), {})
+    parts = [f"seed {meta['seed']}" if "seed" in meta else None]
+    if meta.get("emulator_commit"):
+        parts.append(f"emulator `{meta['emulator_commit']}`")
+    return ", ".join(p for p in parts if p) or "no provenance recorded"
 
 
 def _summary(out: Path, metrics: dict) -> None:

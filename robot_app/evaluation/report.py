@@ -210,7 +210,7 @@ def disagreements(metrics: dict) -> list[str]:
         nc = fw["n_components"]["histogram"]
         if nc != paper.N_COMPONENTS["forward"]:
             notes.append(
-                f"AIC chose {nc} components on the forward set (paper: "
+                f"AIC chose {nc:g} components on the forward set (paper: "
                 f"{paper.N_COMPONENTS['forward']})."
             )
     cl = metrics.get("cliff", {}).get("cliff")
@@ -259,7 +259,7 @@ def disagreements(metrics: dict) -> list[str]:
         notes.append(
             f"**Top-down.** AUROC histograms {td['auroc']['histogram']:.2f}, peaks "
             f"{td['auroc']['peaks']:.2f}, distances {td['auroc']['distances']:.2f}; the "
-            f"paper gives curves only. AIC chose {td['n_components']['histogram']} "
+            f"paper gives curves only. AIC chose {td['n_components']['histogram']:g} "
             f"components (paper {paper.N_COMPONENTS['topdown']})."
         )
         if td["auroc"]["histogram"] > 0.92 + GAP:
@@ -273,18 +273,38 @@ def disagreements(metrics: dict) -> list[str]:
     return notes
 
 
-def report_md(metrics: dict, plots: dict[str, dict[str, str]], header: str) -> str:
+def report_md(
+    metrics: dict,
+    plots: dict[str, dict[str, str]],
+    header: str,
+    *,
+    notes_metrics: dict | None = None,
+    notes_label: str | None = None,
+    seeds_section: str | None = None,
+) -> str:
+    """The report: ``header``, where it disagrees with the paper (from ``notes_metrics``,
+    e.g. the means over seeds, else ``metrics``; ``notes_label`` says which), the
+    ``seeds_section`` if given, then one section per dataset of ``metrics``."""
     parts = [header]
-    notes = disagreements(metrics)
+    notes = disagreements(notes_metrics if notes_metrics is not None else metrics)
     if notes:
         parts.append("## Where the simulation and the paper disagree, and why it may be\n")
         parts.append(
             "Suggested reasons, not established ones. The emulator is calibrated on real "
             "captures of a white plane square to the sensor (never on the paper's tables); "
-            "the floors, objects and grazing views here are extrapolations of it.\n"
+            "the floors, objects and grazing views here are extrapolations of it."
+            + (
+                f" The figures in this list are {notes_label}; their spread is in the next "
+                "section, the tables after it are the first seed's."
+                if notes_label
+                else ""
+            )
+            + "\n"
         )
         parts += [f"- {n}" for n in notes]
         parts.append("")
+    if seeds_section:
+        parts.append(seeds_section)
     for kind, sec in metrics.items():
         parts.append(section_md(kind, sec, plots.get(kind, {})))
     return "\n".join(parts).rstrip() + "\n"

@@ -79,7 +79,7 @@ def test_eval_all_generates_every_dataset_and_one_report(tmp_path, capsys):
         "(0.84)",
         "which column",
         "Emulator: commit",
-        "Forward-facing study: dataset",
+        "Forward-facing study (seed 0): dataset",
         "Where the simulation and the paper disagree",
         "Cliff range",
     ):
@@ -92,6 +92,47 @@ def test_eval_all_generates_every_dataset_and_one_report(tmp_path, capsys):
     ):
         assert (out / f"{png}.png").stat().st_size > 1000
     assert "forward study:" in capsys.readouterr().out
+    assert not (out / "seeds.json").exists()  # one seed: no seeds section
+
+
+@pytest.mark.slow
+def test_eval_all_over_two_seeds_with_a_baseline(tmp_path):
+    base, out = tmp_path / "base", tmp_path / "rep"
+    args = ["eval", "--all", "--rays", "16", "--repeats", "0", "--workers", "2"]
+    assert main([*args, "--out", str(base), "--seed", "7"]) == 0
+    baseline = base / "metrics.json"
+    assert main([*args, "--out", str(out), "--seeds", "2", "--baseline", str(baseline)]) == 0
+    rec = json.loads((out / "seeds.json").read_text())
+    assert rec["seeds"] == [0, 1] and len(rec["per_seed"]) == 2
+    first = json.loads((out / "metrics.json").read_text())  # the tables: the first seed's
+    assert first["forward"]["source"].endswith("--seed 0 --rays 16")
+    assert rec["per_seed"][0]["Table I overall AUROC, histograms"] == pytest.approx(
+        first["forward"]["auroc"]["histogram"], abs=1e-12
+    )
+    s = rec["summary"]["Table I overall AUROC, histograms"]
+    assert s["n"] == 2 and s["min"] <= s["mean"] <= s["max"]
+    report = (out / "report.md").read_text()
+    assert "## Over 2 dataset seeds (0, 1)" in report and "means over 2 seeds" in report
+    assert "Baseline run" in report and "seed 7" in report
+    assert all(c["of"] == 2 for c in rec["conclusions"])
+
+
+def test_eval_seeds_and_baseline_errors_name_what_is_wrong(tmp_path, capsys):
+    out = tmp_path / "x"
+    assert main(["eval", str(plane_sweep_path()), "--out", str(out), "--seeds", "2"]) == 2
+    assert "--seeds and --baseline go with --all" in capsys.readouterr().err
+    assert main(["eval", "--all", "--out", str(out), "--seeds", "0"]) == 2
+    assert "--seeds" in capsys.readouterr().err
+    bad = tmp_path / "m.json"
+    bad.write_text("{not json")
+    assert main(["eval", "--all", "--out", str(out), "--baseline", str(bad)]) == 2
+    assert "m.json" in capsys.readouterr().err
+    bad.write_text(json.dumps({"forward": {"n": 1}}))
+    assert main(["eval", "--all", "--out", str(out), "--baseline", str(bad)]) == 2
+    assert "not an eval metrics.json" in capsys.readouterr().err
+    assert main(["eval", "--all", "--out", str(out), "--baseline", str(tmp_path / "no")]) == 2
+    assert "cannot read" in capsys.readouterr().err
+    assert not out.exists()  # nothing was run or written
 
 
 def test_eval_on_the_lab_plane_sweep_and_bad_arguments(tmp_path):
