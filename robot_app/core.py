@@ -38,6 +38,7 @@ from robot_app.calibration_speed import CalibrationSpeed
 from robot_app.calibration_weave import BACK_RAD, GUARD_FRAMES, CalibrationWeave
 from robot_app.config import AppConfig
 from robot_app.cruise_stretch import CRUISE_SHARE, RETRIES, STRAIGHT_RADPS, CruiseStretch
+from robot_app.detection.locate import OBJECT
 from robot_app.floor_change import FARTHER, FloorGeometry
 from robot_app.floor_union import MAX_FLOORS, FloorUnion
 from robot_app.local_map import wrap_rad
@@ -65,6 +66,28 @@ LEARN_COOLDOWN_S = 10.0  # after a refusal, that long before trying to learn aga
 FIT_FROM_MPS = 0.01
 COVER_FRAMES = 2  # at the end of the drive onto it, a new floor still deviates in this
 # many of a sensor's last five frames
+
+
+def _located_ahead(model: SensorDetector, fit: list[Frame], held: list[Frame]) -> str:
+    """Why a new floor's validation frames ``held`` hold something ahead that its fit
+    frames did not: at least half of them locate a deviation against the new floor's own
+    template (``SensorDetector.located_in``: an earlier or a missing return), more than
+    twice the share of the fit frames that do; '' when not (a model too tight for the
+    floor's variety: more frames of it help). The last frames of the drive onto a floor
+    are the ones that look farthest ahead: a 1.2 cm cap 0.45 m ahead, invisible to the
+    floor's geometry, is located in every one of them (the shipped ``floors`` world,
+    seed 2, 256 rays: the drive went on, the refit took it in, and the robot ran it over)."""
+    hits = [f for f in held if model.located_in(f)]
+    share_fit = sum(bool(model.located_in(f)) for f in fit) / max(len(fit), 1)
+    if 2 * len(hits) < len(held) or len(hits) / max(len(held), 1) <= 2 * share_fit:
+        return ""
+    first = model.located_in(hits[0])[0]
+    kind = "an earlier" if first.kind == OBJECT else "a missing"
+    return (
+        f"{len(hits)} of its last {len(held)} frames locate {kind} "
+        f"return, first at {first.range_m:.2f} m (zone {first.zone}, {hits[0].t_s:.2f} s), "
+        f"{share_fit:.0%} of the frames before"
+    )
 
 
 class _Learning:
@@ -717,7 +740,7 @@ class Core:
             )
         except ModelError as err:
             return self._learn_failed(t_s, f"the new floor's models could not be fitted: {err}")
-        bad = []
+        bad, ahead = [], []
         for name, d in new.items():
             res = validate_detector(
                 d, held[name], alarm_frames=self.policy.alarm_frames,
@@ -725,6 +748,15 @@ class Core:
             )
             if not res.ok:
                 bad.append(f"{name}: {res.why()}")
+                if why := _located_ahead(d, fit_part[name], held[name]):
+                    ahead.append(f"{name}: {why}")
+        if ahead:
+            # the last frames hold a deviation the new floor's first frames did not:
+            # something ahead on it (an object, an edge) that driving on would both
+            # absorb into its model and drive into
+            return self._learn_failed(
+                t_s, "something ahead in the new floor's last frames (" + "; ".join(ahead) + ")"
+            )
         if bad and lr.needed + LEARN_VALIDATION <= LEARN_MAX_FRAMES:
             lr.needed += LEARN_VALIDATION
             self.learning = lr

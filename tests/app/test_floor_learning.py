@@ -232,3 +232,24 @@ def test_the_robot_path_on_the_pty_fakes_uses_the_same_rules(tmp_path):  # defau
     )
     rep = run_replay(Path(s["log_dir"]), log_dir=str(tmp_path / "replays"))
     assert rep["check"], rep["check_message"]
+
+
+@pytest.mark.slow
+def test_an_object_ahead_while_learning_a_floor_ends_the_learning(tmp_path):
+    """The shipped floors world, seed 2, at the emulator's default 256 rays: on the drive
+    onto the solid carpet the new floor's model failed twice on its last frames, which
+    located a 1.2 cm bottle cap 0.45 m ahead; the core drove on, refitted on frames that
+    held the cap and ran it over (57.6 s). Now the learning ends there and the robot
+    keeps clear."""
+    s = run_sim(
+        _learning_config(),
+        world_path=ROOT / "configs/worlds/floors.yaml",
+        seed=2,
+        duration_s=70.0,
+        log_dir=str(tmp_path / "logs"),
+        rays_per_zone=256,
+    )
+    assert not _incidents(s), _incidents(s)
+    events = read_events(Path(s["log_dir"]))
+    ended = [e.message for e in events if "something ahead in the new floor" in e.message]
+    assert ended and "locate an earlier return" in ended[0], ended
