@@ -77,15 +77,17 @@ def _located_ahead(model: SensorDetector, fit: list[Frame], held: list[Frame]) -
     are the ones that look farthest ahead: a 1.2 cm cap 0.45 m ahead, invisible to the
     floor's geometry, is located in every one of them (the shipped ``floors`` world,
     seed 2, 256 rays: the drive went on, the refit took it in, and the robot ran it over)."""
-    hits = [f for f in held if model.located_in(f)]
-    share_fit = sum(bool(model.located_in(f)) for f in fit) / max(len(fit), 1)
-    if 2 * len(hits) < len(held) or len(hits) / max(len(held), 1) <= 2 * share_fit:
+    hits = [(f, loc) for f in held if (loc := model.located_in(f))]
+    if 2 * len(hits) < len(held):
         return ""
-    first = model.located_in(hits[0])[0]
+    share_fit = sum(bool(model.located_in(f)) for f in fit) / max(len(fit), 1)
+    if len(hits) / len(held) <= 2 * share_fit:
+        return ""
+    frame, (first, *_) = hits[0]
     kind = "an earlier" if first.kind == OBJECT else "a missing"
     return (
         f"{len(hits)} of its last {len(held)} frames locate {kind} "
-        f"return, first at {first.range_m:.2f} m (zone {first.zone}, {hits[0].t_s:.2f} s), "
+        f"return, first at {first.range_m:.2f} m (zone {first.zone}, {frame.t_s:.2f} s), "
         f"{share_fit:.0%} of the frames before"
     )
 

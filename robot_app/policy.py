@@ -79,7 +79,16 @@ import numpy as np
 from drivers.tmf8820.zones import zone_centres_deg
 from robot_app.config import PolicyConfig
 from robot_app.evidence import SequentialBlocker, alarm_frames, frames_to_block
-from robot_app.local_map import CONFIRMED, UNKNOWN, LocalMap, MapPoint, View, to_robot, wrap_rad
+from robot_app.local_map import (
+    CONFIRMED,
+    MISSING,
+    UNKNOWN,
+    LocalMap,
+    MapPoint,
+    View,
+    to_robot,
+    wrap_rad,
+)
 from robot_app.records import Command, Detection
 
 LEFT, CENTRE, RIGHT = "left", "centre", "right"
@@ -443,7 +452,7 @@ class Policy:
         # a 0.07 m gap at ~0.01 m: touched twice in 49 shipped-world runs, none with this)
         side = np.maximum(np.abs(y) - LATERAL_M, 0.0)
         edge = np.sqrt(np.maximum(r * r - side * side, 0.0))
-        gap = x - edge - np.where(np.array(kinds) == "missing", cfg.missing_margin_m, 0.0)
+        gap = x - edge - np.where(np.array(kinds) == MISSING, cfg.missing_margin_m, 0.0)
         ahead = x > -r
         stop_lane = ahead & (np.abs(y) <= r + cfg.stop_margin_m)
         slow_lane = (
@@ -525,7 +534,7 @@ class Policy:
             return None
         # a missing return: the edge lies up to missing_margin_m before it (as in the lanes)
         clear = cfg.robot_radius_m + cfg.stop_margin_m + STEER_MARGIN_M + np.where(
-            np.array(kinds) == "missing", cfg.missing_margin_m, 0.0
+            np.array(kinds) == MISSING, cfg.missing_margin_m, 0.0
         )
         length = np.linspace(0.0, STEER_HORIZON_M, 19)[1:]
         d0 = np.hypot(x, y)

@@ -87,13 +87,17 @@ def _clean(x):
     return x
 
 
-def _write(out: Path, metrics: dict, header: str, **extra) -> None:
+def _write(out: Path, metrics: dict, header: str, seeds: dict | None = None, **extra) -> None:
+    """``metrics.json``, the plots, ``report.md`` (``extra``: ``report_md``'s keywords)
+    and, given ``seeds`` (``evaluation.seeds.record``), ``seeds.json``."""
     from robot_app.evaluation.plots import write_plots  # matplotlib: only here
     from robot_app.evaluation.report import report_md
 
     out.mkdir(parents=True, exist_ok=True)
     plots = {kind: write_plots(kind, sec, out) for kind, sec in metrics.items()}
     (out / "metrics.json").write_text(json.dumps(_clean(metrics), indent=1) + "\n")
+    if seeds is not None:
+        (out / "seeds.json").write_text(json.dumps(_clean(seeds), indent=1) + "\n")
     (out / "report.md").write_text(report_md(metrics, plots, header, **extra))
 
 
@@ -165,9 +169,9 @@ def _run_all(args: argparse.Namespace, bar: ProgressBar, baseline: dict | None =
     checkout = git_commit(Path(robot_app.__file__).resolve().parent.parent)
     args.workers = n_workers(args.workers)
     with tempfile.TemporaryDirectory(prefix="robot-app-eval-") as tmp:
-        for seed in seeds:
+        for i, seed in enumerate(seeds, 1):
             if len(seeds) > 1:
-                print(f"seed {seed} ({seeds.index(seed) + 1} of {len(seeds)})", file=sys.stderr)
+                print(f"seed {seed} ({i} of {len(seeds)})", file=sys.stderr)
             m = {}
             for kind in KINDS:
                 path = Path(tmp) / f"{kind}-{seed}"
@@ -215,22 +219,18 @@ def _run_all(args: argparse.Namespace, bar: ProgressBar, baseline: dict | None =
     for kind, (a, b) in timing.items():
         metrics[kind]["timing_s"]["dataset"] = a
         metrics[kind]["timing_s"]["eval"] = b
-    extra = {}
     if len(seeds) > 1 or baseline is not None:
-        extra = {
-            "notes_metrics": over_seeds.mean_metrics(per_seed),
-            "notes_label": f"means over {len(seeds)} seeds" if len(seeds) > 1 else None,
-            "seeds_section": over_seeds.seeds_md(per_seed, seeds, baseline),
-        }
-        args.out.mkdir(parents=True, exist_ok=True)
-        record = {
-            "seeds": seeds,
-            "per_seed": [over_seeds.headline(m) for m in per_seed],
-            "summary": over_seeds.summary(per_seed),
-            "conclusions": over_seeds.conclusions(per_seed),
-        }
-        (args.out / "seeds.json").write_text(json.dumps(_clean(record), indent=1) + "\n")
-    _write(args.out, metrics, header, **extra)
+        _write(
+            args.out,
+            metrics,
+            header,
+            seeds=over_seeds.record(per_seed, seeds),
+            notes_metrics=over_seeds.mean_metrics(per_seed),
+            notes_label=f"means over {len(seeds)} seeds" if len(seeds) > 1 else None,
+            seeds_section=over_seeds.seeds_md(per_seed, seeds, baseline),
+        )
+    else:
+        _write(args.out, metrics, header)
     _summary(args.out, metrics)
     print(f"forward study: {total:.1f} s (dataset {fw_data:.1f} s, eval {fw_eval:.1f} s)")
     return 0

@@ -149,6 +149,17 @@ def summary(per_seed: list[dict]) -> dict[str, dict]:
     return out
 
 
+def record(per_seed: list[dict], seeds: list[int]) -> dict:
+    """What ``seeds.json`` holds: the seeds, each one's headline figures, their summary
+    and the claims' tally."""
+    return {
+        "seeds": list(seeds),
+        "per_seed": [headline(m) for m in per_seed],
+        "summary": summary(per_seed),
+        "conclusions": conclusions(per_seed),
+    }
+
+
 def _claims() -> list[tuple[str, Callable[[dict], bool | None]]]:
     def fw(x, *p):
         return _get(x, "forward", *p)
