@@ -57,6 +57,7 @@ LEARN_VALIDATION = 10  # the last of them check the new floor's model
 # up to this many frames
 LEARN_MAX_FRAMES = 60
 LEARN_TIME_LIMIT_S = 30.0  # for the frames, after the crossing (its own time at slow_mps)
+LEARN_DEVIATING = 2  # a blocked sensor's last frames that deviate before learning starts
 LEARN_COOLDOWN_S = 10.0  # after a refusal, that long before trying to learn again
 # before a fit the robot stands still: it slows (ramped) to this speed first, then stops; a
 # stop at once from the slow speed pitches the mount forward (0.06 m/s to rest within
@@ -207,6 +208,7 @@ class Core:
         self.learning: _Learning | None = None
         self._learn_cooldown_until = -math.inf
         self._plane_like: dict[str, bool] = {}
+        self._deviating: dict[str, int] = {}  # each sensor's deviating frames in a row
         self.floors_learned = 0
         # the robot's pose for the policy's local map, called at each frame: the true pose
         # in simulation (and in its replay, the recorded one); None: the policy integrates
@@ -522,11 +524,14 @@ class Core:
             if why:
                 return Command(0.0, 0.0, "learning", f"{frame.sensor}: checking ({why[0]})")
             lr.seen(det)
-            if not lr.covers_view() and self.policy.kept_in_path(t, located=True):
+            if not lr.covers_view() and (
+                self.policy.kept_in_path(t, located=True)
+                or self.policy.kept_in_path(t, unseen=True, confirmed=False)
+            ):
                 # it left the view under the near edge before the robot got there, and
                 # histograms of several frames showed where (an earlier or a missing
-                # return, not only a deviating zone): a small thing, not a floor; the map
-                # keeps it
+                # return, not only a deviating zone), or the map keeps a spot in the path
+                # that no view contains now: a small thing, not a floor
                 return self._stop_learning(
                     t,
                     "the deviation left the view: not a floor (deviating frames of the "
@@ -557,6 +562,8 @@ class Core:
                 f"a new floor ahead: driving onto it to learn it ({lr.progress()})",
             )
         self._plane_like[frame.sensor] = not why
+        run = self._deviating.get(frame.sensor, 0)
+        self._deviating[frame.sensor] = run + 1 if det.is_deviation else 0
         if why and (det.is_deviation or self.policy.is_blocked(frame.sensor)):
             # something that is not a floor was seen: the policy's map may remember it
             # after it left the view (under the near edge), so no learning until the map
@@ -570,12 +577,17 @@ class Core:
             return cmd  # a sensor has MAX_FLOORS models (floors, and the cruise one)
         if not all(self._plane_like.get(s, False) for s in self.sensors):
             return cmd
-        if not any(self.policy.is_blocked(s) for s in self.sensors) and (
-            self.policy.kept_in_path(t)
-        ):
-            # what the robot avoids is no longer in any sensor's view, and the map keeps
-            # it there (reported by several frames, under the near edge): a floor would
-            # still be in view
+        blocked = [s for s in self.sensors if self.policy.is_blocked(s)]
+        if not blocked or any(self._deviating.get(s, 0) < LEARN_DEVIATING for s in blocked):
+            # what the robot avoids is not in a sensor's view now: only the map keeps it
+            # (under the near edge, or beside the robot after a turn), or a blocked sensor's
+            # latest frames do not all deviate (a block outlasts its deviating frames; a
+            # small object at the near edge deviates now and then, under it not at all): a
+            # new floor would still be in view, deviating in every frame
+            return cmd
+        if self.policy.kept_in_path(t, located=True, unseen=True):
+            # a spot read from histograms (an earlier or a missing return) is in the path
+            # under the near edges: not a floor
             return cmd
         slow = min(self.cfg.policy.slow_mps, self.policy.cruise_mps)
         self.learning = _Learning(

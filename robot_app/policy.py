@@ -430,7 +430,7 @@ class Policy:
         was_blocked = blocker.blocked
         blocker.update(det)
         if was_blocked and not blocker.blocked:
-            self.map.drop_guesses(det.sensor)
+            self.map.drop_guesses(det.sensor, self.pose, self._views[det.sensor])
         if blocker.blocked and (det.is_deviation or det.located):
             self.map.observe(det.t_s, self.pose, self.points_of(det), self._view_of(det.sensor))
         else:
@@ -463,19 +463,30 @@ class Policy:
         )
         return gap[stop_lane], int(slow_lane.sum())
 
-    def kept_in_path(self, now: float, *, located: bool = False) -> bool:
+    def kept_in_path(
+        self, now: float, *, located: bool = False, unseen: bool = False, confirmed: bool = True
+    ) -> bool:
         """Whether the map holds, in the stop lane ahead, a spot reported by
-        ``local_map.CONFIRMED`` frames (one it keeps near the robot; not a glimpse), with
-        ``located`` one read from a histogram (an earlier return, ``object``; a missing
-        one, ``missing``), not only a zone marked by its deviation (``unknown``)."""
+        ``local_map.CONFIRMED`` frames (one it keeps near the robot; not a glimpse; any
+        spot without ``confirmed``), with ``located`` one read from a histogram (an
+        earlier return, ``object``; a missing one, ``missing``), not only a zone marked by
+        its deviation (``unknown``); with ``unseen`` one that no sensor's view contains
+        now (under the near edges, where no frame can show that it is still there)."""
+        need = CONFIRMED if confirmed else 1
         pts = [
             p
             for p in self.map.live(now)
-            if p.seen >= CONFIRMED and not (located and p.kind == UNKNOWN)
+            if p.seen >= need and not (located and p.kind == UNKNOWN)
         ]
         if not pts:
             return False
         x, y = to_robot(self.pose, np.array([p.x_m for p in pts]), np.array([p.y_m for p in pts]))
+        if unseen:
+            z = np.array([p.z_m for p in pts])
+            seen = np.zeros(x.shape, bool)
+            for v in self._views.values():
+                seen |= v.contains(x, y, z)
+            x, y, pts = x[~seen], y[~seen], [p for p, s in zip(pts, seen, strict=True) if not s]
         gaps, _ = self._lane_gaps(x, y, [p.kind for p in pts])
         return bool(gaps.size)
 

@@ -253,3 +253,37 @@ def test_an_object_ahead_while_learning_a_floor_ends_the_learning(tmp_path):
     events = read_events(Path(s["log_dir"]))
     ended = [e.message for e in events if "something ahead in the new floor" in e.message]
     assert ended and "locate an earlier return" in ended[0], ended
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2])
+def test_a_cap_under_the_near_edge_is_not_learned_as_a_floor(tmp_path, seed):
+    """A straight approach to a 1.2 cm bottle cap 4 m ahead on white paper, at the
+    emulator's default 256 rays (``bench_reach.py``; seeds 1 and 2 touched it): the
+    centre sensor was blocked by frames that deviated with no range read; once the cap
+    was under the view's near edge its frames no longer deviated, every sensor's frame
+    was plane-like, and the floor learning started ("a plane where the floor is") and
+    drove onto the cap. Now learning waits for a blocked sensor's frames to deviate in a
+    row (a new floor in view does, a small object at the near edge now and then), and the
+    released sensor's guess under the near edge keeps the robot avoiding."""
+    doc = {
+        "name": "reach_bottle_cap",
+        "seed": seed,
+        "surface": [{"material": "white_paper", "rect": [-1.5, -1.5, 8.0, 1.5]}],
+        "robot": {"start": [-0.35, 0.0, 0]},
+        "obstacles": [{"type": "object", "kind": "bottle_cap", "at": [4.0, 0.0, 0]}],
+    }
+    world = tmp_path / "reach.yaml"
+    world.write_text(yaml.safe_dump(doc))
+    s = run_sim(
+        _learning_config(),
+        world_path=world,
+        seed=seed,
+        duration_s=40.0,
+        log_dir=str(tmp_path / "logs"),
+        rays_per_zone=256,
+        keep_decisions=True,
+    )
+    assert not _incidents(s), _incidents(s)
+    xs = [d.pose[0] for d in s["_decisions"] if d.pose is not None]
+    assert max(xs) > 3.5, f"never near the cap (x reached {max(xs):.2f} m)"

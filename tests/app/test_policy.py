@@ -497,6 +497,38 @@ def test_beside_the_centre_line_a_point_counts_up_to_lateral_m_nearer_it():
     assert p.lanes(0.0)[0][0] < CFG.stop_gap_m < 0.18 - math.sqrt(r * r - 0.16**2)
 
 
+def test_a_guess_that_passed_under_the_near_edge_outlives_the_release():
+    """The 1.2 cm cap of a straight approach (white paper, seed 1, 256 rays): the centre
+    sensor was blocked by frames that deviated with no range read; as the robot drove
+    nearer, the marked spots passed under its view's near edge, where a small object no
+    longer deviates, and the clear frames that followed released the sensor. Its guesses
+    went with the release and the robot drove onto the cap. A released sensor now drops
+    only the guesses its view still contains: the one under the near edge stays in the
+    stop lane (the robot keeps avoiding); in view, the same guess goes."""
+    zp = np.zeros(9)
+    zp[4] = 0.99
+    for moved_m, kept in ((0.25, True), (0.0, False)):
+        p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+        t = 0.0
+        for _ in range(CFG.enter_k):
+            p.step(det("centre", t, True, zp), pose=(0.0, 0.0, 0.0))
+            t += 0.1
+        assert p.is_blocked("centre")
+        (guess,) = [q for q in p.map.points if q.kind == "unknown"]
+        view = p._views["centre"]
+        pose = (moved_m, 0.0, 0.0)
+        assert bool(view.contains(guess.x_m - moved_m, guess.y_m)) is not kept
+        for _ in range(CFG.clear_m):
+            p.step(det("centre", t), pose=pose)
+            t += 0.1
+        assert not p.is_blocked("centre")
+        assert (guess in p.map.points) is kept
+        gaps, _ = p.lanes(t)
+        assert (gaps.size > 0) is kept
+        if kept:
+            assert p.step(det("centre", t), pose=pose).state == "avoiding"
+
+
 def test_a_released_sensor_takes_its_guesses_of_unknown_range_with_it():
     """A sensor blocked by frames that deviate with no range read puts its marked zones
     where their rays meet the floor (``unknown``); once its clear frames release it,
