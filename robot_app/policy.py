@@ -56,7 +56,9 @@ How it decides:
   kept until the stop lane is clear by ``RELEASE_GAP_M`` more than the stop gap. An
   in-place turn lasts at most ``max_turn_s``; then the robot backs off straight for
   ``backoff_s`` and picks the freer side again (boxed in), unless the map remembers
-  something in the lane behind it (seen before it turned): then it keeps turning.
+  something in the lane behind it (seen before it turned): then it keeps turning, up to
+  a whole turn (at ``turn_radps``), and then stops ("boxed in ... stopped") until the
+  path clears: spinning on sees nothing new (the corner of four floors it cannot learn).
 - **Going places.** The robot keeps a preferred heading: its heading when it first
   drives (less what the calibration's weave turned it, ``start_heading``), and again
   whenever an avoidance left it more than 90 deg from it (that way is blocked). With
@@ -628,6 +630,16 @@ class Policy:
                 self._backoff_until = now + cfg.backoff_s
                 self._turn_since = None
                 return Command(-cfg.backoff_mps, 0.0, "avoiding", "boxed in: backing off")
+            elif now - self._turn_since >= max(cfg.max_turn_s, 2 * math.pi / cfg.turn_radps):
+                # a whole turn in place has not freed the path and the robot cannot back
+                # off: it stops (spinning on would not free it) until the path clears
+                return Command(
+                    0.0,
+                    0.0,
+                    "avoiding",
+                    f"boxed in: in the path {float(gaps.min()):.2f} m ahead after a whole "
+                    "turn, and behind: stopped",
+                )
             side = "left" if self._turn > 0 else "right"
             return Command(
                 0.0,

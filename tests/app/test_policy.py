@@ -438,6 +438,35 @@ def test_boxed_in_it_does_not_back_into_what_it_saw_before_it_turned():
     assert all(c.v_mps == 0.0 and c.omega_radps != 0.0 for c in cmds[1:])
 
 
+def test_boxed_in_front_and_behind_it_stops_after_a_whole_turn():
+    """The floor-changes benchmark's seed 0 at 256 rays: at a corner of four floors every
+    way deviated, the lane behind held what it saw before it turned, and it turned in
+    place for 213 s. Now, after a whole turn at ``turn_radps`` that has not freed the
+    path, it stops (and says so) until the path clears; before that it turns."""
+    from robot_app.local_map import MapPoint
+
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    ahead = located_at(MOUNTS[1], [3, 4, 5], [0.09] * 3)
+    whole = 2 * math.pi / CFG.turn_radps
+    assert whole > CFG.max_turn_s
+    cmds, t = [], 0.5
+    while t < 0.5 + whole + 1.0:
+        # an edge behind, remembered (as if seen again now and then while turning)
+        p.map.points = [q for q in p.map.points if q.kind != MISSING]
+        p.map.points.append(MapPoint(-0.25, 0.0, MISSING, t_s=t, seen=2))
+        cmds.append((t, p.step(det("centre", t, True, HOT, ahead), pose=(0.0, 0.0, 0.0))))
+        t += 0.25
+    start = next(t for t, c in cmds if c.omega_radps != 0.0)  # blocked: the turn starts
+    turning = [c for t, c in cmds if start <= t < start + whole - 1e-9]
+    stopped = [c for t, c in cmds if t >= start + whole + 1e-9]
+    assert turning and all(c.v_mps == 0.0 and c.omega_radps != 0.0 for c in turning)
+    assert stopped and all(c.v_mps == 0.0 and c.omega_radps == 0.0 for c in stopped)
+    assert all(c.state == "avoiding" and "boxed in" in c.reason for c in stopped)
+    p.map.points = []  # the path clears: it drives on
+    c = p.step(det("centre", t, False), pose=(0.0, 0.0, 0.0))
+    assert c.state == "driving" and c.v_mps > 0
+
+
 def test_only_a_spot_reported_by_several_frames_counts_as_kept_in_the_path():
     """``kept_in_path`` (what floor learning refuses for): a spot in the stop lane that
     ``CONFIRMED`` (two) frames reported, not a glimpse. A zone marked with no range read
