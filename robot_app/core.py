@@ -585,10 +585,6 @@ class Core:
             # small object at the near edge deviates now and then, under it not at all): a
             # new floor would still be in view, deviating in every frame
             return cmd
-        if self.policy.kept_in_path(t, located=True, unseen=True):
-            # a spot read from histograms (an earlier or a missing return) is in the path
-            # under the near edges: not a floor
-            return cmd
         slow = min(self.cfg.policy.slow_mps, self.policy.cruise_mps)
         self.learning = _Learning(
             t, self.sensors, self.policy.pose[:2], self.policy.crossing_m(), slow
