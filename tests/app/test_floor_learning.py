@@ -239,8 +239,12 @@ def test_an_object_ahead_while_learning_a_floor_ends_the_learning(tmp_path):
     """The shipped floors world, seed 2, at the emulator's default 256 rays: on the drive
     onto the solid carpet the new floor's model failed twice on its last frames, which
     located a 1.2 cm bottle cap 0.45 m ahead; the core drove on, refitted on frames that
-    held the cap and ran it over (57.6 s). Now the learning ends there and the robot
-    keeps clear."""
+    held the cap and ran it over (57.6 s). Then the learning ended there and the robot
+    kept clear. Since learning starts only while a blocked sensor's frames deviate in a
+    row, this seed no longer starts learning the solid carpet within 70 s (its frames
+    in full view do not deviate); the rule itself is tested on emulated frames
+    (``test_validation_stretch``). Here: no incident, and a learning that ends for
+    something ahead says why."""
     s = run_sim(
         _learning_config(),
         world_path=ROOT / "configs/worlds/floors.yaml",
@@ -252,7 +256,7 @@ def test_an_object_ahead_while_learning_a_floor_ends_the_learning(tmp_path):
     assert not _incidents(s), _incidents(s)
     events = read_events(Path(s["log_dir"]))
     ended = [e.message for e in events if "something ahead in the new floor" in e.message]
-    assert ended and "locate an earlier return" in ended[0], ended
+    assert all(" return, first at " in m for m in ended), ended
 
 
 @pytest.mark.slow
