@@ -96,6 +96,7 @@ from robot_app.records import Command, Detection
 LEFT, CENTRE, RIGHT = "left", "centre", "right"
 STOP_MARGIN_M = 0.05
 LATERAL_M = 0.03  # how far a located point may lie nearer the centre line (the lanes)
+LEAD_FRAMES = 3  # deviating frames before a block whose located points the block maps
 CLEAR_VIEW = False  # whether a sensor's frame drops the older points in its view
 RELEASE_GAP_M = 0.05  # once turning: the stop lane must be clear by this much more
 TURN_STEP_DEG = 10.0  # the candidate turns when picking a side
@@ -304,6 +305,9 @@ class Policy:
         self._blockers = {m.name: self._make_blocker(m.name) for m in mounts}
         self.map = self._new_map()
         self.latest: dict[str, Detection] = {}
+        # each sensor's deviating frames in a row before it is blocked: (t, pose, points
+        # located); they go into the map with the frame that blocks it
+        self._lead: dict[str, deque] = {m.name: deque(maxlen=LEAD_FRAMES) for m in mounts}
         self.pose: Pose = (0.0, 0.0, 0.0)
         self._last_t: float | None = None
         self._last_cmd = Command(0.0, 0.0, "driving", "start")
@@ -433,10 +437,21 @@ class Policy:
         blocker.update(det)
         if was_blocked and not blocker.blocked:
             self.map.drop_guesses(det.sensor, self.pose, self._views[det.sensor])
+        lead = self._lead[det.sensor]
         if blocker.blocked and (det.is_deviation or det.located):
+            if not was_blocked:
+                # the frames that built the evidence saw it too, from farther (a 1.2 cm cap
+                # read 4 cm too far in the blocking frame, 1.6 cm in the one before)
+                for t_s, pose, pts in lead:
+                    self.map.observe(t_s, pose, pts, self._view_of(det.sensor))
             self.map.observe(det.t_s, self.pose, self.points_of(det), self._view_of(det.sensor))
         else:
             self.map.forget(det.t_s, self.pose)
+        if blocker.blocked or not det.is_deviation:
+            lead.clear()
+        elif det.located:
+            pts = [q for q in self.points_of(det) if q.kind != UNKNOWN]
+            lead.append((det.t_s, self.pose, pts))
         cmd = self._decide(det.t_s)
         self._last_cmd = cmd
         return cmd

@@ -112,29 +112,17 @@ def test_an_object_on_the_new_floor_is_still_avoided(tmp_path, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(
-    "seed",
-    [
-        pytest.param(
-            s,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="known regression (2026-12-24, sixth session): with the calibration "
-                "weave (30 deg, default) the wider models let seed 0 touch the 1.2 cm cap "
-                "on the third floor; with the straight drive (4e46d8c) it passed",
-            ),
-        )
-        if s == 0
-        else s
-        for s in SEEDS
-    ],
-)
+@pytest.mark.parametrize("seed", SEEDS)
 def test_a_small_object_on_a_third_floor_is_not_driven_into(tmp_path, seed):
     """Two ways a learned floor hid the cap (seed 1 here before the fix; the shipped floors
     world, seeds 1-3): a model fitted on frames that straddled the paper-carpet boundary
     accepted the solid carpet and the cap on it; and learning started on the cap itself
     (plane-like: it returns no earlier than the floor) once it was under the view's near
-    edge, and drove onto it."""
+    edge, and drove onto it. Seed 0 (a strict known failure from the sixth session to
+    2026-12-24's ninth): the right sensor located the cap 1.6 cm from where it was in the
+    frame before its block and 4 cm too far in the blocking frame, and only the second went
+    into the map; after a turn left the robot drove along it with the cap 1-2 cm inside
+    its footprint. The frames that built a block now go into the map with it."""
     s, _ = _run(tmp_path, "third_floor_cap", seed)
     assert not _incidents(s), _incidents(s)
 
