@@ -247,7 +247,9 @@ def test_cliffs_are_remembered_longer_than_objects():
         p.step(det("centre", t, True, HOT, cliff), pose=(0.0, 0.0, 0.0))
     t = 0.25 + CFG.map_object_s + 1.0
     p.step(det("left", t, False, None), pose=(0.0, 0.0, 0.0))
-    assert p.map.in_robot_frame(p.pose, t)[2] == ["missing"]
+    # the blocking frame's edge and the one before it (the lead), both still there
+    kinds = p.map.in_robot_frame(p.pose, t)[2]
+    assert kinds and set(kinds) == {"missing"}
 
 
 def test_the_turn_goes_to_the_freer_side_of_the_map():
@@ -484,12 +486,21 @@ def test_only_a_spot_reported_by_several_frames_counts_as_kept_in_the_path():
             p.step(det("centre", 0.1 * i, True, *args), pose=(0.0, 0.0, 0.0))
             reports.append(max((q.seen for q in p.map.points), default=0))
             kept.append((p.kept_in_path(0.1 * i), p.kept_in_path(0.1 * i, located=True)))
-        first = reports.index(1)  # once the sensor is blocked
-        assert kept[first] == (False, False)  # a glimpse
+        first = next(i for i, r in enumerate(reports) if r)  # once the sensor is blocked
         if located:
-            assert reports[first + 1] == 2 and kept[first + 1] == (True, True)
+            # the frames of the block (the one before it, mapped with it) confirm each other
+            assert reports[first] == 2 and kept[first] == (True, True)
         else:
             assert set(reports[first:]) == {1} and set(kept) == {(False, False)}
+    # a glimpse: one report of a located spot in the path is not kept
+    from robot_app.local_map import MapPoint
+
+    p = Policy(MOUNTS, CFG, cruise_mps=0.15)
+    p.map.points = [MapPoint(0.3, 0.0, OBJECT, t_s=0.0, seen=1)]
+    assert p.lanes(0.0)[0].size == 1
+    assert not p.kept_in_path(0.0) and not p.kept_in_path(0.0, located=True)
+    p.map.points = [MapPoint(0.3, 0.0, OBJECT, t_s=0.0, seen=CONFIRMED)]
+    assert p.kept_in_path(0.0, located=True)
 
 
 def test_steering_slows_for_what_is_beside_the_path_too():
