@@ -194,27 +194,11 @@ class LocalMap:
         if len(self.points) > self.max_points:
             self.points = self.points[-self.max_points :]
 
-    def drop_guesses(
-        self,
-        sensor: str,
-        pose: tuple[float, float, float] | None = None,
-        view: View | None = None,
-    ) -> None:
+    def drop_guesses(self, sensor: str) -> None:
         """Drop ``sensor``'s points of unknown range (zones it marked as deviating, put
         where their rays meet the floor): called when the sensor is released, no longer
-        deviating, so its guesses of where the deviation was go with it. With ``pose``
-        and ``view`` (the sensor's), only those in its view go: one that has passed under
-        its near edge was not seen to be clear (a small object does not deviate once it
-        is there) and lives its time."""
-        mine = [p.sensor == sensor and p.kind == UNKNOWN for p in self.points]
-        if not any(mine):
-            return
-        if pose is not None and view is not None:
-            rx, ry = to_robot(
-                pose, np.array([p.x_m for p in self.points]), np.array([p.y_m for p in self.points])
-            )
-            mine = np.asarray(mine) & view.contains(rx, ry)
-        self.points = [p for p, m in zip(self.points, mine, strict=True) if not m]
+        deviating, so its guesses of where the deviation was go with it."""
+        self.points = [p for p in self.points if not (p.sensor == sensor and p.kind == UNKNOWN)]
 
     def live(self, now_s: float) -> list[MapPoint]:
         """The points still remembered at ``now_s``."""

@@ -436,7 +436,7 @@ class Policy:
         was_blocked = blocker.blocked
         blocker.update(det)
         if was_blocked and not blocker.blocked:
-            self.map.drop_guesses(det.sensor, self.pose, self._views[det.sensor])
+            self.map.drop_guesses(det.sensor)
         lead = self._lead[det.sensor]
         if blocker.blocked and (det.is_deviation or det.located):
             if not was_blocked:

@@ -256,8 +256,9 @@ def test_a_cap_under_the_near_edge_is_not_learned_as_a_floor(tmp_path, seed):
     was under the view's near edge its frames no longer deviated, every sensor's frame
     was plane-like, and the floor learning started ("a plane where the floor is") and
     drove onto the cap. Now learning waits for a blocked sensor's frames to deviate in a
-    row (a new floor in view does, a small object at the near edge now and then), and the
-    released sensor's guess under the near edge keeps the robot avoiding."""
+    row (a new floor in view does, a small object at the near edge now and then); a
+    learning that starts ends once the deviation has left the view with a spot in the
+    path that no view contains; and a block's lead frames are mapped with it."""
     doc = {
         "name": "reach_bottle_cap",
         "seed": seed,

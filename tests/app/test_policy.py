@@ -537,67 +537,6 @@ def test_beside_the_centre_line_a_point_counts_up_to_lateral_m_nearer_it():
     assert p.lanes(0.0)[0][0] < CFG.stop_gap_m < 0.18 - math.sqrt(r * r - 0.16**2)
 
 
-def test_a_guess_that_passed_under_the_near_edge_outlives_the_release():
-    """The 1.2 cm cap of a straight approach (white paper, seed 1, 256 rays): the centre
-    sensor was blocked by frames that deviated with no range read; as the robot drove
-    nearer, the marked spots passed under its view's near edge, where a small object no
-    longer deviates, and the clear frames that followed released the sensor. Its guesses
-    went with the release and the robot drove onto the cap. A released sensor now drops
-    only the guesses its view still contains: the one under the near edge stays in the
-    stop lane (the robot keeps avoiding); in view, the same guess goes."""
-    zp = np.zeros(9)
-    zp[4] = 0.99
-    for moved_m, kept in ((0.25, True), (0.0, False)):
-        p = Policy(MOUNTS, CFG, cruise_mps=0.15)
-        t = 0.0
-        for _ in range(CFG.enter_k):
-            p.step(det("centre", t, True, zp), pose=(0.0, 0.0, 0.0))
-            t += 0.1
-        assert p.is_blocked("centre")
-        (guess,) = [q for q in p.map.points if q.kind == "unknown"]
-        view = p._views["centre"]
-        pose = (moved_m, 0.0, 0.0)
-        assert bool(view.contains(guess.x_m - moved_m, guess.y_m)) is not kept
-        for _ in range(CFG.clear_m):
-            p.step(det("centre", t), pose=pose)
-            t += 0.1
-        assert not p.is_blocked("centre")
-        assert (guess in p.map.points) is kept
-        gaps, _ = p.lanes(t)
-        assert (gaps.size > 0) is kept
-        if kept:
-            assert p.step(det("centre", t), pose=pose).state == "avoiding"
-
-
-def test_the_frames_that_built_a_block_go_into_the_map_with_it():
-    """The third-floor cap (seed 0, 64 rays): the right sensor located it in the frame
-    before its block, within 1.6 cm, and 4 cm too far in the blocking frame; only the
-    second was mapped. Now the located points of the deviating frames in a row before
-    the block go in with it (the nearer one included, the blocking frame's report
-    confirmed by it); a frame that does not deviate starts the lead again."""
-    from robot_app.local_map import CONFIRMED
-    from robot_app.policy import LEAD_FRAMES
-
-    assert CFG.enter_k == 2 and LEAD_FRAMES >= CFG.enter_k - 1
-    for broken in (False, True):
-        p = Policy(MOUNTS, CFG, cruise_mps=0.15)
-        right = MOUNTS[0]
-        p.step(det("right", 0.0, True, HOT, located_at(right, [8], [0.177])), pose=(3.30, 0.05, 0.0))
-        if broken:  # a clear frame between: the lead starts again
-            p.step(det("right", 0.1, False), pose=(3.32, 0.05, 0.0))
-            p.step(det("right", 0.2, True, HOT, located_at(right, [8], [0.17])), pose=(3.34, 0.05, 0.0))
-        p.step(det("right", 0.25, True, HOT, located_at(right, [8], [0.158])), pose=(3.35, 0.05, 0.0))
-        assert p.is_blocked("right")
-        pts = sorted(p.map.points, key=lambda q: q.t_s)
-        want_t = [0.2, 0.25] if broken else [0.0, 0.25]
-        assert [q.t_s for q in pts] == want_t
-        assert all(q.kind == OBJECT for q in pts) and pts[-1].seen == CONFIRMED
-        # the lead's point stays where it was read (odometry frame)
-        first = right.zone_points(np.array([0.17 if broken else 0.177]), np.array([8]))[0]
-        x0 = 3.34 if broken else 3.30
-        assert pts[0].x_m == pytest.approx(x0 + first[0], abs=1e-9)
-
-
 def test_a_released_sensor_takes_its_guesses_of_unknown_range_with_it():
     """A sensor blocked by frames that deviate with no range read puts its marked zones
     where their rays meet the floor (``unknown``); once its clear frames release it,
