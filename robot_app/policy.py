@@ -653,7 +653,7 @@ class Policy:
                     0.0,
                     "avoiding",
                     f"boxed in: in the path {float(gaps.min()):.2f} m ahead after a whole "
-                    "turn, and behind: stopped",
+                    "turn, with no way back: stopped",
                 )
             side = "left" if self._turn > 0 else "right"
             return Command(
