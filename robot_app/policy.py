@@ -449,9 +449,8 @@ class Policy:
             self.map.forget(det.t_s, self.pose)
         if blocker.blocked or not det.is_deviation:
             lead.clear()
-        elif det.located:
-            pts = [q for q in self.points_of(det) if q.kind != UNKNOWN]
-            lead.append((det.t_s, self.pose, pts))
+        elif det.located:  # located points only (guesses come with none located)
+            lead.append((det.t_s, self.pose, self.points_of(det)))
         cmd = self._decide(det.t_s)
         self._last_cmd = cmd
         return cmd

@@ -259,15 +259,10 @@ def test_a_cap_under_the_near_edge_is_not_learned_as_a_floor(tmp_path, seed):
     row (a new floor in view does, a small object at the near edge now and then); a
     learning that starts ends once the deviation has left the view with a spot in the
     path that no view contains; and a block's lead frames are mapped with it."""
-    doc = {
-        "name": "reach_bottle_cap",
-        "seed": seed,
-        "surface": [{"material": "white_paper", "rect": [-1.5, -1.5, 8.0, 1.5]}],
-        "robot": {"start": [-0.35, 0.0, 0]},
-        "obstacles": [{"type": "object", "kind": "bottle_cap", "at": [4.0, 0.0, 0]}],
-    }
+    from tests.benchmarks.bench_reach import _world as reach_world
+
     world = tmp_path / "reach.yaml"
-    world.write_text(yaml.safe_dump(doc))
+    world.write_text(yaml.safe_dump(reach_world("bottle_cap", "white_paper", seed)))
     s = run_sim(
         _learning_config(),
         world_path=world,
