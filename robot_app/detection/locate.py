@@ -25,11 +25,16 @@ import numpy as np
 
 from drivers.errors import ModelError
 from robot_app.detection.ambient import ambient_level
-from robot_app.detection.ranges import ZONE_BINS_PER_M, bin_to_range
+from robot_app.detection.ranges import ZONE_BINS_PER_M, ZONE_ZERO_BIN, bin_to_range
 
 N_ZONES, N_BINS = 9, 128
 OBJECT, MISSING = "object", "missing"
 GAIN_SPREAD = 0.08  # relative count spread allowed beyond the template's (unit gain, albedo)
+# The optics' halo: the share of each zone's light spread evenly over the other eight
+# zones, as fitted to the real captures by ``robot-app calibrate-emulator`` (``spread`` in
+# sim/optics_tmf8820.json). Copied here as data, like ``ranges``' per-zone maps, so
+# detection does not import the simulator.
+HALO_SHARE = 0.08
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,16 +106,52 @@ class Located:
         )
 
 
+def unmix(excess: np.ndarray, halo: float = HALO_SHARE) -> np.ndarray:
+    """Each zone's own part of ``excess`` ``(9, 128)``: the optics spread a share
+    ``halo`` of every zone's counts evenly over the other eight, at the same range (each
+    zone bins it with its own time zero and slope). On a common range grid the observed
+    excess is ``M @ own`` with ``M = (1 - halo) I + halo / 8 (J - I)``, whose inverse is
+    ``own_k = (observed_k - halo / 8 * sum_j observed_j) / (1 - 9 halo / 8)`` (the sum
+    over every zone resampled to zone k's bins, ``ranges``' per-zone maps).
+
+    Applied per sign, as a shrinkage: a zone's extra counts are reduced by the halo of
+    the other zones' extra counts, never below zero, and its missing counts by the halo
+    of theirs, never above zero. The subtraction is only as good as the halo model (a
+    strong near return piles up and sharpens differently in each zone), so it may take
+    away what could be halo but never turns a return into a missing one or back."""
+    e = np.asarray(excess, dtype=np.float64)
+    if halo <= 0.0:
+        return e
+    bins = np.arange(N_BINS, dtype=np.float64)
+    # bin b of zone k is at range (b - zero_k) / slope_k: bin pos[k, j, b] of zone j
+    pos = ZONE_ZERO_BIN[None, :, None] + np.outer(
+        ZONE_BINS_PER_M, (bins[None, :] - ZONE_ZERO_BIN[:, None]) / ZONE_BINS_PER_M[:, None]
+    ).reshape(N_ZONES, N_ZONES, N_BINS).transpose(1, 0, 2)
+    out = np.zeros_like(e)
+    for sign in (1.0, -1.0):
+        part = np.maximum(sign * e, 0.0)
+        total = np.zeros_like(e)
+        for j in range(N_ZONES):  # zone j's counts on every zone k's bins
+            total += np.interp(pos[:, j], bins, part[j], left=0.0, right=0.0)
+        own = (part - (halo / 8.0) * total) / (1.0 - 9.0 * halo / 8.0)
+        out += sign * np.maximum(own, 0.0)
+    return out
+
+
 def departure(
-    histograms: np.ndarray, template: FloorTemplate, sigma: float = 5.0
+    histograms: np.ndarray,
+    template: FloorTemplate,
+    sigma: float = 5.0,
+    halo: float = HALO_SHARE,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(excess, z)`` ``(9, 128)`` each: the frame's ambient-removed counts minus the
-    template's mean, and that in standard deviations."""
+    template's mean, with the optics' halo taken out (``unmix``), and that in standard
+    deviations of the observed counts."""
     h = np.asarray(histograms, dtype=np.float64)
     if h.shape != (N_ZONES, N_BINS):
         raise ModelError(f"locating needs one frame's (9, 128) histograms, got {h.shape}")
     amb = ambient_level(h, sigma)
-    excess = h - amb[:, None] - template.mean
+    excess = unmix(h - amb[:, None] - template.mean, halo)
     var = (
         template.std**2
         + np.maximum(template.mean, 0.0)
@@ -178,10 +219,11 @@ def locate(
     z_threshold: float = 4.0,
     min_bins: int = 2,
     sigma: float = 5.0,
+    halo: float = HALO_SHARE,
 ) -> list[Located]:
     """The located deviation of each zone (of ``zones``, default all) that departs from
     the template; zones that do not are left out."""
-    excess, z = departure(histograms, template, sigma)
+    excess, z = departure(histograms, template, sigma, halo)
     out = []
     for k in range(N_ZONES) if zones is None else zones:
         hit = locate_zone(

@@ -10,12 +10,14 @@ floor would have been. Uses only the simulator's public API.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 
 from drivers.tmf8820.zones import zone_centres_deg
 from sim.emulator import Pose, TMF8820Emulator, rotation_ypr
+from sim.optics import default_optics
 from sim.world import load_world_dict
 
 FLOOR = [{"material": "solid_carpet", "rect": [-2.0, -2.0, 6.0, 2.0]}]
@@ -39,6 +41,10 @@ def scene_dict(kind: str | None, at_m: float, x0: float = 0.0) -> dict:
                 "material": "plastic",
             }
         ]
+    elif kind == "post":  # 5 x 5 cm, 30 cm tall, right of the centre line: one column sees it
+        d["obstacles"] = [
+            {"type": "box", "at": [at_m, -0.06, 0], "size": [0.05, 0.05, 0.3], "material": "plastic"}
+        ]
     elif kind == "cliff":
         d["surface"] = [{"material": "solid_carpet", "rect": [-2.0, -2.0, at_m, 2.0]}]
         d["below"] = {"depth_m": 0.75, "material": "wood"}
@@ -52,15 +58,19 @@ def scene_dict(kind: str | None, at_m: float, x0: float = 0.0) -> dict:
     return d
 
 
-def frames(kind: str | None, at_m: float, n: int, seed: int, rays: int = 36) -> np.ndarray:
+def frames(
+    kind: str | None, at_m: float, n: int, seed: int, rays: int = 36, halo: bool = True
+) -> np.ndarray:
     """``(n, 9, 128)`` histograms, each at its own place on the floor (its own texture),
-    with its own noise draw and a little vibration; the feature ``at_m`` ahead of each."""
+    with its own noise draw and a little vibration; the feature ``at_m`` ahead of each.
+    ``halo=False``: optics without the halo (``Optics.spread`` = 0)."""
+    optics = default_optics() if halo else dataclasses.replace(default_optics(), spread=0.0)
     rng = np.random.default_rng(seed)
     out = []
     for i in range(n):
         x0 = float(rng.uniform(-1.0, 1.0))
         scene = load_world_dict(scene_dict(kind, at_m, x0)).scene()
-        emu = TMF8820Emulator(scene, rays_per_zone=rays, seed=seed * 100_003 + i)
+        emu = TMF8820Emulator(scene, rays_per_zone=rays, seed=seed * 100_003 + i, optics=optics)
         dy, dp, dr = rng.normal(0.0, math.radians(0.3), 3)
         p = Pose(np.array([x0, 0.0, HEIGHT_M]), rotation_ypr(dy, math.radians(PITCH_DEG) + dp, dr))
         out.append(emu.render([p], names=["s"])[0].histograms)

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from drivers.errors import ConfigError, ModelError
-from robot_app.detection.locate import MISSING, OBJECT, FloorTemplate, locate
-from robot_app.detection.ranges import range_to_bin, zone_trims_for_range
+from robot_app.detection.locate import MISSING, OBJECT, FloorTemplate, locate, unmix
+from robot_app.detection.ranges import bin_to_range, range_to_bin, zone_trims_for_range
 from tests.detection.locate_scenes import frames, truth
 
 SCENES = (("wall", 0.40), ("box", 0.30), ("cliff", 0.28), ("divot", 0.28))
@@ -49,6 +49,52 @@ def test_the_clear_floor_locates_next_to_nothing(seed):
     tpl = FloorTemplate.fit(frames(None, 0.0, 16, seed), zone_trims_for_range(0.5))
     found = sum(len(locate(f, tpl)) for f in frames(None, 0.0, 6, seed + 2000))
     assert found <= 2, found  # of 54 zones
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_post_is_located_where_its_zones_see_it_not_in_the_halo(seed):
+    """A post 0.2 m ahead, right of the centre line: the optics spread 8 % of every zone's
+    light over the others (``Optics.spread``), so the left zones, which never see it,
+    get a weak copy of its return. Located as the same optics without the halo locate it
+    (the right column), not in every zone (which put it 8 cm left of where it is)."""
+    clean = FloorTemplate.fit(frames(None, 0.0, 16, seed, halo=False), zone_trims_for_range(0.5))
+    tpl = FloorTemplate.fit(frames(None, 0.0, 16, seed), zone_trims_for_range(0.5))
+    for a, b in zip(
+        frames("post", 0.2, 2, seed + 1000, halo=False), frames("post", 0.2, 2, seed + 1000)
+    ):
+        want = {g.zone: g for g in locate(a, clean, halo=0.0)}
+        got = {g.zone: g for g in locate(b, tpl)}
+        assert set(want) == {0, 3, 6}, want  # the right column (roll 0, looking out)
+        assert set(got) == set(want), (sorted(got), sorted(want))
+        for z, g in got.items():
+            assert g.kind == OBJECT and abs(g.range_m - want[z].range_m) < 0.01, (g, want[z])
+        # without taking the halo out, the left zones locate it too
+        assert len(locate(b, tpl, halo=0.0)) > len(want)
+
+
+def test_the_halo_comes_out_of_the_excess_by_sign():
+    """``unmix``: one zone's return, copied at ``halo / 8`` into the other eight as the
+    optics do, leaves the others nothing and the zone its own; a missing return likewise;
+    and nothing changes sign."""
+    bins = np.arange(128, dtype=float)
+    own = np.zeros((9, 128))
+    own[4] = 5000.0 * np.exp(-0.5 * ((bins - 40.0) / 1.5) ** 2)
+    own[0] = -3000.0 * np.exp(-0.5 * ((bins - 30.0) / 1.5) ** 2)
+    h = 0.08
+    observed = (1 - h) * own
+    for k in range(9):  # each zone records the others' light at its own bins for that range
+        at = range_to_bin(bin_to_range(bins, zone=np.int64(k)), zone=np.int64(4))
+        at0 = range_to_bin(bin_to_range(bins, zone=np.int64(k)), zone=np.int64(0))
+        if k != 4:
+            observed[k] += h / 8 * np.interp(at, bins, own[4])
+        if k != 0:
+            observed[k] += h / 8 * np.interp(at0, bins, own[0])
+    got = unmix(observed, h)
+    assert np.abs(got[[1, 2, 3, 5, 6, 7, 8]]).max() < 0.01 * 5000.0 / 8
+    np.testing.assert_allclose(got[4], own[4], atol=0.002 * 5000.0)
+    np.testing.assert_allclose(got[0], own[0], atol=0.002 * 5000.0)
+    assert np.all(np.sign(got) * np.sign(observed) >= 0)
+    np.testing.assert_array_equal(unmix(observed, 0.0), observed)
 
 
 def test_uncertainty_and_range_follow_the_bin():
