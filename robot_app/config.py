@@ -131,6 +131,10 @@ class PolicyConfig:
     enter_n: int = 3
     clear_m: int = 3
     latency_s: float = 0.05
+    # a frame's points are placed from the robot's pose this long before its time stamp:
+    # the middle of the sensor's integration (230 ms ending at the stamp in the sim; on
+    # the robot add the I2C and serial transfer to half the period)
+    frame_middle_s: float = 0.115
     frame_period_s: float = 0.35  # the robot's sensors: 2-4 frames/s (sim: its rate)
     clear_turn_s: float = 0.0
     turn_memory_s: float = 1.5
@@ -403,6 +407,7 @@ def _policy(r: Reader | None) -> PolicyConfig:
         enter_n=r.integer("enter_n", d.enter_n, min=1),
         clear_m=r.integer("clear_m", d.clear_m, min=1),
         latency_s=r.number("latency_s", d.latency_s, min=0.0, max=2.0),
+        frame_middle_s=r.number("frame_middle_s", d.frame_middle_s, min=0.0, max=2.0),
         frame_period_s=r.number("frame_period_s", d.frame_period_s, min=0.02, max=5.0),
         clear_turn_s=r.number("clear_turn_s", d.clear_turn_s, min=0.0, max=10.0),
         turn_memory_s=r.number("turn_memory_s", d.turn_memory_s, min=0.0, max=60.0),

@@ -427,10 +427,24 @@ class Policy:
             self.pose = (x + v * dt * math.cos(mid), y + v * dt * math.sin(mid), th + w * dt)
         self._last_t = t_s
 
+    def _seen_from(self) -> Pose:
+        """Where the robot was at the middle of the latest frame's integration
+        (``frame_middle_s`` before its time stamp), going back along the command it held:
+        a frame's returns were gathered over its whole period (0.8 rad/s turns the views
+        11 deg in a 230 ms frame), not at its end."""
+        dt = self.cfg.frame_middle_s
+        x, y, th = self.pose
+        v, w = self._last_cmd.v_mps, self._last_cmd.omega_radps
+        if dt <= 0.0 or (v == 0.0 and w == 0.0):
+            return self.pose
+        mid = th - 0.5 * w * dt
+        return (x - v * dt * math.cos(mid), y - v * dt * math.sin(mid), th - w * dt)
+
     def step(self, det: Detection, pose: Pose | None = None) -> Command:
         if det.sensor not in self._blockers:
             raise KeyError(f"policy has no sensor {det.sensor!r}")
         self._advance(det.t_s, pose)
+        seen_from = self._seen_from()
         self.latest[det.sensor] = det
         blocker = self._blockers[det.sensor]
         was_blocked = blocker.blocked
@@ -444,13 +458,13 @@ class Policy:
                 # read 4 cm too far in the blocking frame, 1.6 cm in the one before)
                 for t_s, pose, pts in lead:
                     self.map.observe(t_s, pose, pts, self._view_of(det.sensor))
-            self.map.observe(det.t_s, self.pose, self.points_of(det), self._view_of(det.sensor))
+            self.map.observe(det.t_s, seen_from, self.points_of(det), self._view_of(det.sensor))
         else:
             self.map.forget(det.t_s, self.pose)
         if blocker.blocked or not det.is_deviation:
             lead.clear()
         elif det.located:  # located points only (guesses come with none located)
-            lead.append((det.t_s, self.pose, self.points_of(det)))
+            lead.append((det.t_s, seen_from, self.points_of(det)))
         cmd = self._decide(det.t_s)
         self._last_cmd = cmd
         return cmd
