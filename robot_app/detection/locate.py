@@ -106,7 +106,9 @@ class Located:
         )
 
 
-def unmix(excess: np.ndarray, halo: float = HALO_SHARE) -> np.ndarray:
+def unmix(
+    excess: np.ndarray, halo: float = HALO_SHARE, bins: tuple[int, int] = (0, N_BINS)
+) -> np.ndarray:
     """Each zone's own part of ``excess`` ``(9, 128)``: the optics spread a share
     ``halo`` of every zone's counts evenly over the other eight, at the same range (each
     zone bins it with its own time zero and slope). On a common range grid the observed
@@ -118,24 +120,45 @@ def unmix(excess: np.ndarray, halo: float = HALO_SHARE) -> np.ndarray:
     the other zones' extra counts, never below zero, and its missing counts by the halo
     of theirs, never above zero. The subtraction is only as good as the halo model (a
     strong near return piles up and sharpens differently in each zone), so it may take
-    away what could be halo but never turns a return into a missing one or back."""
+    away what could be halo but never turns a return into a missing one or back. Only
+    bins ``[bins[0], bins[1])`` are unmixed (locating reads the trim windows); the others
+    are returned as they are."""
     e = np.asarray(excess, dtype=np.float64)
     if halo <= 0.0:
         return e
-    bins = np.arange(N_BINS, dtype=np.float64)
-    # bin b of zone k is at range (b - zero_k) / slope_k: bin pos[k, j, b] of zone j
-    pos = ZONE_ZERO_BIN[None, :, None] + np.outer(
-        ZONE_BINS_PER_M, (bins[None, :] - ZONE_ZERO_BIN[:, None]) / ZONE_BINS_PER_M[:, None]
-    ).reshape(N_ZONES, N_ZONES, N_BINS).transpose(1, 0, 2)
-    out = np.zeros_like(e)
+    lo, hi = bins
+    at, frac = _HALO_GATHER[0][:, :, lo:hi], _HALO_GATHER[1][:, :, lo:hi]
+    padded = np.zeros((N_ZONES, N_BINS + 2))  # bins 128, 129: nothing
+    padded[:, :N_BINS] = e
+    out = e.copy()
     for sign in (1.0, -1.0):
-        part = np.maximum(sign * e, 0.0)
-        total = np.zeros_like(e)
-        for j in range(N_ZONES):  # zone j's counts on every zone k's bins
-            total += np.interp(pos[:, j], bins, part[j], left=0.0, right=0.0)
-        own = (part - (halo / 8.0) * total) / (1.0 - 9.0 * halo / 8.0)
-        out += sign * np.maximum(own, 0.0)
+        part = np.maximum(sign * padded, 0.0).ravel()
+        # every zone's counts on zone k's bins, summed over the zones: (9, hi - lo)
+        total = (part[at] + frac * (part[at + 1] - part[at])).sum(axis=1)
+        own = (part.reshape(N_ZONES, -1)[:, lo:hi] - (halo / 8.0) * total) / (
+            1.0 - 9.0 * halo / 8.0
+        )
+        out[:, lo:hi] = np.where(sign > 0, 0.0, out[:, lo:hi]) + sign * np.maximum(own, 0.0)
     return out
+
+
+def _halo_gather() -> tuple[np.ndarray, np.ndarray]:
+    """Where bin b of zone k lies in zone j's bins (the same range), for a linear
+    interpolation: ``(at, frac)``, each ``(9, 9, 128)`` (k, j, b), ``at`` the flat index
+    of the lower bin in a ``(9, 130)`` array (bins 128 and 129 a zero pad: outside zone
+    j's bins the weight falls there) and ``frac`` the weight of the next."""
+    bins = np.arange(N_BINS, dtype=np.float64)
+    rng = (bins[None, :] - ZONE_ZERO_BIN[:, None]) / ZONE_BINS_PER_M[:, None]  # (k, b)
+    pos = ZONE_ZERO_BIN[None, :, None] + ZONE_BINS_PER_M[None, :, None] * rng[:, None, :]
+    inside = (pos >= 0.0) & (pos <= N_BINS - 1)
+    i0 = np.clip(np.floor(pos), 0, N_BINS - 1).astype(np.intp)
+    frac = np.where(inside & (i0 < N_BINS - 1), pos - i0, 0.0)
+    i0 = np.where(inside, i0, N_BINS)
+    at = np.arange(N_ZONES)[None, :, None] * (N_BINS + 2) + i0
+    return at, frac
+
+
+_HALO_GATHER = _halo_gather()
 
 
 def departure(
@@ -145,13 +168,14 @@ def departure(
     halo: float = HALO_SHARE,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``(excess, z)`` ``(9, 128)`` each: the frame's ambient-removed counts minus the
-    template's mean, with the optics' halo taken out (``unmix``), and that in standard
-    deviations of the observed counts."""
+    template's mean, with the optics' halo taken out (``unmix``) in the bins of the trim
+    windows, and that in standard deviations of the observed counts."""
     h = np.asarray(histograms, dtype=np.float64)
     if h.shape != (N_ZONES, N_BINS):
         raise ModelError(f"locating needs one frame's (9, 128) histograms, got {h.shape}")
     amb = ambient_level(h, sigma)
-    excess = unmix(h - amb[:, None] - template.mean, halo)
+    window = (min(a for a, _ in template.trims), max(b for _, b in template.trims))
+    excess = unmix(h - amb[:, None] - template.mean, halo, window)
     var = (
         template.std**2
         + np.maximum(template.mean, 0.0)
