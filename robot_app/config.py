@@ -131,9 +131,9 @@ class PolicyConfig:
     enter_n: int = 3
     clear_m: int = 3
     latency_s: float = 0.05
-    # a frame's points are placed from the robot's pose this long before its time stamp:
-    # the middle of the sensor's integration (230 ms ending at the stamp in the sim; on
-    # the robot add the I2C and serial transfer to half the period)
+    # a frame's points are placed with the robot's heading this long before its time
+    # stamp: the middle of the sensor's integration (230 ms ending at the stamp in the
+    # sim; on the robot add the I2C and serial transfer to half the period)
     frame_middle_s: float = 0.115
     frame_period_s: float = 0.35  # the robot's sensors: 2-4 frames/s (sim: its rate)
     clear_turn_s: float = 0.0

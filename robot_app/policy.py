@@ -428,17 +428,19 @@ class Policy:
         self._last_t = t_s
 
     def _seen_from(self) -> Pose:
-        """Where the robot was at the middle of the latest frame's integration
-        (``frame_middle_s`` before its time stamp), going back along the command it held:
-        a frame's returns were gathered over its whole period (0.8 rad/s turns the views
-        11 deg in a 230 ms frame), not at its end."""
+        """The robot's pose for placing the latest frame's points: its heading at the
+        middle of the frame's integration (``frame_middle_s`` before its stamp, back along
+        the held turn rate): a frame's returns were gathered over its whole period (0.8
+        rad/s turns the views 11 deg in a 230 ms frame), not at its end. The position is
+        the stamp's: going back along the speed too (2.3 cm at 0.2 m/s) put false
+        deviations on wood into the stop lane (turn floors, wood seed 0: 1 -> 6 false
+        avoidances in 5.5 min)."""
         dt = self.cfg.frame_middle_s
         x, y, th = self.pose
-        v, w = self._last_cmd.v_mps, self._last_cmd.omega_radps
-        if dt <= 0.0 or (v == 0.0 and w == 0.0):
+        w = self._last_cmd.omega_radps
+        if dt <= 0.0 or w == 0.0:
             return self.pose
-        mid = th - 0.5 * w * dt
-        return (x - v * dt * math.cos(mid), y - v * dt * math.sin(mid), th - w * dt)
+        return (x, y, th - w * dt)
 
     def step(self, det: Detection, pose: Pose | None = None) -> Command:
         if det.sensor not in self._blockers:

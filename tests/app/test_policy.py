@@ -564,8 +564,8 @@ def test_a_released_sensor_takes_its_guesses_of_unknown_range_with_it():
 @pytest.mark.parametrize("omega", [0.8, -0.8])
 def test_a_frame_seen_while_turning_is_placed_from_the_middle_of_its_integration(omega):
     """A frame integrates over ``frame_middle_s`` * 2 before its stamp: what a turning
-    robot's sensor saw is placed from its pose then, the heading back by half the turn
-    of the frame (11 deg at 0.8 rad/s over 230 ms), not from the pose at the stamp."""
+    robot's sensor saw is placed with its heading then, back by half the turn of the
+    frame (11 deg at 0.8 rad/s over 230 ms), not with the heading at the stamp."""
     p = Policy(MOUNTS, CFG, cruise_mps=0.15)
     p._last_cmd = dataclasses.replace(p._last_cmd, v_mps=0.0, omega_radps=omega)
     loc = located_at(MOUNTS[1], [4], [0.4])
@@ -582,10 +582,11 @@ def test_a_frame_seen_while_turning_is_placed_from_the_middle_of_its_integration
     for q in pts:  # odometry frame: the robot stood at the origin facing +x at the stamp
         assert abs(q.x_m - wx) < 1e-9 and abs(q.y_m - wy) < 1e-9, (q, wx, wy)
     assert abs(wy) > 0.015  # 4 cm at 0.4 m: a different place from the stamp's
-    # standing still, nothing changes
+    # driving straight, the points are placed from the stamp's pose
     still = Policy(MOUNTS, CFG, cruise_mps=0.15)
-    still._last_cmd = dataclasses.replace(still._last_cmd, v_mps=0.0, omega_radps=0.0)
     for t in (0.0, 0.1):
+        still._last_cmd = dataclasses.replace(still._last_cmd, v_mps=0.15, omega_radps=0.0)
         still.step(det("centre", t, True, zp, loc), pose=(0.0, 0.0, 0.0))
-        still._last_cmd = dataclasses.replace(still._last_cmd, v_mps=0.0, omega_radps=0.0)
-    assert all(abs(q.y_m - want[1]) < 1e-9 for q in still.map.points)
+    assert still.map.points
+    for q in still.map.points:
+        assert abs(q.x_m - want[0]) < 1e-9 and abs(q.y_m - want[1]) < 1e-9
