@@ -218,3 +218,12 @@ def test_the_real_pyramid_all_captures():
     )
     assert missed <= 0.05 * len(a)
     assert np.median(a) <= 0.02 and np.percentile(a, 90) <= 0.04
+
+
+def test_the_halo_share_is_the_emulator_fits_spread():
+    """``HALO_SHARE`` is a copy of the fitted ``spread`` (sim/optics_tmf8820.json): a
+    refit of the emulator that moves it must be copied over."""
+    from robot_app.detection.locate import HALO_SHARE
+    from sim.optics import default_optics
+
+    assert abs(default_optics().spread - HALO_SHARE) < 1e-9
