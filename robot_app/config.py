@@ -158,6 +158,9 @@ class PolicyConfig:
     heading_radps: float = 0.25
     heading_weight: float = 0.5
     steer_around: bool = True  # steer round what is in the path when an arc is clear
+    # a deviation with nothing located (a sensor with a floor template) stops the robot
+    # as a located one does; off: it slows it (Policy.lanes)
+    unlocated_stops: bool = False
     # speeding up, and slowing for anything but a stop, at most this (m/s^2): a base
     # pitches when it accelerates, and the sensors see the floor move (robot_app.ramp)
     accel_mps2: float = 0.1
@@ -431,6 +434,7 @@ def _policy(r: Reader | None) -> PolicyConfig:
         accel_mps2=r.number("accel_mps2", d.accel_mps2, min=0.0, max=20.0),
         heading_weight=r.number("heading_weight", d.heading_weight, min=0.0, max=10.0),
         steer_around=r.boolean("steer_around", d.steer_around),
+        unlocated_stops=r.boolean("unlocated_stops", d.unlocated_stops),
     )
     if p.enter_k > p.enter_n:
         raise r.fail("enter_k", f"must be <= enter_n ({p.enter_n}), got {p.enter_k}")

@@ -345,7 +345,11 @@ class Core:
 
         det = self.detectors[frame.sensor].detect(frame, seq)
         self.latest[frame.sensor] = det
-        cmd = self.policy.step(det, self.pose_fn() if self.pose_fn is not None else None)
+        cmd = self.policy.step(
+            det,
+            self.pose_fn() if self.pose_fn is not None else None,
+            locates=self.detectors[frame.sensor].locates,
+        )
         if self.cfg.policy.learn_new_floors and self.floors:
             cmd = self._floor_step(frame, det, cmd, t)
         if self.stretch is not None:

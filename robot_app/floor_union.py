@@ -72,6 +72,11 @@ class FloorUnion:
         """The model of the floor that explained the latest frame best (for views)."""
         return self.members[self._chosen].model
 
+    @property
+    def locates(self) -> bool:
+        """Whether the floor that explained the latest frame best locates (a template)."""
+        return self.members[self._chosen].locates
+
     def detect(self, frame: Frame, seq: int) -> Detection:
         if len(self.members) == 1:
             return self.members[0].detect(frame, seq)

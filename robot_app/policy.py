@@ -308,6 +308,9 @@ class Policy:
         # each sensor's deviating frames in a row before it is blocked: (t, pose, points
         # located); they go into the map with the frame that blocks it
         self._lead: dict[str, deque] = {m.name: deque(maxlen=LEAD_FRAMES) for m in mounts}
+        # the sensors whose detections are located (a floor template): a deviation of
+        # theirs with nothing located slows the robot (``unlocated_stops`` off)
+        self._locates: set[str] = set()
         self.pose: Pose = (0.0, 0.0, 0.0)
         self._last_t: float | None = None
         self._last_cmd = Command(0.0, 0.0, "driving", "start")
@@ -442,9 +445,15 @@ class Policy:
             return self.pose
         return (x, y, th - w * dt)
 
-    def step(self, det: Detection, pose: Pose | None = None) -> Command:
+    def step(self, det: Detection, pose: Pose | None = None, *, locates: bool = False) -> Command:
+        """One sensor's detection (``pose``: the true pose, in simulation; ``locates``:
+        the sensor's deviations are located, its detector has a floor template)."""
         if det.sensor not in self._blockers:
             raise KeyError(f"policy has no sensor {det.sensor!r}")
+        if locates:
+            self._locates.add(det.sensor)
+        else:
+            self._locates.discard(det.sensor)
         self._advance(det.t_s, pose)
         seen_from = self._seen_from()
         self.latest[det.sensor] = det
@@ -525,9 +534,24 @@ class Policy:
     def lanes(self, now: float):
         """The map's points in the robot frame by lane: ``(gaps, beside)``: the gaps (m)
         from the footprint's front edge to each point ahead in the stop lane (missing
-        returns ``missing_margin_m`` nearer), and how many are in the slow lane beside."""
+        returns ``missing_margin_m`` nearer), and how many are in the slow lane beside.
+
+        Unless ``unlocated_stops``, a point of unknown range from a sensor that locates
+        (a zone marked by a deviation whose histogram departs nowhere from the floor's:
+        the floor looks otherwise, nothing stands out of it) slows the robot as one
+        beside the path does; it does not stop or turn it. On simulated wood after a
+        turn, every false block was of such frames; every block by a ball, a cap or an
+        edge located them (``README_false_stops.md``, tenth session)."""
         x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
-        return self._lane_gaps(x, y, kinds)
+        if self.cfg.unlocated_stops or not self._locates or not x.size:
+            return self._lane_gaps(x, y, kinds)
+        # in_robot_frame's points are map.live's, in its order
+        soft = [p.kind == UNKNOWN and p.sensor in self._locates for p in self.map.live(now)]
+        f = np.array(soft, bool)
+        hard = [k for k, s in zip(kinds, soft, strict=True) if not s]
+        gaps, beside = self._lane_gaps(x[~f], y[~f], hard)
+        sg, sb = self._lane_gaps(x[f], y[f], [UNKNOWN] * int(f.sum()))
+        return gaps, beside + sb + int(sg.size)
 
     def _turn_needed_rad(self, now: float, sign: float) -> float:
         """The smallest in-place turn (rad, in steps of ``TURN_STEP_DEG``, up to half a

@@ -111,6 +111,11 @@ class SensorDetector:
             )
         return cls(sensor, kind, range_m, model, template=template)
 
+    @property
+    def locates(self) -> bool:
+        """Whether its deviations are located (it has a floor template)."""
+        return self.template is not None
+
     def detect(self, frame: Frame, seq: int, *, locating: bool = True) -> Detection:
         """The frame scored; a deviating one also located (``locating``: a caller that
         picks among several detectors locates only the one it keeps, ``located_in``)."""
