@@ -62,8 +62,8 @@ def run_one(job: tuple) -> dict:
     was = {"blocked": False}
     step = pol.Policy.step
 
-    def watched(self, det, pose=None):
-        cmd = step(self, det, pose)
+    def watched(self, det, pose=None, **kw):
+        cmd = step(self, det, pose, **kw)
         now = any(self.is_blocked(s) for s in self._blockers)
         if now and not was["blocked"]:
             onsets.append(self.pose[0])
