@@ -158,9 +158,10 @@ class PolicyConfig:
     heading_radps: float = 0.25
     heading_weight: float = 0.5
     steer_around: bool = True  # steer round what is in the path when an arc is clear
-    # a deviation with nothing located (a sensor with a floor template) stops the robot
-    # as a located one does; off: it slows it (Policy.lanes)
-    unlocated_stops: bool = False
+    # a deviation with nothing located stops the robot as a located one does; off (for a
+    # sensor with a floor template): it slows it (Policy.lanes; fewer false stops, more
+    # incidents in the shipped worlds: README_false_stops.md, tenth session)
+    unlocated_stops: bool = True
     # speeding up, and slowing for anything but a stop, at most this (m/s^2): a base
     # pitches when it accelerates, and the sensors see the floor move (robot_app.ramp)
     accel_mps2: float = 0.1

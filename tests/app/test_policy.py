@@ -592,11 +592,13 @@ def test_a_frame_seen_while_turning_is_placed_from_the_middle_of_its_integration
         assert abs(q.x_m - want[0]) < 1e-9 and abs(q.y_m - want[1]) < 1e-9
 
 
-def test_a_deviation_with_nothing_located_slows_a_sensor_that_locates_and_stops_one_that_cannot():
+def test_unlocated_stops_off_a_deviation_with_nothing_located_slows_a_sensor_that_locates():
     """The centre sensor's bottom zones deviate frame after frame and nothing is located
-    (the floor looks otherwise, nothing stands out of it): from a sensor with a floor
-    template the robot slows and drives on; from one without (a loaded model), or with
-    ``unlocated_stops``, it stops and turns as for a located deviation."""
+    (the floor looks otherwise, nothing stands out of it): with ``unlocated_stops`` off,
+    from a sensor with a floor template the robot slows and drives on; from one without
+    (a loaded model), or with ``unlocated_stops`` on (the default), it stops and turns as
+    for a located deviation."""
+    slow_cfg = dataclasses.replace(CFG, unlocated_stops=False)
     zp = np.zeros(9)
     zp[[6, 7, 8]] = 0.99
 
@@ -607,9 +609,10 @@ def test_a_deviation_with_nothing_located_slows_a_sensor_that_locates_and_stops_
             for i in range(12)
         ]
 
-    slowed = run(CFG, True)
+    slowed = run(slow_cfg, True)
     assert all(c.state == "driving" and c.omega_radps == 0.0 for c in slowed), slowed
     assert all(0.0 < c.v_mps <= CFG.beside_mps for c in slowed[2:]), slowed
     assert slowed[0].v_mps == 0.15  # not blocked yet
-    for cmds in (run(CFG, False), run(dataclasses.replace(CFG, unlocated_stops=True), True)):
+    assert CFG.unlocated_stops  # the default
+    for cmds in (run(slow_cfg, False), run(CFG, True)):
         assert any(c.state == "avoiding" and c.v_mps == 0.0 for c in cmds), cmds
