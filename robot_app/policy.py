@@ -541,8 +541,8 @@ class Policy:
         from the floor's: the floor looks otherwise, nothing stands out of it) slows the
         robot as one beside the path does; it does not stop or turn it. On simulated wood
         after a turn every false block was of such frames, and off took wood's false
-        avoidances from 19 to 0 in 53 min; but the shipped worlds had 5 incidents in 77
-        runs against 0 (``README_false_stops.md``, tenth session), so it stays on."""
+        avoidances from 19 to 0 in 53 min; but over 126 shipped-world runs it had 8
+        incidents against 1 (``README_false_stops.md``, tenth session), so it stays on."""
         x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
         if self.cfg.unlocated_stops or not self._locates or not x.size:
             return self._lane_gaps(x, y, kinds)
