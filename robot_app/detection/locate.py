@@ -49,6 +49,11 @@ class FloorTemplate:
     trims: tuple[tuple[int, int], ...]
     n_frames: int
 
+    @property
+    def window(self) -> tuple[int, int]:
+        """The bins any zone's trim window covers: ``[first start, last stop)``."""
+        return min(a for a, _ in self.trims), max(b for _, b in self.trims)
+
     @classmethod
     def fit(
         cls, histograms: np.ndarray, trims: tuple[tuple[int, int], ...], sigma: float = 5.0
@@ -131,6 +136,7 @@ def unmix(
     padded = np.zeros((N_ZONES, N_BINS + 2))  # bins 128, 129: nothing
     padded[:, :N_BINS] = e
     out = e.copy()
+    out[:, lo:hi] = 0.0
     for sign in (1.0, -1.0):
         part = np.maximum(sign * padded, 0.0).ravel()
         # every zone's counts on zone k's bins, summed over the zones: (9, hi - lo)
@@ -138,7 +144,7 @@ def unmix(
         own = (part.reshape(N_ZONES, -1)[:, lo:hi] - (halo / 8.0) * total) / (
             1.0 - 9.0 * halo / 8.0
         )
-        out[:, lo:hi] = np.where(sign > 0, 0.0, out[:, lo:hi]) + sign * np.maximum(own, 0.0)
+        out[:, lo:hi] += sign * np.maximum(own, 0.0)
     return out
 
 
@@ -174,8 +180,7 @@ def departure(
     if h.shape != (N_ZONES, N_BINS):
         raise ModelError(f"locating needs one frame's (9, 128) histograms, got {h.shape}")
     amb = ambient_level(h, sigma)
-    window = (min(a for a, _ in template.trims), max(b for _, b in template.trims))
-    excess = unmix(h - amb[:, None] - template.mean, halo, window)
+    excess = unmix(h - amb[:, None] - template.mean, halo, template.window)
     var = (
         template.std**2
         + np.maximum(template.mean, 0.0)
