@@ -1,8 +1,13 @@
 """A pty pair that behaves like a USB serial device, for the device emulators.
 
-The emulator writes to the master side; the code under test opens ``port`` (the slave's
-path) with pyserial exactly as it would open ``/dev/ttyACM0``. Closing the master is what
-a USB unplug looks like to the reader (pyserial raises ``SerialException``).
+The emulator writes to the master side; the code under test opens ``port`` with pyserial
+exactly as it would open ``/dev/serial/by-id/...``: a link to the slave (``pts``) made for
+this device alone, which goes away at the unplug like udev's by-id link. Closing the
+master is what a USB unplug looks like to the reader (pyserial raises
+``SerialException``). The kernel gives a closed pty's number to the next pty opened, so a
+reader that reopened ``/dev/pts/N`` after an unplug could open another fake's device (two
+readers stealing each other's bytes, in tests run side by side); through the link its
+reopen fails, as it would with the cable out.
 
 The emulator keeps no slave descriptor of its own, so it can tell whether a reader has the
 port open (the master reports POLLHUP while nobody does). ``wait_for_reader`` waits for one
@@ -15,6 +20,8 @@ from __future__ import annotations
 import errno
 import os
 import select
+import shutil
+import tempfile
 import termios
 import threading
 import time
@@ -29,8 +36,11 @@ class PtyDevice:
         tty.setraw(slave)
         tty.setraw(self._master)
         os.set_blocking(self._master, False)  # a write must never block while locked
-        self.port = os.ttyname(slave)
+        self.pts = os.ttyname(slave)
         os.close(slave)
+        self._dir = tempfile.mkdtemp(prefix="ptydev-")
+        self.port = os.path.join(self._dir, "tty")
+        os.symlink(self.pts, self.port)
         self._lock = threading.Lock()
         self._poll = select.poll()
         self._poll.register(self._master, select.POLLHUP | select.POLLOUT)
@@ -118,6 +128,7 @@ class PtyDevice:
         with self._lock:
             if not self.unplugged:
                 self.unplugged = True
+                shutil.rmtree(self._dir, ignore_errors=True)  # the by-id link goes first
                 os.close(self._master)
             if self._held is not None:
                 os.close(self._held)
