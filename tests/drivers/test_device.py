@@ -56,6 +56,26 @@ def test_unplug_raises_disconnected_within_the_timeout_and_reconnect_reports(rea
             dev.reconnect()  # the pty is gone for good
 
 
+def test_a_reconnect_after_the_unplug_never_opens_the_next_fake_given_the_same_pty(real_frames):
+    """The kernel gives a closed pty's number to the next one opened; the port is a link of
+    that device alone (like udev's by-id link), so the old reader's reopen fails instead of
+    reading the new fake's bytes."""
+    first = FakeTMF8820(real_frames, fps=20, loop=True).start()
+    dev = TMF8820(first.port)
+    dev.read_frame()
+    first.stop()
+    with pytest.raises(SensorDisconnected):  # the reader lets go of the pty: its number is free
+        for _ in range(100):
+            dev.read_frame(timeout_s=0.5)
+    with FakeTMF8820(real_frames, fps=20, loop=True) as second:
+        assert second.port != first.port
+        with pytest.raises(SensorDisconnected, match="cannot open"):
+            dev.reconnect()
+        with TMF8820(second.port) as other:  # the new fake's own reader is alone on it
+            other.read_frame()
+    dev.close()
+
+
 def test_garbage_drops_the_frame_counts_it_and_the_next_frame_arrives(real_frames):
     with FakeTMF8820(real_frames, fps=None, loop=True) as fake, TMF8820(fake.port) as dev:
         first = dev.read_frame()
