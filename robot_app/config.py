@@ -158,6 +158,9 @@ class PolicyConfig:
     heading_radps: float = 0.25
     heading_weight: float = 0.5
     steer_around: bool = True  # steer round what is in the path when an arc is clear
+    # steer back to the preferred heading with something beside the path too, along an
+    # arc clear of it (off: only with both lanes clear, the old rule)
+    steer_home_beside: bool = True
     # a deviation with nothing located stops the robot as a located one does; off (for a
     # sensor with a floor template): it slows it (Policy.lanes; fewer false stops, more
     # incidents in the shipped worlds: README_false_stops.md, tenth session)
@@ -435,6 +438,7 @@ def _policy(r: Reader | None) -> PolicyConfig:
         accel_mps2=r.number("accel_mps2", d.accel_mps2, min=0.0, max=20.0),
         heading_weight=r.number("heading_weight", d.heading_weight, min=0.0, max=10.0),
         steer_around=r.boolean("steer_around", d.steer_around),
+        steer_home_beside=r.boolean("steer_home_beside", d.steer_home_beside),
         unlocated_stops=r.boolean("unlocated_stops", d.unlocated_stops),
     )
     if p.enter_k > p.enter_n:

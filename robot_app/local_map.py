@@ -28,6 +28,12 @@ view as the robot turns is still there. Time comes only from the callers' ``t_s`
   called with the time only) the times hold everywhere.
 - A point under the robot's body (within ``body_m`` of its centre) is dropped: the robot
   stands there, so nothing it could hit is (a false deviation, or a floor it drove onto).
+- The map holds at most ``max_points``. Over that, the oldest points go first, but a
+  confirmed spot near the robot (the ones kept up to ``unseen_s``) only after every
+  other point: beside a chair and a wall the map filled up (400 points in a few
+  seconds of three sensors' located zones) and the oldest-first cap dropped a chair
+  leg beside the robot, out of every view, 7 s after it was last seen; the robot then
+  drove into it (the shipped default world, seed 2).
 """
 
 from __future__ import annotations
@@ -191,8 +197,24 @@ class LocalMap:
             self.points.append(
                 MapPoint(ox, oy, p.kind, p.sigma_m, p.sensor, p.zone, t_s, p.z_m, seen)
             )
-        if len(self.points) > self.max_points:
-            self.points = self.points[-self.max_points :]
+        self._cap(pose)
+
+    def _cap(self, pose: tuple[float, float, float]) -> None:
+        """Keep at most ``max_points``: the oldest go first, confirmed spots within
+        ``near_m`` of the robot last (the list stays in the order points came)."""
+        over = len(self.points) - self.max_points
+        if over <= 0:
+            return
+        xs = np.array([p.x_m for p in self.points])
+        ys = np.array([p.y_m for p in self.points])
+        rx, ry = to_robot(pose, xs, ys)
+        keep_last = (np.hypot(rx, ry) <= self.near_m) & np.array(
+            [p.seen >= CONFIRMED for p in self.points]
+        )
+        t = np.array([p.t_s for p in self.points])
+        drop = np.zeros(len(self.points), bool)
+        drop[np.lexsort((t, keep_last))[:over]] = True  # the others first, oldest first
+        self.points = [p for p, d in zip(self.points, drop, strict=True) if not d]
 
     def drop_guesses(self, sensor: str) -> None:
         """Drop ``sensor``'s points of unknown range (zones it marked as deviating, put

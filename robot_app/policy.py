@@ -64,7 +64,11 @@ How it decides:
   whenever an avoidance left it more than 90 deg from it (that way is blocked). With
   both lanes clear it steers back toward it (at most ``heading_radps``), and a turn's
   side counts ``heading_weight`` times how far it leaves the robot from it, so it
-  passes an obstacle and goes on rather than wander back where it came from.
+  passes an obstacle and goes on rather than wander back where it came from. Beside
+  something (a corridor's wall in the slow lane) it steers back too, when that arc
+  keeps the footprint clear of every remembered point (``steer_home_beside``): before,
+  an avoidance that left the robot at an angle to a corridor had it drive on at that
+  angle into the next avoidance.
 - **How fast.** ``max_cruise_mps`` bounds the cruise speed so that the stopping distance
   - the frames the hysteresis waits, the loop's latency, and braking - is shorter than
   how far ahead the detection range reaches. The runner applies it.
@@ -589,13 +593,12 @@ class Policy:
             return 1.0 if cost[1.0] < cost[-1.0] else -1.0
         return self._freer_turn(now)
 
-    def _steer_around(self, now: float, v: float) -> tuple[float, str] | None:
-        """The gentlest arc forward (a turn rate at speed ``v``) whose swept footprint
-        stays clear of every remembered point (by ``stop_margin_m`` + ``STEER_MARGIN_M``)
-        for ``STEER_HORIZON_M``, counting how far it leaves the robot from its preferred
-        heading; None when no arc is clear (the robot then slows and turns in place)."""
-        if v <= 0:
-            return None
+    def _arc_clear(self, now: float):
+        """A test of arcs forward against the map: ``clear(kk)`` is whether the footprint
+        swept along the arc of curvature ``kk`` (1/m, + left; 0 straight) for
+        ``STEER_HORIZON_M`` stays clear of every remembered point by ``stop_margin_m`` +
+        ``STEER_MARGIN_M`` (a missing return ``missing_margin_m`` more; a point already
+        nearer, beside the body, may stay there, not come nearer). None: an empty map."""
         cfg = self.cfg
         x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
         if not x.size:
@@ -605,20 +608,37 @@ class Policy:
             np.array(kinds) == MISSING, cfg.missing_margin_m, 0.0
         )
         length = np.linspace(0.0, STEER_HORIZON_M, 19)[1:]
-        d0 = np.hypot(x, y)
+        need = np.minimum(clear, np.hypot(x, y) - 1e-3)
+
+        def arc_is_clear(kk: float) -> bool:
+            if abs(kk) < 1e-9:
+                cx, cy = length, np.zeros_like(length)
+            else:
+                cx = np.sin(kk * length) / kk  # the centre along the arc, robot frame
+                cy = (1.0 - np.cos(kk * length)) / kk
+            d = np.hypot(x[:, None] - cx[None, :], y[:, None] - cy[None, :]).min(axis=1)
+            return not np.any(d < need)
+
+        return arc_is_clear
+
+    def _steer_around(self, now: float, v: float) -> tuple[float, str] | None:
+        """The gentlest arc forward (a turn rate at speed ``v``) whose swept footprint
+        stays clear of every remembered point (``_arc_clear``), counting how far it
+        leaves the robot from its preferred heading; None when no arc is clear (the robot
+        then slows and turns in place)."""
+        if v <= 0:
+            return None
+        arc_is_clear = self._arc_clear(now)
+        if arc_is_clear is None:
+            return None
         kmax = STEER_MAX_TURN_RAD / STEER_HORIZON_M
         best: tuple[float, float] | None = None
         for k in np.linspace(kmax / STEER_ARCS, kmax, STEER_ARCS):
             for sign in (1.0, -1.0):
                 kk = sign * k
-                cx = np.sin(kk * length) / kk  # the centre along the arc, robot frame
-                cy = (1.0 - np.cos(kk * length)) / kk
-                d = np.hypot(x[:, None] - cx[None, :], y[:, None] - cy[None, :]).min(axis=1)
-                # a point already nearer than the clearance (beside the body) may stay
-                # there, not come nearer
-                if np.any(d < np.minimum(clear, d0 - 1e-3)):
+                if not arc_is_clear(kk):
                     continue
-                cost = k / kmax + cfg.heading_weight * self._off_heading(kk * STEER_HORIZON_M)
+                cost = k / kmax + self.cfg.heading_weight * self._off_heading(kk * STEER_HORIZON_M)
                 if best is None or cost < best[0]:
                     best = (cost, kk)
         if best is None:
@@ -626,14 +646,23 @@ class Policy:
         kk = best[1]
         return v * kk, "left" if kk > 0 else "right"
 
-    def _steer_home(self, beside: int, gaps: np.ndarray) -> float:
+    def _steer_home(self, now: float, v: float, beside: int, gaps: np.ndarray) -> float:
         """The turn rate that brings the robot back to its preferred heading while the
-        lanes are clear (0 with anything in them)."""
-        if self._heading is None or beside or gaps.size:
+        stop lane is clear (0 with anything in it). With something beside the path
+        (a corridor's wall) only along an arc that ``_arc_clear`` keeps clear of it:
+        else a robot that an avoidance left at an angle to a corridor drove on at that
+        angle, beside the wall, into the next avoidance (``steer_home_beside``)."""
+        if self._heading is None or gaps.size or v <= 0:
             return 0.0
         d = wrap_rad(self.pose[2] - self._heading)
         lim = self.cfg.heading_radps
-        return float(min(lim, max(-lim, -2.0 * d)))
+        w = float(min(lim, max(-lim, -2.0 * d)))
+        if not beside or w == 0.0:
+            return w
+        if not self.cfg.steer_home_beside:
+            return 0.0
+        arc_is_clear = self._arc_clear(now)
+        return w if arc_is_clear is None or arc_is_clear(w / v) else 0.0
 
     def _freer_turn(self, now: float) -> float:
         """+1 (left) or -1 (right): away from the side with more remembered points ahead."""
@@ -728,7 +757,8 @@ class Policy:
                 why = "slow: a deviation beside the path" if not gaps.size else why
             elif not gaps.size:
                 why = "beside the path"
-        w = self._steer_home(beside, gaps)
-        if w != 0.0 and why == "clear":
-            why = "clear: back toward the heading"
+        w = self._steer_home(now, v, beside, gaps)
+        if w != 0.0:
+            home = "back toward the heading"
+            why = f"clear: {home}" if why == "clear" else f"{why}, {home}"
         return Command(v, w, "driving", why)

@@ -138,3 +138,33 @@ def test_reports_of_unknown_range_do_not_confirm_each_other():
     assert [p.seen for p in m.points] == [1, 2]
     m.forget(7.4, pose)
     assert [(p.kind, p.seen) for p in m.points] == [("unknown", 2)]
+
+
+def test_a_full_map_drops_the_oldest_but_a_confirmed_spot_near_the_robot_last():
+    """Over ``max_points`` the oldest points go, except confirmed spots near the robot,
+    which go after every other: a chair leg beside the robot, out of every view, was
+    dropped by the oldest-first cap while walls filled the map (default world, seed 2)."""
+    m = LocalMap(object_s=30.0, unseen_s=60.0, near_m=0.35, max_points=10)
+    pose = (0.0, 0.0, 0.0)
+    leg = MapPoint(0.05, 0.25, "object")  # beside the robot
+    once = MapPoint(0.0, -0.25, "object")  # near too, reported once
+    for t in (0.0, 0.1):
+        m.observe(t, pose, [leg])
+    m.observe(0.2, pose, [once])
+    for k in range(20):  # a wall ahead fills the map, one new point a frame
+        m.observe(1.0 + 0.1 * k, pose, [MapPoint(0.5, 0.01 * k, "object")])
+    assert len(m.points) == 10
+    kept = [(p.x_m, p.y_m, p.seen) for p in m.points]
+    assert (0.05, 0.25, 2) in kept  # the confirmed report of the leg
+    assert not [p for p in m.points if p.y_m == -0.25]  # the single report went
+    walls = [p for p in m.points if p.x_m == 0.5]
+    assert len(walls) == 9 and min(p.t_s for p in walls) == pytest.approx(2.1)  # the newest
+    assert [p.t_s for p in m.points] == sorted(p.t_s for p in m.points)  # order kept
+    # far from the robot the same spot has no such place: it goes as the oldest
+    m2 = LocalMap(object_s=30.0, unseen_s=60.0, near_m=0.35, max_points=10)
+    far = MapPoint(0.6, 0.25, "object")
+    for t in (0.0, 0.1):
+        m2.observe(t, pose, [far])
+    for k in range(20):
+        m2.observe(1.0 + 0.1 * k, pose, [MapPoint(0.5, 0.01 * k, "object")])
+    assert all(p.x_m == 0.5 for p in m2.points)

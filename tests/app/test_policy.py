@@ -616,3 +616,32 @@ def test_unlocated_stops_off_a_deviation_with_nothing_located_slows_a_sensor_tha
     assert CFG.unlocated_stops  # the default
     for cmds in (run(slow_cfg, False), run(CFG, True)):
         assert any(c.state == "avoiding" and c.v_mps == 0.0 for c in cmds), cmds
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_beside_a_wall_it_steers_back_to_its_heading_only_away_from_the_wall(side):
+    """An avoidance left the robot 36 deg left of its heading, a wall beside its path (the
+    slow lane): it steers back (right) when the wall is on its left, along an arc clear of
+    it; with the wall on its right that arc would sweep into it, so it drives straight.
+    ``steer_home_beside`` off: straight either way (the old rule)."""
+    from robot_app.local_map import MapPoint
+
+    th = math.radians(36)
+    for home_beside in (True, False):
+        cfg = dataclasses.replace(CFG, steer_home_beside=home_beside)
+        p = Policy(MOUNTS, cfg, cruise_mps=0.15)
+        p.step(det("centre", 0.0, False, None), pose=(0.0, 0.0, 0.0))
+        assert p._heading == 0.0
+        for xr in np.linspace(0.0, 0.4, 9):  # the wall, robot frame, beside the path
+            yr = side * 0.25
+            p.map.points.append(
+                MapPoint(xr * math.cos(th) - yr * math.sin(th), xr * math.sin(th) + yr * math.cos(th),
+                         OBJECT, t_s=1.0, seen=2)
+            )
+        c = p.step(det("centre", 1.0, False, None), pose=(0.0, 0.0, th))
+        assert c.state == "driving" and c.v_mps == pytest.approx(CFG.beside_mps)
+        if home_beside and side > 0:
+            assert -CFG.heading_radps - 1e-12 <= c.omega_radps < 0, c
+            assert c.reason.endswith("back toward the heading")
+        else:
+            assert c.omega_radps == 0.0, (home_beside, side, c)
