@@ -141,6 +141,15 @@ class LocalMap:
         """The longest a point is kept: its TTL, or ``unseen_s`` if longer."""
         return max(self._ttl(p), self.unseen_s)
 
+    def _near_confirmed(self, pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """Each point's distance from the robot's centre, and whether it is a confirmed
+        spot within ``near_m`` (the ones kept up to ``unseen_s``, and dropped last)."""
+        xs = np.array([p.x_m for p in self.points])
+        ys = np.array([p.y_m for p in self.points])
+        dist = np.hypot(*to_robot(pose, xs, ys))
+        confirmed = np.array([p.seen >= CONFIRMED for p in self.points])
+        return dist, (dist <= self.near_m) & confirmed
+
     def forget(self, now_s: float, pose: tuple[float, float, float] | None = None) -> None:
         """Forget the points past their TTL, except (with a pose) a confirmed spot within
         ``near_m`` of the robot, kept up to ``unseen_s``; every point past ``unseen_s``;
@@ -153,13 +162,9 @@ class LocalMap:
         forgettable = np.ones(age.size, bool)
         under = np.zeros(age.size, bool)
         if pose is not None:
-            xs = np.array([p.x_m for p in self.points])
-            ys = np.array([p.y_m for p in self.points])
-            rx, ry = to_robot(pose, xs, ys)
-            dist = np.hypot(rx, ry)
+            dist, kept_near = self._near_confirmed(pose)
             under = dist < self.body_m
-            few = np.array([p.seen < CONFIRMED for p in self.points])
-            forgettable = (dist > self.near_m) | few
+            forgettable = ~kept_near
         drop = ((age >= ttl) & forgettable) | (age >= np.maximum(ttl, self.unseen_s)) | under
         if drop.any():
             self.points = [p for p, d in zip(self.points, drop, strict=True) if not d]
@@ -205,12 +210,7 @@ class LocalMap:
         over = len(self.points) - self.max_points
         if over <= 0:
             return
-        xs = np.array([p.x_m for p in self.points])
-        ys = np.array([p.y_m for p in self.points])
-        rx, ry = to_robot(pose, xs, ys)
-        keep_last = (np.hypot(rx, ry) <= self.near_m) & np.array(
-            [p.seen >= CONFIRMED for p in self.points]
-        )
+        _, keep_last = self._near_confirmed(pose)
         t = np.array([p.t_s for p in self.points])
         drop = np.zeros(len(self.points), bool)
         drop[np.lexsort((t, keep_last))[:over]] = True  # the others first, oldest first

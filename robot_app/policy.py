@@ -595,7 +595,7 @@ class Policy:
 
     def _arc_clear(self, now: float):
         """A test of arcs forward against the map: ``clear(kk)`` is whether the footprint
-        swept along the arc of curvature ``kk`` (1/m, + left; 0 straight) for
+        swept along the arc of curvature ``kk`` (1/m, + left; never 0) for
         ``STEER_HORIZON_M`` stays clear of every remembered point by ``stop_margin_m`` +
         ``STEER_MARGIN_M`` (a missing return ``missing_margin_m`` more; a point already
         nearer, beside the body, may stay there, not come nearer). None: an empty map."""
@@ -611,11 +611,8 @@ class Policy:
         need = np.minimum(clear, np.hypot(x, y) - 1e-3)
 
         def arc_is_clear(kk: float) -> bool:
-            if abs(kk) < 1e-9:
-                cx, cy = length, np.zeros_like(length)
-            else:
-                cx = np.sin(kk * length) / kk  # the centre along the arc, robot frame
-                cy = (1.0 - np.cos(kk * length)) / kk
+            cx = np.sin(kk * length) / kk  # the centre along the arc, robot frame
+            cy = (1.0 - np.cos(kk * length)) / kk
             d = np.hypot(x[:, None] - cx[None, :], y[:, None] - cy[None, :]).min(axis=1)
             return not np.any(d < need)
 
