@@ -161,6 +161,10 @@ class PolicyConfig:
     # steer back to the preferred heading with something beside the path too, along an
     # arc clear of it (off: only with both lanes clear, the old rule)
     steer_home_beside: bool = True
+    # an arc (steering round, steering home beside something) may sweep the footprint
+    # beside the stop lane only over floor a sensor's view held in the last this many
+    # seconds (robot_app.seen_floor; 0: anywhere clear of the map's points)
+    arc_seen_s: float = 5.0
     # a deviation with nothing located stops the robot as a located one does; off (for a
     # sensor with a floor template): it slows it (Policy.lanes; fewer false stops, more
     # incidents in the shipped worlds: README_false_stops.md, tenth session)
@@ -439,6 +443,7 @@ def _policy(r: Reader | None) -> PolicyConfig:
         heading_weight=r.number("heading_weight", d.heading_weight, min=0.0, max=10.0),
         steer_around=r.boolean("steer_around", d.steer_around),
         steer_home_beside=r.boolean("steer_home_beside", d.steer_home_beside),
+        arc_seen_s=r.number("arc_seen_s", d.arc_seen_s, min=0.0, max=60.0),
         unlocated_stops=r.boolean("unlocated_stops", d.unlocated_stops),
     )
     if p.enter_k > p.enter_n:

@@ -48,7 +48,12 @@ How it decides:
   ``STEER_HORIZON_M``, heading change up to ``STEER_MAX_TURN_RAD``) whose swept
   footprint keeps every remembered point ``stop_margin_m + STEER_MARGIN_M`` clear (a
   point already nearer may not come nearer), counting how far it leaves the robot from
-  its preferred heading; chosen again at every frame. With none clear it slows and turns
+  its preferred heading; chosen again at every frame. Along its first ``ARC_SEEN_M`` an
+  arc may sweep the footprint beside the stop lane only over floor that a sensor's view
+  held in the last ``arc_seen_s`` (``robot_app.seen_floor``): beside the robot's front,
+  out of every view (they span +-47 deg), the map holds only what the views saw on the
+  way, so after a turn in place it knows nothing there (an arc from such a spot drove
+  into a chair leg that was never in any view). With none clear it slows and turns
   in place (below), on the side it was steering to if that frees the lane.
 - **Turning.** The side is picked once per turn from the map: the one whose smaller
   in-place turn frees the stop lane of every remembered point (a wall met at an angle:
@@ -96,6 +101,7 @@ from robot_app.local_map import (
     wrap_rad,
 )
 from robot_app.records import Command, Detection
+from robot_app.seen_floor import SeenFloor
 
 LEFT, CENTRE, RIGHT = "left", "centre", "right"
 STOP_MARGIN_M = 0.05
@@ -114,6 +120,21 @@ STEER_HORIZON_M = 0.45
 STEER_MAX_TURN_RAD = 1.5
 STEER_MARGIN_M = 0.03
 STEER_ARCS = 8  # candidate curvatures on each side
+# an arc's sweep is tested against where the views have been (``arc_seen_s``) along its
+# first this much, at the footprint's edge: it is chosen again at every frame, and by the
+# time the robot is farther along, the sensors have turned with it to look there (the
+# sharpest arc's far end lies beyond any view from the start of it)
+ARC_SEEN_M = 0.25
+_RIM = np.stack(
+    [np.cos(np.linspace(0, 2 * np.pi, 12, endpoint=False)),
+     np.sin(np.linspace(0, 2 * np.pi, 12, endpoint=False))],
+    axis=1,
+)
+
+
+def _keep(x: np.ndarray, y: np.ndarray, kinds: list[str], mask: np.ndarray):
+    """The points (robot frame, their kinds) where ``mask``."""
+    return x[mask], y[mask], [k for k, m in zip(kinds, mask, strict=True) if m]
 
 
 @dataclass(frozen=True)
@@ -301,6 +322,8 @@ class Policy:
             )
         self._floor_r = {m.name: m.floor_ranges_m() for m in mounts}
         self._views = {m.name: m.view() for m in mounts}
+        # where the views have been lately (an arc sweeps beside the path only there)
+        self._seen_floor = SeenFloor(cfg.arc_seen_s)
         # the local map keeps points out of view up to here from the centre: the views'
         # near edges (the farthest of them) + the stop gap
         self._map_near_m = cfg.stop_gap_m + max(
@@ -460,6 +483,7 @@ class Policy:
             self._locates.discard(det.sensor)
         self._advance(det.t_s, pose)
         seen_from = self._seen_from()
+        self._seen_floor.add(det.t_s, seen_from, self._views[det.sensor])
         self.latest[det.sensor] = det
         blocker = self._blockers[det.sensor]
         was_blocked = blocker.blocked
@@ -543,26 +567,41 @@ class Policy:
         With ``unlocated_stops`` off (default on), a point of unknown range from a
         sensor that locates (a zone marked by a deviation whose histogram departs nowhere
         from the floor's: the floor looks otherwise, nothing stands out of it) slows the
-        robot as one beside the path does; it does not stop or turn it. On simulated wood
+        robot as one beside the path does; it does not stop or turn it, nor bend an arc
+        (``_stopping``). On simulated wood
         after a turn every false block was of such frames, and off took wood's false
         avoidances from 19 to 0 in 53 min; but over 126 shipped-world runs it had 8
         incidents against 1 (``README_false_stops.md``, tenth session), so it stays on."""
+        x, y, kinds, soft = self._stopping(now)
+        gaps, beside = self._lane_gaps(*_keep(x, y, kinds, ~soft))
+        if soft.any():  # beside the path wherever they are
+            sg, sb = self._lane_gaps(*_keep(x, y, kinds, soft))
+            beside += sb + int(sg.size)
+        return gaps, beside
+
+    def _hard(self, now: float):
+        """``(x, y, kinds)`` of the points that stop the robot (``_stopping``)."""
+        x, y, kinds, soft = self._stopping(now)
+        return _keep(x, y, kinds, ~soft)
+
+    def _stopping(self, now: float):
+        """The map's points in the robot frame, ``(x, y, kinds, soft)``: ``soft`` marks
+        the ones that only slow the robot (``unlocated_stops`` off: a locating sensor's
+        points of unknown range). The lanes, the in-place turn and the arcs all leave
+        them out of what stops, turns or bends the path (a turn or an arc chosen round a
+        point that does not stop the robot would turn it for nothing)."""
         x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
         if self.cfg.unlocated_stops or not self._locates or not x.size:
-            return self._lane_gaps(x, y, kinds)
+            return x, y, kinds, np.zeros(x.shape, bool)
         # in_robot_frame's points are map.live's, in its order
         soft = [p.kind == UNKNOWN and p.sensor in self._locates for p in self.map.live(now)]
-        f = np.array(soft, bool)
-        hard = [k for k, s in zip(kinds, soft, strict=True) if not s]
-        gaps, beside = self._lane_gaps(x[~f], y[~f], hard)
-        sg, sb = self._lane_gaps(x[f], y[f], [UNKNOWN] * int(f.sum()))
-        return gaps, beside + sb + int(sg.size)
+        return x, y, kinds, np.array(soft, bool)
 
     def _turn_needed_rad(self, now: float, sign: float) -> float:
         """The smallest in-place turn (rad, in steps of ``TURN_STEP_DEG``, up to half a
         turn) toward ``sign`` (+1 left) after which no remembered point is within the
         release gap in the stop lane; inf when none frees it."""
-        x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
+        x, y, kinds = self._hard(now)
         need = self.cfg.stop_gap_m + RELEASE_GAP_M
         for k in range(1, int(180 / TURN_STEP_DEG) + 1):
             a = -sign * math.radians(k * TURN_STEP_DEG)  # the points turn the other way
@@ -598,9 +637,12 @@ class Policy:
         swept along the arc of curvature ``kk`` (1/m, + left; never 0) for
         ``STEER_HORIZON_M`` stays clear of every remembered point by ``stop_margin_m`` +
         ``STEER_MARGIN_M`` (a missing return ``missing_margin_m`` more; a point already
-        nearer, beside the body, may stay there, not come nearer). None: an empty map."""
+        nearer, beside the body, may stay there, not come nearer), and, with
+        ``arc_seen_s``, sweeps beside the stop lane only floor that a view held in the
+        last ``arc_seen_s`` (``robot_app.seen_floor``; elsewhere the map cannot know
+        what is there). None: an empty map."""
         cfg = self.cfg
-        x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
+        x, y, kinds = self._hard(now)
         if not x.size:
             return None
         # a missing return: the edge lies up to missing_margin_m before it (as in the lanes)
@@ -614,9 +656,29 @@ class Policy:
             cx = np.sin(kk * length) / kk  # the centre along the arc, robot frame
             cy = (1.0 - np.cos(kk * length)) / kk
             d = np.hypot(x[:, None] - cx[None, :], y[:, None] - cy[None, :]).min(axis=1)
-            return not np.any(d < need)
+            near = (length <= ARC_SEEN_M + 1e-9) & (np.arange(length.size) % 2 == 1)
+            return not np.any(d < need) and self._arc_seen(cx[near], cy[near], now)
 
         return arc_is_clear
+
+    def _arc_seen(self, cx: np.ndarray, cy: np.ndarray, now: float) -> bool:
+        """Whether the footprint's edge at each centre ``(cx, cy)`` (robot frame), where
+        it is neither in the footprint now nor in the stop lane ahead, lies on floor that
+        a view held in the last ``arc_seen_s`` (always, with ``arc_seen_s`` 0)."""
+        cfg = self.cfg
+        if cfg.arc_seen_s <= 0.0:
+            return True
+        r = cfg.robot_radius_m
+        ex = (cx[:, None] + r * _RIM[None, :, 0]).ravel()
+        ey = (cy[:, None] + r * _RIM[None, :, 1]).ravel()
+        lane = (np.abs(ey) <= r + cfg.stop_margin_m) & (ex >= -r)
+        beside = ~lane & (np.hypot(ex, ey) > r + 1e-6)
+        if not beside.any():
+            return True
+        px, py, th = self.pose
+        c, s_ = math.cos(th), math.sin(th)
+        ox, oy = px + c * ex[beside] - s_ * ey[beside], py + s_ * ex[beside] + c * ey[beside]
+        return bool(self._seen_floor.seen(ox, oy, now).all())
 
     def _steer_around(self, now: float, v: float) -> tuple[float, str] | None:
         """The gentlest arc forward (a turn rate at speed ``v``) whose swept footprint

@@ -632,6 +632,10 @@ def test_beside_a_wall_it_steers_back_to_its_heading_only_away_from_the_wall(sid
         p = Policy(MOUNTS, cfg, cruise_mps=0.15)
         p.step(det("centre", 0.0, False, None), pose=(0.0, 0.0, 0.0))
         assert p._heading == 0.0
+        # it drove the last 0.15 m at th: its views have held the floor beside the arcs
+        for i, d in enumerate(np.linspace(-0.15, 0.0, 9)[:-1]):
+            pose = (d * math.cos(th), d * math.sin(th), th)
+            p.step(det(("right", "centre", "left")[i % 3], 0.3 + i / 12, False, None), pose=pose)
         for xr in np.linspace(0.0, 0.4, 9):  # the wall, robot frame, beside the path
             yr = side * 0.25
             p.map.points.append(
@@ -645,3 +649,29 @@ def test_beside_a_wall_it_steers_back_to_its_heading_only_away_from_the_wall(sid
             assert c.reason.endswith("back toward the heading")
         else:
             assert c.omega_radps == 0.0, (home_beside, side, c)
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_an_arc_sweeps_beside_the_path_only_floor_the_views_have_held(side):
+    """A spot in the path 0.45 m ahead, a little to one side; the arc round it on the
+    other side sweeps the footprint beside the stop lane, out of every view from where
+    the robot stands. Having just turned there (its views have held only what they see
+    from here) it does not take that arc (it approaches, straight); having driven the last 0.2 m straight (its
+    views held that floor on the way) it does. With ``arc_seen_s`` 0 it takes it either
+    way (the old rule)."""
+    from robot_app.local_map import MapPoint
+
+    def first_command(arc_seen_s, drove):
+        p = Policy(MOUNTS, dataclasses.replace(CFG, arc_seen_s=arc_seen_s), cruise_mps=0.15)
+        poses = [(d, 0.0, 0.0) for d in np.linspace(-0.2, 0.0, 10)] if drove else [(0.0, 0.0, 0.0)] * 10
+        for i, pose in enumerate(poses[:-1]):
+            p.step(det(("right", "centre", "left")[i % 3], i / 12, False, None), pose=pose)
+        p.map.points.append(MapPoint(0.45, side * 0.05, OBJECT, t_s=0.7, seen=2))
+        return p.step(det("centre", 0.75, False, None), pose=poses[-1])
+
+    away = "right" if side > 0 else "left"
+    for arc_seen_s, drove, steers in ((5.0, False, False), (5.0, True, True), (0.0, False, True)):
+        c = first_command(arc_seen_s, drove)
+        assert c.reason.startswith(f"steering {away} around") == steers, (arc_seen_s, drove, c)
+        if not steers:
+            assert c.omega_radps == 0.0 and c.reason.startswith("approaching")  # slows on
