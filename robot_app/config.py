@@ -165,10 +165,11 @@ class PolicyConfig:
     # beside the stop lane only over floor a sensor's view held in the last this many
     # seconds (robot_app.seen_floor; 0: anywhere clear of the map's points)
     arc_seen_s: float = 5.0
-    # a deviation with nothing located stops the robot as a located one does; off (for a
-    # sensor with a floor template): it slows it (Policy.lanes; fewer false stops, more
-    # incidents in the shipped worlds: README_false_stops.md, tenth session)
-    unlocated_stops: bool = True
+    # a deviation with nothing located, from a sensor with a floor template, slows the
+    # robot as one beside its path does (off, the default: Policy.lanes); on, it stops and
+    # turns it as a located one does (more false stops after turns on wood; before arcs
+    # kept to floor the views held, fewer incidents: README_false_stops.md, twelfth session)
+    unlocated_stops: bool = False
     # speeding up, and slowing for anything but a stop, at most this (m/s^2): a base
     # pitches when it accelerates, and the sensors see the floor move (robot_app.ramp)
     accel_mps2: float = 0.1

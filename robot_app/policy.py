@@ -564,14 +564,16 @@ class Policy:
         from the footprint's front edge to each point ahead in the stop lane (missing
         returns ``missing_margin_m`` nearer), and how many are in the slow lane beside.
 
-        With ``unlocated_stops`` off (default on), a point of unknown range from a
+        With ``unlocated_stops`` off (the default), a point of unknown range from a
         sensor that locates (a zone marked by a deviation whose histogram departs nowhere
         from the floor's: the floor looks otherwise, nothing stands out of it) slows the
         robot as one beside the path does; it does not stop or turn it, nor bend an arc
-        (``_stopping``). On simulated wood
-        after a turn every false block was of such frames, and off took wood's false
-        avoidances from 19 to 0 in 53 min; but over 126 shipped-world runs it had 8
-        incidents against 1 (``README_false_stops.md``, tenth session), so it stays on."""
+        (``_stopping``). On simulated wood after a turn every false block was of such
+        frames: off, wood's false avoidances went from 22 to 0 in 53 min, and over 126
+        shipped-world runs it had 1 touch (a 1.2 cm cap the detector never blocked for)
+        against 2, the corridor passed in 18 seeds of 18 against 16
+        (``README_false_stops.md``, twelfth session). Before arcs kept to floor the views
+        held (``arc_seen_s``) it had more incidents, and was on (tenth, eleventh)."""
         x, y, kinds, soft = self._stopping(now)
         gaps, beside = self._lane_gaps(*_keep(x, y, kinds, ~soft))
         if soft.any():  # beside the path wherever they are

@@ -596,7 +596,7 @@ def test_unlocated_stops_off_a_deviation_with_nothing_located_slows_a_sensor_tha
     """The centre sensor's bottom zones deviate frame after frame and nothing is located
     (the floor looks otherwise, nothing stands out of it): with ``unlocated_stops`` off,
     from a sensor with a floor template the robot slows and drives on; from one without
-    (a loaded model), or with ``unlocated_stops`` on (the default), it stops and turns as
+    (a loaded model), or with ``unlocated_stops`` on, it stops and turns as
     for a located deviation."""
     slow_cfg = dataclasses.replace(CFG, unlocated_stops=False)
     zp = np.zeros(9)
@@ -613,8 +613,9 @@ def test_unlocated_stops_off_a_deviation_with_nothing_located_slows_a_sensor_tha
     assert all(c.state == "driving" and c.omega_radps == 0.0 for c in slowed), slowed
     assert all(0.0 < c.v_mps <= CFG.beside_mps for c in slowed[2:]), slowed
     assert slowed[0].v_mps == 0.15  # not blocked yet
-    assert CFG.unlocated_stops  # the default
-    for cmds in (run(slow_cfg, False), run(CFG, True)):
+    assert not CFG.unlocated_stops  # the default
+    stop_cfg = dataclasses.replace(CFG, unlocated_stops=True)
+    for cmds in (run(slow_cfg, False), run(stop_cfg, True)):
         assert any(c.state == "avoiding" and c.v_mps == 0.0 for c in cmds), cmds
 
 
@@ -675,3 +676,30 @@ def test_an_arc_sweeps_beside_the_path_only_floor_the_views_have_held(side):
         assert c.reason.startswith(f"steering {away} around") == steers, (arc_seen_s, drove, c)
         if not steers:
             assert c.omega_radps == 0.0 and c.reason.startswith("approaching")  # slows on
+
+
+def test_a_point_that_only_slows_the_robot_does_not_choose_its_turn():
+    """The corridor's glove, seed 8: located points at the right edge of the stop lane
+    0.2 m ahead, and a guess of unknown range (a locating sensor's zone with nothing
+    located) just right of centre; the preferred heading is 31 deg to the right. With
+    ``unlocated_stops`` off the guess only slows the robot, so the turn that frees the
+    path is the short one left (20 deg), away from the glove; counted as an obstacle (on) it
+    needed 70 deg left against 90 right, and the robot turned right, into the glove (then, more than 90 deg
+    off its heading, it took the way back)."""
+    from robot_app.local_map import UNKNOWN, MapPoint
+
+    th = math.radians(31)
+    turns = {}
+    for stops in (False, True):
+        p = Policy(MOUNTS, dataclasses.replace(CFG, unlocated_stops=stops), cruise_mps=0.15)
+        p.step(det("centre", 0.0, False, None), pose=(0.0, 0.0, 0.0), locates=True)
+        pts = [(0.2, y, OBJECT) for y in (-0.2, -0.19, -0.18, -0.17, -0.16, -0.14)] + [(0.21, -0.03, UNKNOWN)]
+        for xr, yr, kind in pts:
+            p.map.points.append(MapPoint(
+                xr * math.cos(th) - yr * math.sin(th), xr * math.sin(th) + yr * math.cos(th),
+                kind, sensor="centre", t_s=1.0, seen=2,
+            ))
+        c = p.step(det("centre", 1.0, False, None), pose=(0.0, 0.0, th), locates=True)
+        assert c.state == "avoiding" and c.v_mps == 0.0, c
+        turns[stops] = c.omega_radps
+    assert turns[False] > 0 > turns[True], turns
