@@ -33,7 +33,16 @@ sys.path.insert(0, str(ROOT))
 
 TARGET_X_M = 4.0
 FRONT_M = 0.17  # the shipped robot's radius: its front edge ahead of its centre
-NEAR_SIDE_M = {"edge": 0.0, "tennis_ball": 0.0335, "bottle_cap": 0.015, "glove": 0.05}
+# how far each target's near side lies before its centre, as placed (yaw 0: a box's
+# length along x; sim.objects.paper_object)
+NEAR_SIDE_M = {
+    "edge": 0.0,
+    "tennis_ball": 0.0335,
+    "bottle_cap": 0.015,
+    "glove": 0.12,
+    "fork": 0.095,
+    "sd_card": 0.016,
+}
 FALSE_BEFORE_M = 1.0
 
 
@@ -81,7 +90,7 @@ def run_one(job: tuple) -> dict:
             )
     finally:
         pol.Policy.step = step
-    ahead = [TARGET_X_M - NEAR_SIDE_M.get(target, 0.0) - (x + FRONT_M) for x in onsets]
+    ahead = [TARGET_X_M - NEAR_SIDE_M[target] - (x + FRONT_M) for x in onsets]
     near = [d for d in ahead if d <= FALSE_BEFORE_M]
     return {
         "variant": label,
@@ -105,7 +114,9 @@ def main(argv=None) -> None:
     )
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--materials", nargs="*", default=["white_paper", "solid_carpet", "wood"])
-    ap.add_argument("--targets", nargs="*", default=["edge", "tennis_ball"])
+    ap.add_argument(
+        "--targets", nargs="*", default=["edge", "tennis_ball"], choices=sorted(NEAR_SIDE_M)
+    )
     ap.add_argument("--rays", type=int, default=64)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
