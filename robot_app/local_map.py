@@ -100,7 +100,8 @@ class View:
         return float(x.max() - x.min())
 
 
-def to_odom(pose: tuple[float, float, float], x: float, y: float) -> tuple[float, float]:
+def to_odom(pose: tuple[float, float, float], x, y):
+    """Robot-frame ``(x, y)`` (floats or arrays) in the odometry frame at ``pose``."""
     px, py, th = pose
     c, s = math.cos(th), math.sin(th)
     return px + c * x - s * y, py + s * x + c * y

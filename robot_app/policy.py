@@ -97,6 +97,7 @@ from robot_app.local_map import (
     LocalMap,
     MapPoint,
     View,
+    to_odom,
     to_robot,
     wrap_rad,
 )
@@ -653,23 +654,25 @@ class Policy:
         )
         length = np.linspace(0.0, STEER_HORIZON_M, 19)[1:]
         need = np.minimum(clear, np.hypot(x, y) - 1e-3)
+        # the centres whose footprint edge is tested against where the views have been
+        near = (length <= ARC_SEEN_M + 1e-9) & (np.arange(length.size) % 2 == 1)
+        looked = self._seen_floor.at(now) if cfg.arc_seen_s > 0.0 else None
 
         def arc_is_clear(kk: float) -> bool:
             cx = np.sin(kk * length) / kk  # the centre along the arc, robot frame
             cy = (1.0 - np.cos(kk * length)) / kk
             d = np.hypot(x[:, None] - cx[None, :], y[:, None] - cy[None, :]).min(axis=1)
-            near = (length <= ARC_SEEN_M + 1e-9) & (np.arange(length.size) % 2 == 1)
-            return not np.any(d < need) and self._arc_seen(cx[near], cy[near], now)
+            if np.any(d < need):
+                return False
+            return looked is None or self._arc_seen(cx[near], cy[near], looked)
 
         return arc_is_clear
 
-    def _arc_seen(self, cx: np.ndarray, cy: np.ndarray, now: float) -> bool:
+    def _arc_seen(self, cx: np.ndarray, cy: np.ndarray, looked) -> bool:
         """Whether the footprint's edge at each centre ``(cx, cy)`` (robot frame), where
         it is neither in the footprint now nor in the stop lane ahead, lies on floor that
-        a view held in the last ``arc_seen_s`` (always, with ``arc_seen_s`` 0)."""
+        ``looked`` (``SeenFloor.at``: a view held it in the last ``arc_seen_s``) passes."""
         cfg = self.cfg
-        if cfg.arc_seen_s <= 0.0:
-            return True
         r = cfg.robot_radius_m
         ex = (cx[:, None] + r * _RIM[None, :, 0]).ravel()
         ey = (cy[:, None] + r * _RIM[None, :, 1]).ravel()
@@ -677,10 +680,7 @@ class Policy:
         beside = ~lane & (np.hypot(ex, ey) > r + 1e-6)
         if not beside.any():
             return True
-        px, py, th = self.pose
-        c, s_ = math.cos(th), math.sin(th)
-        ox, oy = px + c * ex[beside] - s_ * ey[beside], py + s_ * ex[beside] + c * ey[beside]
-        return bool(self._seen_floor.seen(ox, oy, now).all())
+        return bool(looked(*to_odom(self.pose, ex[beside], ey[beside])).all())
 
     def _steer_around(self, now: float, v: float) -> tuple[float, str] | None:
         """The gentlest arc forward (a turn rate at speed ``v``) whose swept footprint

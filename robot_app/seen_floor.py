@@ -52,17 +52,29 @@ class SeenFloor:
     def seen(self, x: np.ndarray, y: np.ndarray, now_s: float, z_m: float | None = None):
         """``bool`` array like ``x``: each odometry-frame point held by a view within
         ``keep_s`` before ``now_s`` (see the module docstring for ``z_m``)."""
-        x, y = np.asarray(x, float), np.asarray(y, float)
-        out = np.zeros(x.size, bool)
+        return self.at(now_s, z_m)(x, y)
+
+    def at(self, now_s: float, z_m: float | None = None):
+        """``seen`` at ``now_s`` as a test ``(x, y) -> bool array``, the frames gathered
+        once (the policy asks it for every candidate arc of a decision)."""
         by_view: dict[View, list[Pose]] = {}
         for t, pose, view in self._frames:
             if 0.0 <= now_s - t <= self.keep_s:
                 by_view.setdefault(view, []).append(pose)
-        for view, poses in by_view.items():
-            # every frame of this view at once: (frames, 1) against (1, points)
-            px, py, th = (np.array(p, float)[:, None] for p in zip(*poses, strict=True))
-            c, s = np.cos(th), np.sin(th)
-            dx, dy = x.ravel()[None, :] - px, y.ravel()[None, :] - py
-            z = np.full(dx.shape, view.height_m if z_m is None else z_m)
-            out |= view.contains(c * dx + s * dy, -s * dx + c * dy, z).any(axis=0)
-        return out.reshape(x.shape)
+        # each view's frames as columns: (frames, 1), against (1, points)
+        stacks = [
+            (view, *(np.array(p, float)[:, None] for p in zip(*poses, strict=True)))
+            for view, poses in by_view.items()
+        ]
+
+        def test(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+            x, y = np.asarray(x, float), np.asarray(y, float)
+            out = np.zeros(x.size, bool)
+            for view, px, py, th in stacks:
+                c, s = np.cos(th), np.sin(th)
+                dx, dy = x.ravel()[None, :] - px, y.ravel()[None, :] - py
+                z = np.full(dx.shape, view.height_m if z_m is None else z_m)
+                out |= view.contains(c * dx + s * dy, -s * dx + c * dy, z).any(axis=0)
+            return out.reshape(x.shape)
+
+        return test
