@@ -133,6 +133,26 @@ _RIM = np.stack(
 )
 
 
+_ARC_LENGTH = np.linspace(0.0, STEER_HORIZON_M, 19)[1:]  # the centres tested along an arc
+# the centres whose footprint edge is tested against where the views have been
+_ARC_NEAR = (_ARC_LENGTH <= ARC_SEEN_M + 1e-9) & (np.arange(_ARC_LENGTH.size) % 2 == 1)
+
+
+def _arc_centres(kk: float) -> tuple[np.ndarray, np.ndarray]:
+    """The footprint's centres along the arc of curvature ``kk`` (1/m, + left; never 0),
+    robot frame."""
+    return np.sin(kk * _ARC_LENGTH) / kk, (1.0 - np.cos(kk * _ARC_LENGTH)) / kk
+
+
+# the steering arcs (``Policy._steer_around``) in the order they are tried: the gentlest
+# first, left before right; and their centres, one row each
+_KMAX = STEER_MAX_TURN_RAD / STEER_HORIZON_M
+_STEER_K = np.repeat(np.linspace(_KMAX / STEER_ARCS, _KMAX, STEER_ARCS), 2)
+_STEER_KK = _STEER_K * np.tile([1.0, -1.0], STEER_ARCS)
+_STEER_CX = np.stack([_arc_centres(kk)[0] for kk in _STEER_KK])
+_STEER_CY = np.stack([_arc_centres(kk)[1] for kk in _STEER_KK])
+
+
 def _keep(x: np.ndarray, y: np.ndarray, kinds: list[str], mask: np.ndarray):
     """The points (robot frame, their kinds) where ``mask``."""
     return x[mask], y[mask], [k for k, m in zip(kinds, mask, strict=True) if m]
@@ -290,6 +310,37 @@ class _Hysteresis:
 Pose = tuple[float, float, float]
 
 
+
+class _ArcTest:
+    """One decision's test of arcs forward against the map (``Policy._arc_clear``):
+    called with a curvature ``kk``, whether the arc is clear."""
+
+    def __init__(self, x: np.ndarray, y: np.ndarray, need: np.ndarray, looked, arc_seen) -> None:
+        self._x, self._y, self._need = x, y, need
+        self._looked, self._arc_seen = looked, arc_seen
+
+    def _points_clear(self, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
+        """``cx, cy (arcs, centres)`` -> (arcs,) whether no point comes within its need."""
+        d = np.hypot(
+            self._x[:, None, None] - cx[None], self._y[:, None, None] - cy[None]
+        ).min(axis=2)
+        return ~np.any(d < self._need[:, None], axis=0)
+
+    def points_clear_steering(self) -> np.ndarray:
+        """The point test of every steering arc (``_STEER_KK``'s order)."""
+        return self._points_clear(_STEER_CX, _STEER_CY)
+
+    def seen(self, cx: np.ndarray, cy: np.ndarray) -> bool:
+        """The seen-floor test of the arc through the centres ``cx, cy``."""
+        return self._looked is None or self._arc_seen(
+            cx[_ARC_NEAR], cy[_ARC_NEAR], self._looked
+        )
+
+    def __call__(self, kk: float) -> bool:
+        cx, cy = _arc_centres(kk)
+        return bool(self._points_clear(cx[None], cy[None])[0]) and self.seen(cx, cy)
+
+
 class Policy:
     """Avoidance over named sensors and a local map; see the module docstring.
 
@@ -342,6 +393,7 @@ class Policy:
         self.pose: Pose = (0.0, 0.0, 0.0)
         self._last_t: float | None = None
         self._last_cmd = Command(0.0, 0.0, "driving", "start")
+        self._decision: dict | None = None  # what one decision has gathered (``step``)
         self._turn = 1.0  # +1 left, -1 right: kept while turning
         self._turn_since: float | None = None
         self._backoff_until: float | None = None
@@ -505,7 +557,13 @@ class Policy:
             lead.clear()
         elif det.located:  # located points only (guesses come with none located)
             lead.append((det.t_s, seen_from, self.points_of(det)))
-        cmd = self._decide(det.t_s)
+        # the map and the pose stay as they are while one decision is made: the points
+        # that stop the robot are gathered once for it (``_stopping``)
+        self._decision = {}
+        try:
+            cmd = self._decide(det.t_s)
+        finally:
+            self._decision = None
         self._last_cmd = cmd
         return cmd
 
@@ -593,12 +651,21 @@ class Policy:
         points of unknown range). The lanes, the in-place turn and the arcs all leave
         them out of what stops, turns or bends the path (a turn or an arc chosen round a
         point that does not stop the robot would turn it for nothing)."""
+        memo = self._decision
+        if memo is not None and memo.get("now") == now:
+            return memo["stopping"]
         x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
         if self.cfg.unlocated_stops or not self._locates or not x.size:
-            return x, y, kinds, np.zeros(x.shape, bool)
-        # in_robot_frame's points are map.live's, in its order
-        soft = [p.kind == UNKNOWN and p.sensor in self._locates for p in self.map.live(now)]
-        return x, y, kinds, np.array(soft, bool)
+            out = x, y, kinds, np.zeros(x.shape, bool)
+        else:
+            # in_robot_frame's points are map.live's, in its order
+            live = self.map.live(now)
+            out = x, y, kinds, np.array(
+                [p.kind == UNKNOWN and p.sensor in self._locates for p in live], bool
+            )
+        if memo is not None:
+            memo.update(now=now, stopping=out)
+        return out
 
     def _turn_needed_rad(self, now: float, sign: float) -> float:
         """The smallest in-place turn (rad, in steps of ``TURN_STEP_DEG``, up to half a
@@ -652,21 +719,9 @@ class Policy:
         clear = cfg.robot_radius_m + cfg.stop_margin_m + STEER_MARGIN_M + np.where(
             np.array(kinds) == MISSING, cfg.missing_margin_m, 0.0
         )
-        length = np.linspace(0.0, STEER_HORIZON_M, 19)[1:]
         need = np.minimum(clear, np.hypot(x, y) - 1e-3)
-        # the centres whose footprint edge is tested against where the views have been
-        near = (length <= ARC_SEEN_M + 1e-9) & (np.arange(length.size) % 2 == 1)
         looked = self._seen_floor.at(now) if cfg.arc_seen_s > 0.0 else None
-
-        def arc_is_clear(kk: float) -> bool:
-            cx = np.sin(kk * length) / kk  # the centre along the arc, robot frame
-            cy = (1.0 - np.cos(kk * length)) / kk
-            d = np.hypot(x[:, None] - cx[None, :], y[:, None] - cy[None, :]).min(axis=1)
-            if np.any(d < need):
-                return False
-            return looked is None or self._arc_seen(cx[near], cy[near], looked)
-
-        return arc_is_clear
+        return _ArcTest(x, y, need, looked, self._arc_seen)
 
     def _arc_seen(self, cx: np.ndarray, cy: np.ndarray, looked) -> bool:
         """Whether the footprint's edge at each centre ``(cx, cy)`` (robot frame), where
@@ -689,23 +744,22 @@ class Policy:
         then slows and turns in place)."""
         if v <= 0:
             return None
-        arc_is_clear = self._arc_clear(now)
-        if arc_is_clear is None:
+        arc_test = self._arc_clear(now)
+        if arc_test is None:
             return None
-        kmax = STEER_MAX_TURN_RAD / STEER_HORIZON_M
-        best: tuple[float, float] | None = None
-        for k in np.linspace(kmax / STEER_ARCS, kmax, STEER_ARCS):
-            for sign in (1.0, -1.0):
-                kk = sign * k
-                if not arc_is_clear(kk):
-                    continue
-                cost = k / kmax + self.cfg.heading_weight * self._off_heading(kk * STEER_HORIZON_M)
-                if best is None or cost < best[0]:
-                    best = (cost, kk)
-        if best is None:
-            return None
-        kk = best[1]
-        return v * kk, "left" if kk > 0 else "right"
+        # the point test of every arc at once; the seen-floor test (dearer) in the order
+        # of cost, the first that passes wins (a stable sort: a tie goes to the arc tried
+        # first, as the loop over the arcs did)
+        cost = [
+            k / _KMAX + self.cfg.heading_weight * self._off_heading(kk * STEER_HORIZON_M)
+            for k, kk in zip(_STEER_K, _STEER_KK, strict=True)
+        ]
+        free = arc_test.points_clear_steering()
+        for i in sorted(range(len(cost)), key=cost.__getitem__):
+            if free[i] and arc_test.seen(_STEER_CX[i], _STEER_CY[i]):
+                kk = float(_STEER_KK[i])
+                return v * kk, "left" if kk > 0 else "right"
+        return None
 
     def _steer_home(self, now: float, v: float, beside: int, gaps: np.ndarray) -> float:
         """The turn rate that brings the robot back to its preferred heading while the

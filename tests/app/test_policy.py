@@ -703,3 +703,52 @@ def test_a_point_that_only_slows_the_robot_does_not_choose_its_turn():
         assert c.state == "avoiding" and c.v_mps == 0.0, c
         turns[stops] = c.omega_radps
     assert turns[False] > 0 > turns[True], turns
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_steering_picks_the_arc_the_plain_loop_over_the_arcs_picks(seed):
+    """``_steer_around`` tests every arc's points at once and the views' floor in the
+    order of cost; on random maps (with and without the seen-floor test) it picks what a
+    plain loop picks: every arc in turn, the point test by distances to each centre, the
+    cheapest clear one, the first tried on a tie."""
+    from robot_app import policy as pol
+    from robot_app.local_map import MapPoint
+
+    rng = np.random.default_rng(seed)
+    kmax = pol.STEER_MAX_TURN_RAD / pol.STEER_HORIZON_M
+    length = np.linspace(0.0, pol.STEER_HORIZON_M, 19)[1:]
+    picked = 0
+    for trial in range(40):
+        arc_seen_s = (0.0, 5.0)[trial % 2]
+        p = Policy(MOUNTS, dataclasses.replace(CFG, arc_seen_s=arc_seen_s), cruise_mps=0.15)
+        for i, d in enumerate(np.linspace(-0.2, 0.0, 10)):
+            p.step(det(("right", "centre", "left")[i % 3], i / 12, False, None), pose=(d, 0.0, 0.0))
+        n = int(rng.integers(1, 12))
+        for x, y in zip(rng.uniform(0.1, 0.9, n), rng.uniform(-0.6, 0.6, n), strict=True):
+            kind = MISSING if rng.random() < 0.3 else OBJECT
+            p.map.points.append(MapPoint(float(x), float(y), kind, t_s=0.7, seen=2))
+        p._heading = float(rng.uniform(-1.0, 1.0))
+        now = 0.75
+        test = p._arc_clear(now)
+        x, y, kinds = p._hard(now)
+        clear = p.cfg.robot_radius_m + p.cfg.stop_margin_m + pol.STEER_MARGIN_M + np.where(
+            np.array(kinds) == MISSING, p.cfg.missing_margin_m, 0.0
+        )
+        need = np.minimum(clear, np.hypot(x, y) - 1e-3)
+        best = None
+        for k in np.linspace(kmax / pol.STEER_ARCS, kmax, pol.STEER_ARCS):
+            for sign in (1.0, -1.0):
+                kk = sign * k
+                cx, cy = np.sin(kk * length) / kk, (1.0 - np.cos(kk * length)) / kk
+                dist = np.hypot(x[:, None] - cx[None, :], y[:, None] - cy[None, :]).min(axis=1)
+                if np.any(dist < need) or not test.seen(cx, cy):
+                    continue
+                assert test(kk)  # the one-arc test agrees
+                cost = k / kmax + p.cfg.heading_weight * p._off_heading(kk * pol.STEER_HORIZON_M)
+                if best is None or cost < best[0]:
+                    best = (cost, kk)
+        got = p._steer_around(now, 0.1)
+        want = None if best is None else (0.1 * best[1], "left" if best[1] > 0 else "right")
+        assert got == want, (trial, got, want)
+        picked += want is not None
+    assert 5 <= picked <= 35  # both outcomes were exercised
