@@ -138,10 +138,6 @@ class LocalMap:
     def _ttl(self, p: MapPoint) -> float:
         return self.missing_s if p.kind == MISSING else self.object_s
 
-    def _life(self, p: MapPoint) -> float:
-        """The longest a point is kept: its TTL, or ``unseen_s`` if longer."""
-        return max(self._ttl(p), self.unseen_s)
-
     def _near_confirmed(self, pose: tuple[float, float, float]) -> tuple[np.ndarray, np.ndarray]:
         """Each point's distance from the robot's centre, and whether it is a confirmed
         spot within ``near_m`` (the ones kept up to ``unseen_s``, and dropped last)."""
@@ -224,8 +220,16 @@ class LocalMap:
         self.points = [p for p in self.points if not (p.sensor == sensor and p.kind == UNKNOWN)]
 
     def live(self, now_s: float) -> list[MapPoint]:
-        """The points still remembered at ``now_s``."""
-        return [p for p in self.points if now_s - p.t_s < self._life(p)]
+        """The points still remembered at ``now_s``: the longest a point is kept is its
+        TTL, or ``unseen_s`` if longer (of each kind once: a decision asks several times
+        over up to 400 points)."""
+        life_missing = max(self.missing_s, self.unseen_s)
+        life_other = max(self.object_s, self.unseen_s)
+        return [
+            p
+            for p in self.points
+            if now_s - p.t_s < (life_missing if p.kind == MISSING else life_other)
+        ]
 
     def in_robot_frame(
         self, pose: tuple[float, float, float], now_s: float

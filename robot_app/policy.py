@@ -316,7 +316,10 @@ class _ArcTest:
     called with a curvature ``kk``, whether the arc is clear."""
 
     def __init__(self, x: np.ndarray, y: np.ndarray, need: np.ndarray, looked, arc_seen) -> None:
-        self._x, self._y, self._need = x, y, need
+        # an arc's centres lie within its length of the robot: a point farther than that
+        # and its need cannot come within its need of any (left out of every test)
+        near = np.hypot(x, y) <= _ARC_LENGTH[-1] + need + 1e-6
+        self._x, self._y, self._need = x[near], y[near], need[near]
         self._looked, self._arc_seen = looked, arc_seen
 
     def _points_clear(self, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
