@@ -8,9 +8,12 @@ headless simulator's speed, and a one-hour simulated soak.
    distance-only baselines on the same frames (the baselines do less work).
 2. Headless simulation: simulated seconds per wall second on the default world, beside
    the emulator's render alone (the loop's ceiling).
-   Beside each loop row, in the same seconds: a probe process that scores one fixed frame
-   with the same fitted models at the same 12 Hz, single-threaded, with no I/O and no
-   threads (the machine's own tail for the same work). ``thread CPU p99`` is the loop's
+   Beside each loop row, in the same seconds: a probe process that scores the frames the
+   fakes send, in their order, with the same fitted models at the same 12 Hz,
+   single-threaded, with no I/O and no threads (the machine's own tail for the same work;
+   ``p99 ratio`` is the loop's processing p99 over the probe's). Until 2026-12-25 it
+   scored one fixed frame per sensor, whose ambient level was remembered after the first
+   call: less work than any new frame. ``thread CPU p99`` is the loop's
    own CPU time inside processing: on this VM a descheduled vCPU shows up there too (a
    2 us numpy call has been seen to cost 136 ms of thread CPU), so a tail the probe
    shares is the machine's, not the loop's. ``main %``, ``readers %`` and ``other %``
@@ -40,6 +43,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 NAMES = ("right", "centre", "left")
+FAKE_FRAMES = 60  # frames per fake sensor, sent in a loop
 
 
 def _fakes(conn, n_frames):
@@ -55,15 +59,14 @@ def _fakes(conn, n_frames):
 
 
 def _probe(conn, models_dir: str, kind: str, hz: float) -> None:
-    """Score one fixed frame with the session's models at ``hz`` until told to stop; send
+    """Score the frames the fakes send with the session's models at ``hz`` until told to stop; send
     back the wall and thread-CPU times of each scoring (milliseconds)."""
-    from robot_app.calibration import load_calibration_frames, load_models, read_index
+    from robot_app.calibration import load_models, read_index
 
     d = Path(models_dir)
     ranges = {n: float(e["range_m"]) for n, e in read_index(d).items()}
-    frames = load_calibration_frames(d)
     dets = load_models(d, list(ranges), kind=kind, ranges_m=ranges)
-    work = [(det, frames[name][-1]) for name, det in dets.items()]
+    work = [(dets[name], frame) for name, frame in _sent_frames()]
     wall, cpu = [], []
     conn.send("ready")
     k = 0
@@ -78,6 +81,18 @@ def _probe(conn, models_dir: str, kind: str, hz: float) -> None:
         next_t += 1.0 / hz
     conn.recv()
     conn.send((wall, cpu))
+
+
+def _sent_frames(n_frames: int = FAKE_FRAMES) -> list:
+    """``(sensor, frame)`` in the order the fakes send them (``_fakes``: each sensor's
+    frames in turn, looped). The probe and the machine's tail score these, not one fixed
+    frame per sensor: the ambient level of a frame is remembered (``detection.ambient``,
+    the last few inputs), so a fixed frame skips work that every new frame of the loop
+    pays, and the reference is no longer the same work."""
+    from tests.app.test_robot_faults import sim_frames
+
+    frames = sim_frames(n_frames, seed=3)
+    return [(name, frames[name][i]) for i in range(n_frames) for name in NAMES]
 
 
 def rss_mb() -> float:
@@ -126,7 +141,7 @@ def bench_loop(seconds: float, kinds=None) -> None:
     from robot_app.robot_run import run_robot
 
     parent, child = mp.Pipe()
-    proc = mp.Process(target=_fakes, args=(child, 60), daemon=True)
+    proc = mp.Process(target=_fakes, args=(child, FAKE_FRAMES), daemon=True)
     proc.start()
     ports = parent.recv()
     try:
@@ -136,7 +151,7 @@ def bench_loop(seconds: float, kinds=None) -> None:
             f"{'detector':>10} {'frames':>7} {'proc med':>9} {'proc p99':>9} {'thread CPU p99':>15}"
             f" {'age med':>8} {'age p99':>8} {'CPU %':>6} {'main %':>6} {'readers %':>9}"
             f" {'other %':>7} | {'probe med':>9} {'probe p99':>9}"
-            f" {'probe CPU p99':>13}"
+            f" {'probe CPU p99':>13} {'p99 ratio':>9}"
         )
         # the histogram detector, each baseline, and the histogram detector with the
         # rerun view saving to a file (issue: the view must not slow the loop)
@@ -216,14 +231,18 @@ def bench_loop(seconds: float, kinds=None) -> None:
                 f"{np.percentile(thread_cpu, 99):13.2f}ms "
                 f"{np.median(age):7.2f}ms {np.percentile(age, 99):7.2f}ms {100 * captured['cpu']:6.2f} "
                 f"{100 * th['main']:6.2f} {100 * th['readers']:9.2f} {100 * th['other']:7.2f} | "
-                f"{np.median(pwall):7.2f}ms {np.percentile(pwall, 99):7.2f}ms {np.percentile(pcpu, 99):11.2f}ms",
+                f"{np.median(pwall):7.2f}ms {np.percentile(pwall, 99):7.2f}ms {np.percentile(pcpu, 99):11.2f}ms "
+                f"{np.percentile(lat, 99) / np.percentile(pwall, 99):8.2f}x",
                 flush=True,
             )
     finally:
         parent.send("stop")
         proc.join(5)
     print(
-        "  targets: p99 < 5 ms, < 5% of one core (CPU includes the three reader threads and logging)"
+        "  targets: p99 < 5 ms, < 5% of one core (CPU includes the three reader threads and logging);"
+        "\n  p99 ratio: the loop's processing p99 over the probe's (the same frames scored alone"
+        " in one thread, at the same time), target <= 1.2x; the loop also runs the policy and"
+        " logs, which the probe does not"
     )
 
 
@@ -333,12 +352,12 @@ def bench_machine_tail(seconds: float) -> None:
     ours running. What exceeds 5 ms here is the machine's, not the loop's."""
     from robot_app.calibration import fit_detectors
     from robot_app.config import DetectorConfig
-    from tests.app.test_robot_faults import sim_frames
 
-    frames = sim_frames(30, seed=3)
-    dets = fit_detectors(frames, kind="histogram", cfg=DetectorConfig(),
-                         ranges_m=dict.fromkeys(frames, 0.4))  # fmt: skip
-    work = [(dets[n], frames[n][-1]) for n in NAMES]
+    sent = _sent_frames()
+    fit = {n: [f for name, f in sent if name == n][:30] for n in NAMES}
+    dets = fit_detectors(fit, kind="histogram", cfg=DetectorConfig(),
+                         ranges_m=dict.fromkeys(fit, 0.4))  # fmt: skip
+    work = [(dets[n], f) for n, f in sent]
     print(f"machine tail: the loop's scoring alone at 12 Hz, {seconds:g} s per round")
     for mode in ("sleep", "busy-wait", "sleep", "busy-wait"):
         out, k = [], 0
