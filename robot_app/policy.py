@@ -323,11 +323,19 @@ class _ArcTest:
         self._looked, self._arc_seen = looked, arc_seen
 
     def _points_clear(self, cx: np.ndarray, cy: np.ndarray) -> np.ndarray:
-        """``cx, cy (arcs, centres)`` -> (arcs,) whether no point comes within its need."""
-        d = np.hypot(
-            self._x[:, None, None] - cx[None], self._y[:, None, None] - cy[None]
-        ).min(axis=2)
-        return ~np.any(d < self._need[:, None], axis=0)
+        """``cx, cy (arcs, centres)`` -> (arcs,) whether no point comes within its need
+        (``np.hypot`` of the offsets below it, exactly: squared distances decide where
+        they are clear of the need by a relative 1e-9 either way, ``np.hypot`` the rest)."""
+        dx = self._x[:, None, None] - cx[None]
+        dy = self._y[:, None, None] - cy[None]
+        nearest = (dx * dx + dy * dy).min(axis=2)  # (points, arcs)
+        need = self._need[:, None]
+        inside = nearest < (need * (1.0 - 1e-9)) ** 2
+        hit = inside.any(axis=0)
+        for i, a in np.argwhere(~inside & (nearest <= (need * (1.0 + 1e-9)) ** 2)):
+            if not hit[a] and np.hypot(dx[i, a], dy[i, a]).min() < self._need[i]:
+                hit[a] = True
+        return ~hit
 
     def points_clear_steering(self) -> np.ndarray:
         """The point test of every steering arc (``_STEER_KK``'s order)."""
