@@ -752,3 +752,27 @@ def test_steering_picks_the_arc_the_plain_loop_over_the_arcs_picks(seed):
         assert got == want, (trial, got, want)
         picked += want is not None
     assert 5 <= picked <= 35  # both outcomes were exercised
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_the_arc_test_decides_points_at_their_need_as_hypot_does(seed):
+    """Points placed a hair (1e-17 to 1e-8 m, either way) from an arc's centre at their
+    need: the arc test (squared distances, np.hypot near the need) says of every steering
+    arc what np.hypot of the offsets says."""
+    from robot_app import policy as pol
+
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        n = int(rng.integers(1, 6))
+        arc = rng.integers(pol._STEER_KK.size, size=n)
+        centre = rng.integers(pol._ARC_LENGTH.size, size=n)
+        need = rng.uniform(0.2, 0.3, n)
+        ang = rng.uniform(0, 2 * np.pi, n)
+        off = need + rng.choice([-1.0, 1.0], n) * 10.0 ** rng.uniform(-17, -8, n)
+        x = pol._STEER_CX[arc, centre] + off * np.cos(ang)
+        y = pol._STEER_CY[arc, centre] + off * np.sin(ang)
+        test = pol._ArcTest(x, y, need, None, None)
+        got = test.points_clear_steering()
+        d = np.hypot(x[:, None, None] - pol._STEER_CX[None], y[:, None, None] - pol._STEER_CY[None])
+        want = ~np.any(d.min(axis=2) < need[:, None], axis=0)
+        assert np.array_equal(got, want)

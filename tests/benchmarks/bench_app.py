@@ -44,6 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 NAMES = ("right", "centre", "left")
 FAKE_FRAMES = 60  # frames per fake sensor, sent in a loop
+RANGE_M = 0.5  # the loop's sensors' range (the config's default ``range_m``)
 
 
 def _fakes(conn, n_frames):
@@ -356,7 +357,7 @@ def bench_machine_tail(seconds: float) -> None:
     sent = _sent_frames()
     fit = {n: [f for name, f in sent if name == n][:30] for n in NAMES}
     dets = fit_detectors(fit, kind="histogram", cfg=DetectorConfig(),
-                         ranges_m=dict.fromkeys(fit, 0.4))  # fmt: skip
+                         ranges_m=dict.fromkeys(fit, RANGE_M))  # fmt: skip
     work = [(dets[n], f) for n, f in sent]
     print(f"machine tail: the loop's scoring alone at 12 Hz, {seconds:g} s per round")
     for mode in ("sleep", "busy-wait", "sleep", "busy-wait"):

@@ -9,12 +9,15 @@ One process per run (``--before DIR``: a checkout to compare, e.g. ``git worktre
 
 - ``render``: the emulator's histograms (``TMF8820Emulator.render``);
 - ``physics``: the rest of a simulator step (pymunk, the mount, the robot's motion);
-- ``detect``: scoring and locating a frame (``SensorDetector.detect``);
+- ``detect``: scoring and locating a frame (``SensorDetector.detect``, and
+  ``FloorUnion.detect`` for a sensor with several floors);
 - ``fit``: fitting models (``SensorDetector.fit``: calibration, the cruise model, new
-  floors);
+  floors; ``FloorGeometry.fit``);
 - ``policy``: ``Policy.step``;
 - ``logging``: the session log's records (``SessionLog`` writes);
-- ``other``: the rest of the process (the runner, the core's own logic, imports).
+- ``other``: the rest of the main thread (the runner, the core's own logic, imports);
+- ``threads``: the process's other threads (numpy's BLAS workers), which the parts,
+  timed on the main thread, do not see.
 
 It prints the median of each part over the runs, its share, the simulated seconds per
 CPU second (the real-time factor of the whole process), and the ratio before / now.
@@ -32,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
-PARTS = ("render", "physics", "detect", "fit", "policy", "logging", "other")
+PARTS = ("render", "physics", "detect", "fit", "policy", "logging", "other", "threads")
 
 
 def _instrument(targets: dict[str, list[tuple[object, str]]]) -> dict[str, float]:
@@ -74,6 +77,8 @@ def child(duration: float) -> None:
 
     logging.disable(logging.WARNING)
     from robot_app.commands.common import load_sim_config
+    from robot_app.floor_change import FloorGeometry
+    from robot_app.floor_union import FloorUnion
     from robot_app.logbook import SessionLog
     from robot_app.policy import Policy
     from robot_app.sensor_models import SensorDetector
@@ -85,8 +90,8 @@ def child(duration: float) -> None:
         {
             "render": [(TMF8820Emulator, "render")],
             "physics": [(SimEnv, "step")],
-            "detect": [(SensorDetector, "detect")],
-            "fit": [(SensorDetector, "fit")],
+            "detect": [(SensorDetector, "detect"), (FloorUnion, "detect")],
+            "fit": [(SensorDetector, "fit"), (FloorGeometry, "fit")],
             "policy": [(Policy, "step")],
             "logging": [
                 (SessionLog, n) for n in ("frame", "detection", "decision", "event", "pose")
@@ -95,7 +100,7 @@ def child(duration: float) -> None:
     )
     cfg = load_sim_config(Path("configs/sim.yaml"))
     with tempfile.TemporaryDirectory() as tmp:
-        c0 = time.process_time()
+        c0, m0 = time.process_time(), time.thread_time()
         s = run_sim(
             cfg,
             world_path="configs/worlds/default.yaml",
@@ -103,8 +108,9 @@ def child(duration: float) -> None:
             duration_s=duration,
             log_dir=tmp,
         )
-        cpu = time.process_time() - c0
-    totals["other"] = cpu - sum(totals.values())
+        cpu, main = time.process_time() - c0, time.thread_time() - m0
+    totals["other"] = main - sum(totals.values())
+    totals["threads"] = cpu - main
     print(json.dumps({"parts": totals, "cpu": cpu, "sim_s": s["duration_s"]}))
 
 
@@ -130,10 +136,12 @@ def main() -> None:
     ap.add_argument("--runs", type=int, default=3, help="runs of each (median)")
     ap.add_argument("--duration", type=float, default=60.0, help="simulated seconds a run")
     args = ap.parse_args()
+    if args.runs < 1 or args.duration <= 0:
+        ap.error("--runs must be at least 1 and --duration positive")
     trees = {"now": ROOT}
     if args.before is not None:
         if not (args.before / "robot_app").is_dir():
-            raise SystemExit(f"--before {args.before}: not a checkout (no robot_app/ in it)")
+            ap.error(f"--before {args.before}: not a checkout (no robot_app/ in it)")
         trees = {"before": args.before.resolve(), "now": ROOT}
     res: dict[str, list[dict]] = {k: [] for k in trees}
     for i in range(args.runs):
@@ -160,7 +168,9 @@ def main() -> None:
         cells = "".join(
             f"{med[n][p]:9.2f} ({100 * med[n][p] / med[n]['cpu']:3.0f}%)" for n in trees
         )
-        ratio = f"{med['before'][p] / max(med['now'][p], 1e-9):10.2f}x" if len(trees) > 1 else ""
+        ratio = ""
+        if len(trees) > 1:
+            ratio = f"{med['before'][p] / med['now'][p]:10.2f}x" if med["now"][p] > 0 else "       n/a"
         print(f"{p:<10}{cells}{ratio}")
     for n in trees:
         print(f"{n}: {med[n]['sim_s'] / med[n]['cpu']:.1f} simulated s per CPU s (target 50x)")
