@@ -203,6 +203,7 @@ class Core:
         # by ``stretch``, then kept with the sensor's frames once a model of them is added
         self.cruise: dict[str, list[Frame]] = {s: [] for s in self.sensors}
         self.stretch: CruiseStretch | None = None
+        self._cruise_outcome = ""  # why there is no cruise model, when none is collected
         self._sent = Command(0.0, 0.0, "stopped", "start")  # the last command sent
         self._checked: tuple[Frame, list[str]] | None = None  # the latest floor check
         self.learning: _Learning | None = None
@@ -609,6 +610,22 @@ class Core:
         )
 
     # -- the cruise stretch ----------------------------------------------------------
+    def cruise_model(self) -> str:
+        """What became of the model of the floor at cruise speed (the summary's
+        ``cruise_model``): for which sensors it was fitted, how far the stretch that
+        collects its frames has come, or why there is none."""
+        said = []
+        made = [s for s in self.sensors if self.cruise[s]]
+        if made:
+            said.append("fitted for " + ", ".join(made))
+        st = self.stretch
+        if st is not None:
+            got = ", ".join(f"{s} {len(f)}/{st.needed}" for s, f in st.frames.items())
+            said.append(f"collecting frames at {st.speed_mps:.2f} m/s ({got})")
+        elif self._cruise_outcome:
+            said.append(self._cruise_outcome)
+        return "; ".join(said) or "none"
+
     def _stretch_step(self, frame: Frame, det: Detection, cmd: Command, t: float) -> Command:
         """Offer the frame to the cruise stretch (``robot_app.cruise_stretch``); once every
         sensor has its frames, stop to refit (``fitting``)."""
@@ -629,6 +646,10 @@ class Core:
         unless the calibration drove at nearly that speed already."""
         cruise = self.policy.cruise_mps
         if self.cfg.calibration.speed_mps >= CRUISE_SHARE * cruise:
+            self._cruise_outcome = (
+                f"not needed: the calibration drove at {self.cfg.calibration.speed_mps:.2f} "
+                f"m/s, cruise is {cruise:.2f}"
+            )
             return
         self.stretch = CruiseStretch(
             sensors, self.cfg.calibration.cruise_frames, cruise, tries=tries
@@ -689,6 +710,7 @@ class Core:
                 progress=progress,
             )
         except ModelError as err:
+            self._cruise_outcome = f"not made: {err}"
             self._event(t_s, "calibration", f"kept the models: refitting on cruise frames: {err}")
             self._set_state(t_s, "driving", "kept the models")
             return self.detectors
@@ -720,6 +742,10 @@ class Core:
         if kept and st.tries <= RETRIES:  # once more, on new frames
             self._start_stretch(t_s, kept, st.tries + 1)
         elif kept:
+            self._cruise_outcome = (
+                f"not made for {', '.join(kept)}: it did not hold on its own last frames "
+                f"in {st.tries} stretches"
+            )
             self._event(
                 t_s, "calibration",
                 f"keeping the models of {', '.join(kept)} as they are: they did not hold on "
@@ -792,6 +818,7 @@ class Core:
             self.detectors[s] = FloorUnion.of(self.detectors[s]).add(new[s])
         if self.stretch is not None:  # its frames would straddle two floors
             self.stretch = None
+            self._cruise_outcome = "not made: a new floor was learned first"
             self._event(
                 t_s, "calibration",
                 "no refit on frames at cruise speed: a new floor was learned first",
@@ -926,6 +953,8 @@ class Core:
             self.policy.start_heading(-self._cal_heading())
         if self.cfg.calibration.cruise_frames and not self.calibrate_only:
             self._start_stretch(t_s, self.sensors)
+        elif not self.calibrate_only:
+            self._cruise_outcome = "not made: calibration.cruise_frames is 0"
         if self.cfg.policy.learn_new_floors or self.stretch is not None:
             self._fit_floors()
         self._emit_models(t_s)

@@ -177,6 +177,8 @@ def print_summary(summary: dict[str, Any], out: TextIO) -> None:
             + (f", new floors learned: {summary['floors_learned']}"
                if summary.get("floors_learned") else "")
         )
+    if summary.get("cruise_model"):
+        lines.append(f"  model of the floor at cruise speed: {summary['cruise_model']}")
     told = set()
     for kind in ("collisions", "falls"):
         for inc in summary.get(kind, []):

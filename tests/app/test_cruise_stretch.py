@@ -103,6 +103,7 @@ def test_a_model_of_cruise_frames_is_added_and_the_frames_are_kept(tmp_path):
     s, events = _drive(tmp_path, world, 0, 40.0)
     refits = _refits(events)
     assert len(refits) == 1 and refits[0].data["refit"] == 3, [e.message for e in events]
+    assert s["cruise_model"] == "fitted for right, centre, left"
     assert assert_fits_start_near_rest(s["_decisions"]) == 2  # the calibration's, the stretch's
     models = Path(s["log_dir"]) / "models"
     index = yaml.safe_load((models / "models.json").read_text())
@@ -120,8 +121,20 @@ def test_a_model_of_cruise_frames_is_added_and_the_frames_are_kept(tmp_path):
 
 def test_with_cruise_frames_0_nothing_is_refitted(tmp_path):
     world = ROOT / "configs/worlds/bench/open_solid_carpet.yaml"
-    _, events = _drive(tmp_path, world, 0, 30.0, cruise_frames=0)
+    s, events = _drive(tmp_path, world, 0, 30.0, cruise_frames=0)
     assert not _refits(events)
+    assert s["cruise_model"] == "not made: calibration.cruise_frames is 0"
+
+
+def test_the_summary_says_how_far_the_cruise_stretch_came(tmp_path):
+    """Ended before the stretch has its frames (the shipped config, 14 s): the summary
+    says it was collecting, with each sensor's count."""
+    world = ROOT / "configs/worlds/bench/open_solid_carpet.yaml"
+    s, _ = _drive(tmp_path, world, 0, 14.0)
+    text = s["cruise_model"]
+    assert text.startswith("collecting frames at 0.20 m/s ("), text
+    counts = [int(c.split("/")[0].split()[-1]) for c in text[text.index("(") + 1 : -1].split(", ")]
+    assert len(counts) == 3 and all(0 <= c < 40 for c in counts), text
 
 
 def _cruise_flag_rates(summary) -> dict[str, float]:
