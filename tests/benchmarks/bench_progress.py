@@ -4,7 +4,10 @@ main's) against after (this tree), on the shipped worlds, a few seeds, the same 
 Per run: share of driving time spent avoiding, net displacement, the farthest point from
 the start, area covered (10 cm cells the centre visited), path length, falls and
 collisions (by object and height), and the largest x reached (the corridor: does the
-robot reach x = 6 m?). Each run is a subprocess with ``PYTHONPATH`` set to its checkout,
+robot reach x = 6 m?), and where the time went: the share of the run's time under each
+kind of command (``time_shares``: calibrating, learning or fitting; turning in place,
+backing off; approaching something in the path, steering round it, slowed beside
+something, clear; anything else), from the decisions' reasons. Each run is a subprocess with ``PYTHONPATH`` set to its checkout,
 so "before" runs that checkout's policy and detector unchanged; the figures are computed
 here from the decisions' true poses and states (``robot_app/progress.py`` of this tree,
 loaded by path), the same way for both.
@@ -39,6 +42,38 @@ def _progress_module():
     return mod
 
 
+SHARES = ("setup", "turning", "backing", "approaching", "steering", "beside", "clear", "other")
+
+
+def share_of(state: str, reason: str) -> str:
+    """The kind of command (``SHARES``) a decision's state and reason say."""
+    if state in ("calibrating", "fitting", "learning"):
+        return "setup"
+    if state == "avoiding":
+        return "turning" if "turning" in reason else "backing" if "backing" in reason else "other"
+    if state != "driving":
+        return "other"
+    for prefix, kind in (
+        ("approaching", "approaching"),
+        ("steering", "steering"),
+        ("slow: a deviation beside", "beside"),
+        ("beside the path", "beside"),
+        ("clear", "clear"),
+    ):
+        if reason.startswith(prefix):
+            return kind
+    return "other"
+
+
+def time_shares(decisions) -> dict[str, float]:
+    """Share of the time from the first decision to the last under each kind of command."""
+    spent = dict.fromkeys(SHARES, 0.0)
+    for a, b in zip(decisions, decisions[1:]):
+        spent[share_of(a.command.state, a.command.reason)] += b.t_s - a.t_s
+    total = sum(spent.values())
+    return {k: (v / total if total > 0 else 0.0) for k, v in spent.items()}
+
+
 def worker(world: str, seed: int, duration: float, config: str, rays: int = 0) -> None:
     """Run one simulated session with whatever ``robot_app`` is first on the path; print
     one JSON line."""
@@ -55,7 +90,8 @@ def worker(world: str, seed: int, duration: float, config: str, rays: int = 0) -
         keep_decisions=True,
         **({"rays_per_zone": rays} if rays > 0 else {}),
     )
-    decs = [d for d in s.pop("_decisions") if d.command.state in ("driving", "avoiding")]
+    every = s.pop("_decisions")
+    decs = [d for d in every if d.command.state in ("driving", "avoiding")]
     prog = _progress_module().progress(decs)
     xs = [d.pose[0] for d in decs if d.pose is not None]
     out = {
@@ -70,6 +106,7 @@ def worker(world: str, seed: int, duration: float, config: str, rays: int = 0) -
         "t_x6_s": next((d.t_s for d in decs if d.pose is not None and d.pose[0] >= 6.0), None),
         **{k: prog[k] for k in ("net_displacement_m", "max_displacement_m", "area_cells")},
         "avoiding_share": prog["avoiding_share"],
+        "time_shares": time_shares(every),
     }
     print("RESULT " + json.dumps(out))
 
@@ -107,6 +144,17 @@ def report(runs: list[dict]) -> None:
             f"{mean('area_cells'):6.0f} {mean('distance_m'):7.2f} {mean('max_x_m'):6.2f} "
             f"{sum(len(r['falls']) for r in rs):5d} {len(coll):4d} {len(tall):9d}"
         )
+    shared = [r for r in runs if "time_shares" in r]
+    if shared:
+        print("\nwhere the time went (mean share of each run, %):")
+        print(f"{'world':>10} {'code':>7} " + " ".join(f"{k:>11}" for k in SHARES))
+        for (world, code), rs in sorted(by.items()):
+            rs = [r for r in rs if "time_shares" in r]
+            if rs:
+                cells = " ".join(
+                    f"{100 * sum(r['time_shares'][k] for r in rs) / len(rs):11.0f}" for k in SHARES
+                )
+                print(f"{world:>10} {code:>7} {cells}")
     for code in sorted({r["code"] for r in runs}):
         cor = [r for r in runs if r["code"] == code and r["world"] == "corridor"]
         if cor:
