@@ -232,10 +232,11 @@ class LocalMap:
         ]
 
     def in_robot_frame(
-        self, pose: tuple[float, float, float], now_s: float
+        self, pose: tuple[float, float, float], now_s: float, live: list[MapPoint] | None = None
     ) -> tuple[np.ndarray, np.ndarray, list[str], np.ndarray]:
-        """``(x, y, kinds, age_s)`` of every point still remembered, robot frame."""
-        keep = self.live(now_s)
+        """``(x, y, kinds, age_s)`` of every point still remembered, robot frame (of
+        ``live``, ``live(now_s)`` when the caller has it already)."""
+        keep = self.live(now_s) if live is None else live
         if not keep:
             e = np.zeros(0)
             return e, e, [], e

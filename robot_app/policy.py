@@ -665,12 +665,11 @@ class Policy:
         memo = self._decision
         if memo is not None and memo.get("now") == now:
             return memo["stopping"]
-        x, y, kinds, _ = self.map.in_robot_frame(self.pose, now)
+        live = self.map.live(now)
+        x, y, kinds, _ = self.map.in_robot_frame(self.pose, now, live)
         if self.cfg.unlocated_stops or not self._locates or not x.size:
             out = x, y, kinds, np.zeros(x.shape, bool)
         else:
-            # in_robot_frame's points are map.live's, in its order
-            live = self.map.live(now)
             out = x, y, kinds, np.array(
                 [p.kind == UNKNOWN and p.sensor in self._locates for p in live], bool
             )

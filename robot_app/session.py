@@ -95,7 +95,7 @@ def summarise(result: RunResult, runner: Runner, extra: dict[str, Any]) -> dict[
         "frames_dropped": {s: int(dropped.get(s, 0)) for s in sensors},
         "faults": list(result.faults),
         "floors_learned": int(getattr(runner.core, "floors_learned", 0)),
-        "cruise_model": runner.core.cruise_model() if hasattr(runner.core, "cruise_model") else "",
+        "cruise_model": runner.core.cruise_model(),
         "latency_ms": {
             "median": float(np.median(lat)),
             "p99": float(np.percentile(lat, 99)),
