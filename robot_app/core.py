@@ -205,7 +205,8 @@ class Core:
         self.stretch: CruiseStretch | None = None
         self._cruise_outcome = ""  # why there is no cruise model, when none is collected
         self._sent = Command(0.0, 0.0, "stopped", "start")  # the last command sent
-        self._checked: tuple[Frame, list[str]] | None = None  # the latest floor check
+        # the latest frame's floor checks: strict, and the new floor's (``_floor_check``)
+        self._checked: tuple[Frame, tuple[list[str], list[str]]] | None = None
         self.learning: _Learning | None = None
         self._learn_cooldown_until = -math.inf
         self._plane_like: dict[str, bool] = {}
@@ -513,8 +514,10 @@ class Core:
     def _floor_step(self, frame: Frame, det: Detection, cmd: Command, t: float) -> Command:
         """Learn a new floor: start when the policy avoids and every sensor's latest frame
         is a plane where the floor is; drive onto it slowly while every frame stays so;
-        then fit (``fitting``) on it. Anything else is the policy's command."""
-        why = self._floor_check(frame)
+        then fit (``fitting``) on it. Anything else is the policy's command. A return
+        need only reach the end of the detection window (``FloorGeometry.check``'s
+        ``within_window``): a glossy floor's far zones return less past it."""
+        why = self._floor_check(frame, within_window=True)
         lr = self.learning
         if lr is not None:
             # two frames in a row of one sensor (1.5 cm apart at the slow speed): one noisy
@@ -680,12 +683,13 @@ class Core:
             return False
         return not self._floor_check(frame)
 
-    def _floor_check(self, frame: Frame) -> list[str]:
+    def _floor_check(self, frame: Frame, *, within_window: bool = False) -> list[str]:
         """``FloorGeometry.check`` of the frame, computed once per frame (the floor step
-        and the cruise stretch both ask)."""
+        asks ``within_window``, the test of a floor to learn; the cruise stretch the
+        strict one)."""
         if self._checked is None or self._checked[0] is not frame:
-            self._checked = (frame, self.floors[frame.sensor].check(frame.histograms))
-        return self._checked[1]
+            self._checked = (frame, self.floors[frame.sensor].checks(frame.histograms))
+        return self._checked[1][1 if within_window else 0]
 
     def _fit_cruise(
         self, t_s: float, progress: Callable[[str], None] | None

@@ -18,6 +18,15 @@ A frame is *plane-like* when in every zone its lead and trail are where the floo
 missing; the reasons it is not are named per zone. Bins are taken from 6 cm (past the
 package's own crosstalk) to a little beyond the detection window.
 
+A material changes how far out a zone's return stays above the noise: a glossy floor (the
+paper's tile) returns little at grazing incidence, so its far zones' returns end several
+bins nearer than a matte floor's, where a table edge would also end them. ``check(h,
+within_window=True)``, the test of a floor to learn, therefore asks only that a return
+reach the end of the detection window (``window_last``, within the tolerance); the
+strict test (the default) also asks that it reach as far beyond it as the floor's did, for
+the calibration's guard and the cruise-speed refit, where a frame of an edge just past
+the window must not count as the floor.
+
 This is necessary for a new floor, not sufficient: an object that sits inside the floor's
 footprint and returns no earlier than the floor is the paper's geometry-albedo ambiguity,
 which one frame cannot resolve. The robot therefore only learns while every frame of a
@@ -87,6 +96,7 @@ class FloorGeometry:
     """One sensor's floor, per zone (arrays ``(zones,)``), from its calibration frames."""
 
     stops: np.ndarray  # last bin (exclusive) looked at
+    window_last: np.ndarray  # the detection window's last bin
     has_return: np.ndarray  # bool: the floor returns light inside the bins looked at
     lead_mean: np.ndarray
     lead_sd: np.ndarray
@@ -127,6 +137,7 @@ class FloorGeometry:
         early = _zone_features(h, stops, early_before)[4]
         return cls(
             stops=stops.astype(np.int64),
+            window_last=np.maximum(stops - BEYOND_WINDOW - 1, 0).astype(np.float64),
             has_return=has,
             lead_mean=np.nan_to_num(lm),
             lead_sd=np.nan_to_num(ls),
@@ -140,15 +151,27 @@ class FloorGeometry:
             total_max=total.max(axis=0),
         )
 
-    def check(self, h: np.ndarray) -> list[str]:
+    def check(self, h: np.ndarray, *, within_window: bool = False) -> list[str]:
         """``h (zones, bins)`` one frame -> why it is not a plane where the floor is, per
-        zone (empty: plane-like)."""
+        zone (empty: plane-like). ``within_window``: a return need only reach the end of
+        the detection window, not as far past it as the floor's (a new floor's test)."""
+        return self.checks(h)[1 if within_window else 0]
+
+    def checks(self, h: np.ndarray) -> tuple[list[str], list[str]]:
+        """``check(h)`` and ``check(h, within_window=True)``, the frame's features found
+        once."""
         h = np.asarray(h)[None]
-        lead, trail, trail5, total, early = (
-            v[0] for v in _zone_features(h, self.stops, self.early_before)
-        )
+        feats = tuple(v[0] for v in _zone_features(h, self.stops, self.early_before))
+        strict = self._reasons(feats, self._ends(False))
+        if not np.any(self.window_last < self.trail_mean):
+            return strict, strict
+        return strict, self._reasons(feats, self._ends(True))
+
+    def _reasons(self, feats, ends: np.ndarray) -> list[str]:
+        """The reasons of ``check`` from a frame's zone features."""
+        lead, trail, trail5, total, early = feats
         why = []
-        for z in self._odd_zones(lead, trail, trail5, total, early):
+        for z in self._odd_zones(lead, trail, trail5, total, early, ends):
             if self.has_return[z]:
                 if total[z] < MISSING_FRACTION * self.total_min[z] or not np.isfinite(lead[z]):
                     why.append(f"zone {z}: return missing")
@@ -163,10 +186,11 @@ class FloorGeometry:
                 # nearer: the last bin with any return (a cliff cuts it); a darker floor's
                 # far return sinks into the noise sooner, so only when no weaker
                 tol = max(3 * self.trail_sd[z], TRAIL_TOL_BINS)
-                if total[z] >= self.total_min[z] and trail[z] < self.trail_mean[z] - tol:
+                if total[z] >= self.total_min[z] and trail[z] < ends[z] - tol:
+                    what = "window ends at" if ends[z] < self.trail_mean[z] else "floor"
                     why.append(
-                        f"zone {z}: return {ENDS} nearer (bin {trail[z]:.0f}, floor "
-                        f"{self.trail_mean[z]:.1f})"
+                        f"zone {z}: return {ENDS} nearer (bin {trail[z]:.0f}, {what} "
+                        f"{ends[z]:.1f})"
                     )
                     continue
                 # farther: where it falls to 5 % of its peak (a divot's lower floor is
@@ -184,6 +208,12 @@ class FloorGeometry:
                 why.append(f"zone {z}: a return where the floor gives none")
         return why
 
+    def _ends(self, within_window: bool) -> np.ndarray:
+        """Where a zone's return must reach: the floor's, or no farther than the window."""
+        if within_window:
+            return np.minimum(self.trail_mean, self.window_last)
+        return self.trail_mean
+
     def hazards(self, histograms: np.ndarray) -> list[str]:
         """``check``'s reasons that something is near: an earlier return, one that ends
         nearer, or one missing. A return that starts or ends farther is left out: a floor
@@ -198,7 +228,7 @@ class FloorGeometry:
         return, nor a missing one."""
         return all(f" {ENDS} " in r for r in reasons)
 
-    def _odd_zones(self, lead, trail, trail5, total, early) -> np.ndarray:
+    def _odd_zones(self, lead, trail, trail5, total, early, ends) -> np.ndarray:
         """The zones ``check`` has something to say about (all its tests at once, so a
         plane-like frame costs no loop over the zones)."""
         with np.errstate(invalid="ignore"):
@@ -208,7 +238,7 @@ class FloorGeometry:
                 | (np.abs(lead - self.lead_mean) > np.maximum(3 * self.lead_sd, LEAD_TOL_BINS))
                 | (
                     (total >= self.total_min)
-                    & (trail < self.trail_mean - np.maximum(3 * self.trail_sd, TRAIL_TOL_BINS))
+                    & (trail < ends - np.maximum(3 * self.trail_sd, TRAIL_TOL_BINS))
                 )
                 | (trail5 > self.trail5_mean + np.maximum(3 * self.trail5_sd, TRAIL_TOL_BINS))
                 | (early > self.early_max + EARLY_TOL)

@@ -57,10 +57,11 @@ def test_check_gives_the_reasons_of_a_loop_over_every_zone(seed, monkeypatch):
     floor = _floor(rng)
     assert not floor.has_return[DARK] and floor.has_return[:DARK].all()
     frames = _odd_frames(rng)
-    ours = [floor.check(f) for f in frames]
+    ours = [floor.checks(f) for f in frames]
     monkeypatch.setattr(FloorGeometry, "_odd_zones", lambda self, lead, *_: range(lead.size))
-    every_zone = [floor.check(f) for f in frames]
+    every_zone = [floor.checks(f) for f in frames]
     assert ours == every_zone
+    ours = [strict for strict, _ in ours]
     # the frames exercise every kind of reason, and plane-like frames give none
     said = " ".join(r for why in ours for r in why)
     for kind in (
@@ -74,3 +75,41 @@ def test_check_gives_the_reasons_of_a_loop_over_every_zone(seed, monkeypatch):
     ):
         assert kind in said, kind
     assert ours[0] == []
+
+
+WINDOW_STOP = 50  # the detection window's end (exclusive): its last bin is 49
+
+
+def _tailed(rng, n, tail_to, gain=1.0):
+    """A floor's frames whose return has a long weak tail to bin ``tail_to`` (exclusive),
+    past the detection window for a matte floor; ``gain``: its brightness."""
+    bins = np.arange(128)
+    shape = np.exp(-0.5 * ((bins - 32.0) / 2.0) ** 2)
+    shape += 0.02 * ((bins > 32) & (bins < tail_to))
+    lam = 150.0 + gain * 2e4 * shape / shape.max()
+    return rng.poisson(np.broadcast_to(lam, (n, 9, 128))).astype(np.float64)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_floor_to_learn_need_only_return_to_the_end_of_the_window(seed):
+    """The matte floor's returns reach bin 57 (the last looked at); a glossy floor's, a
+    brighter one (the test is only of floors no weaker), end at bin 48, inside the window
+    but past its tolerance from the floor's: the strict test says it ends nearer, the new
+    floor's test does not. A return that ends at bin 40 (an edge
+    inside the window) fails both, and the new floor's reason names the window's end."""
+    rng = np.random.default_rng(seed)
+    floor = FloorGeometry.fit(_tailed(rng, 40, 60), WINDOW_STOP)
+    assert np.all(floor.trail_mean > 56) and np.all(floor.window_last == WINDOW_STOP - 1)
+    glossy, edge = _tailed(rng, 20, 49, gain=1.5), _tailed(rng, 20, 41, gain=1.5)
+    for f in glossy:
+        strict, within = floor.checks(f)
+        assert any("ends nearer" in w for w in strict), strict
+        assert within == [] and floor.check(f, within_window=True) == []
+        assert floor.check(f) == strict
+    for f in edge:
+        strict, within = floor.checks(f)
+        assert len(within) == 9 and all("ends nearer" in w for w in within), within
+        assert all("window ends at 49.0" in w for w in within), within
+        assert all("floor 5" in w for w in strict), strict
+    for f in _tailed(rng, 10, 60):  # the floor itself: plane-like to both
+        assert floor.checks(f) == ([], [])

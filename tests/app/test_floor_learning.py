@@ -46,6 +46,15 @@ WORLDS = {
         ],
         "obstacles": [{"type": "object", "kind": "bottle_cap", "at": [3.58, -0.06, 0]}],
     },
+    # paper, patterned carpet, then tile: a glossy floor learned after a matte one, whose
+    # far zones' returns end nearer than the carpet's past the detection window
+    "carpet_then_tile": {
+        "surface": [
+            PAPER,
+            {"material": "patterned_carpet", "rect": [1.0, -3.0, 2.2, 3.0]},
+            {"material": "tile", "rect": [2.2, -3.0, 6.0, 3.0]},
+        ],
+    },
     # steps and divots of another material: geometry, never a new floor
     "steps": {
         "surface": [
@@ -102,6 +111,19 @@ def test_a_new_floor_at_the_same_height_is_learned_and_crossed(tmp_path, seed):
     assert assert_fits_start_near_rest(s["_decisions"]) >= 2  # calibration, the new floor
     xs = [d.pose[0] for d in s["_decisions"] if d.pose is not None]
     assert max(xs) > 1.3, f"never on the carpet (x reached {max(xs):.2f} m)"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_glossy_floor_after_a_carpet_is_crossed(tmp_path, seed):
+    """Tile after the carpet: the tile returns little at grazing incidence, so its far
+    zones' returns end 5-8 bins nearer than the carpet's, past the detection window. The
+    test of a floor to learn asks only that they reach the window's end; before (the
+    strict test), seed 0 turned at the tile's edge for the rest of the run (x <= 3.99 m)."""
+    s, learned = _run(tmp_path, "carpet_then_tile", seed, duration=120.0)
+    assert not _incidents(s), _incidents(s)
+    xs = [d.pose[0] for d in s["_decisions"] if d.pose is not None]
+    assert max(xs) > 5.0, f"never across the tile (x reached {max(xs):.2f} m; {len(learned)} learned)"
 
 
 @pytest.mark.slow
