@@ -24,8 +24,8 @@ bins nearer than a matte floor's, where a table edge would also end them. ``chec
 within_window=True)``, the test of a floor to learn, therefore asks only that a return
 reach the end of the detection window (``window_last``, within the tolerance); the
 strict test (the default) also asks that it reach as far beyond it as the floor's did, for
-the calibration's guard and the cruise-speed refit, where a frame of an edge just past
-the window must not count as the floor.
+the calibration's guard and validation (``hazards``) and the cruise-speed refit, where a
+frame of an edge just past the window must not count as the floor.
 
 This is necessary for a new floor, not sufficient: an object that sits inside the floor's
 footprint and returns no earlier than the floor is the paper's geometry-albedo ambiguity,
@@ -115,7 +115,8 @@ class FloorGeometry:
         detection window end (exclusive bin), one or per zone."""
         h = np.asarray(h)
         z, b = h.shape[1], h.shape[2]
-        stops = np.clip(np.broadcast_to(np.asarray(window_stops), (z,)) + BEYOND_WINDOW, 0, b)
+        ends = np.broadcast_to(np.asarray(window_stops), (z,))
+        stops = np.clip(ends + BEYOND_WINDOW, 0, b)
         lead, trail, trail5, total, _ = _zone_features(h, stops, None)
         has = np.mean(np.isfinite(lead), axis=0) >= 0.9
         lead_c = np.where(np.isfinite(lead), lead, np.nan)
@@ -137,7 +138,7 @@ class FloorGeometry:
         early = _zone_features(h, stops, early_before)[4]
         return cls(
             stops=stops.astype(np.int64),
-            window_last=np.maximum(stops - BEYOND_WINDOW - 1, 0).astype(np.float64),
+            window_last=np.clip(ends - 1, 0, b - 1).astype(np.float64),
             has_return=has,
             lead_mean=np.nan_to_num(lm),
             lead_sd=np.nan_to_num(ls),

@@ -113,3 +113,11 @@ def test_a_floor_to_learn_need_only_return_to_the_end_of_the_window(seed):
         assert all("floor 5" in w for w in strict), strict
     for f in _tailed(rng, 10, 60):  # the floor itself: plane-like to both
         assert floor.checks(f) == ([], [])
+
+
+def test_the_window_end_is_the_windows_own_when_the_bins_looked_at_are_clipped():
+    """A window ending at bin 125 (``range_m`` near its maximum): the bins looked at stop
+    at the histogram's end (128), and the window's last bin is still 124."""
+    h = _tailed(np.random.default_rng(0), 10, 60)
+    floor = FloorGeometry.fit(h, 125)
+    assert np.all(floor.stops == 128) and np.all(floor.window_last == 124)
