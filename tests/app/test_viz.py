@@ -515,7 +515,7 @@ def test_a_stalled_view_drops_and_counts_but_keeps_events(tmp_path):
     os.kill(sink.pid, signal.SIGSTOP)
     try:
         done = _feed(sink, fr, n, events_every=500)
-        assert done.wait(30)  # the caller never waited for the stopped view ...
+        assert done.wait(PATIENT_S)  # the caller never waited for the stopped view ...
         assert sink.dropped["frame"] > n // 2  # ... it dropped and counted
     finally:
         os.kill(sink.pid, signal.SIGCONT)
@@ -544,7 +544,7 @@ def test_a_headless_run_can_wait_for_the_view_instead(tmp_path):
         assert not done.wait(1.0)  # the caller waits while the view is stalled ...
     finally:
         os.kill(sink.pid, signal.SIGCONT)
-    assert done.wait(30)  # ... and goes on when it catches up
+    assert done.wait(PATIENT_S)  # ... and goes on when it catches up
     sink.close(timeout_s=PATIENT_S)
     assert sum(sink.dropped.values()) == 0
     labels = _values(_read(path), "/sensors/x/labels", "Points2D:labels")
