@@ -119,11 +119,19 @@ def test_a_glossy_floor_after_a_carpet_is_crossed(tmp_path, seed):
     """Tile after the carpet: the tile returns little at grazing incidence, so its far
     zones' returns end 5-8 bins nearer than the carpet's, past the detection window. The
     test of a floor to learn asks only that they reach the window's end; before (the
-    strict test), seed 0 turned at the tile's edge for the rest of the run (x <= 3.99 m)."""
+    strict test), seed 0 turned at the tile's edge for the rest of the run (x <= 3.99 m),
+    and seed 2 refused to learn it once: "zone 3: return ends nearer (bin 50, floor 55.3)"
+    (the window's last bin there is 48)."""
     s, learned = _run(tmp_path, "carpet_then_tile", seed, duration=120.0)
     assert not _incidents(s), _incidents(s)
     xs = [d.pose[0] for d in s["_decisions"] if d.pose is not None]
     assert max(xs) > 5.0, f"never across the tile (x reached {max(xs):.2f} m; {len(learned)} learned)"
+    refused = [
+        e.message
+        for e in read_events(Path(s["log_dir"]))
+        if e.kind == "floor" and e.data.get("learned") is False and "ends nearer" in e.message
+    ]
+    assert not refused, refused
 
 
 @pytest.mark.slow
