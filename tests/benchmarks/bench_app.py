@@ -8,12 +8,16 @@ headless simulator's speed, and a one-hour simulated soak.
    distance-only baselines on the same frames (the baselines do less work).
 2. Headless simulation: simulated seconds per wall second on the default world, beside
    the emulator's render alone (the loop's ceiling).
-   Beside each loop row, in the same seconds: a probe process that scores the frames the
-   fakes send, in their order, with the same fitted models at the same 12 Hz,
-   single-threaded, with no I/O and no threads (the machine's own tail for the same work;
-   ``p99 ratio`` is the loop's processing p99 over the probe's). Until 2026-12-25 it
-   scored one fixed frame per sensor, whose ambient level was remembered after the first
-   call: less work than any new frame. ``thread CPU p99`` is the loop's
+   Beside each loop row, in the same seconds: a probe process that does the loop's
+   processing of the frames the fakes send, in their order, at the same 12 Hz: a ``Core``
+   built as ``run_robot`` builds it from the session's config and models, its
+   ``on_frame`` timed as the runner times it, single-threaded, with no I/O and no threads
+   (the machine's own tail for the same work; ``p99 ratio`` is the loop's processing p99
+   over the probe's; ``scoring p99`` is the probe's ``detect`` calls alone). Until the
+   fifteenth session (2026-12-25) the probe ran only the scoring, without the policy and
+   the floor checks that the loop's processing also does; before the thirteenth it
+   scored one fixed frame per sensor, whose ambient level was remembered after the
+   first call. ``thread CPU p99`` is the loop's
    own CPU time inside processing: on this VM a descheduled vCPU shows up there too (a
    2 us numpy call has been seen to cost 136 ms of thread CPU), so a tail the probe
    shares is the machine's, not the loop's. ``main %``, ``readers %`` and ``other %``
@@ -59,29 +63,56 @@ def _fakes(conn, n_frames):
         f.stop()
 
 
-def _probe(conn, models_dir: str, kind: str, hz: float) -> None:
-    """Score the frames the fakes send with the session's models at ``hz`` until told to stop; send
-    back the wall and thread-CPU times of each scoring (milliseconds)."""
-    from robot_app.calibration import load_models, read_index
+def _probe(conn, cfg_path: str, models_dir: str, hz: float) -> None:
+    """The loop's processing alone: a ``Core`` built as ``run_robot`` builds it (the
+    session's config and models), fed the frames the fakes send, in their order, at
+    ``hz``, each ``on_frame`` timed as the runner times it, in one thread with no I/O
+    and no other thread, until told to stop. Sends back the wall and thread-CPU times
+    of each frame, and the wall time of its scoring (``detect``) within (ms)."""
+    import dataclasses
 
-    d = Path(models_dir)
-    ranges = {n: float(e["range_m"]) for n, e in read_index(d).items()}
-    dets = load_models(d, list(ranges), kind=kind, ranges_m=ranges)
-    work = [(dets[name], frame) for name, frame in _sent_frames()]
+    from robot_app.calibration import load_models
+    from robot_app.config import load_config
+    from robot_app.core import Core
+    from robot_app.session import build_policy, mounts_for
+
+    cfg = load_config(Path(cfg_path))
+    names = [s.name for s in cfg.sensors]
+    ranges = {s.name: s.range_m for s in cfg.sensors}
+    dets = load_models(Path(models_dir), names, kind=cfg.detector.kind, ranges_m=ranges)
+    scoring: list[float] = []
+    for det in dets.values():
+
+        def detect(frame, seq, _orig=det.detect):
+            w0 = time.perf_counter()
+            out = _orig(frame, seq)
+            scoring.append(1e3 * (time.perf_counter() - w0))
+            return out
+
+        det.detect = detect
+    policy, _ = build_policy(
+        cfg,
+        mounts_for(list(cfg.sensors)),
+        frame_period_s=cfg.policy.frame_period_s,
+        decel_mps2=cfg.base.max_decel_mps2,
+    )
+    core = Core(cfg, policy, names, ranges, detectors=dets)
+    work = [frame for _, frame in _sent_frames()]
     wall, cpu = [], []
     conn.send("ready")
     k = 0
     next_t = time.monotonic()
     while not conn.poll(max(0.0, next_t - time.monotonic())):
-        det, frame = work[k % len(work)]
+        frame = dataclasses.replace(work[k % len(work)], t_s=time.monotonic())
         k += 1
         w0, c0 = time.perf_counter(), time.thread_time()
-        det.detect(frame, k)
+        core.on_frame(frame)
         cpu.append(1e3 * (time.thread_time() - c0))
         wall.append(1e3 * (time.perf_counter() - w0))
+        core.drain_events()
         next_t += 1.0 / hz
     conn.recv()
-    conn.send((wall, cpu))
+    conn.send((wall, cpu, scoring))
 
 
 def _sent_frames(n_frames: int = FAKE_FRAMES) -> list:
@@ -152,7 +183,7 @@ def bench_loop(seconds: float, kinds=None) -> None:
             f"{'detector':>10} {'frames':>7} {'proc med':>9} {'proc p99':>9} {'thread CPU p99':>15}"
             f" {'age med':>8} {'age p99':>8} {'CPU %':>6} {'main %':>6} {'readers %':>9}"
             f" {'other %':>7} | {'probe med':>9} {'probe p99':>9}"
-            f" {'probe CPU p99':>13} {'p99 ratio':>9}"
+            f" {'probe CPU p99':>13} {'p99 ratio':>9} {'scoring p99':>11}"
         )
         # the histogram detector, each baseline, and the histogram detector with the
         # rerun view saving to a file (issue: the view must not slow the loop)
@@ -209,7 +240,7 @@ def bench_loop(seconds: float, kinds=None) -> None:
 
             core_cls.on_frame = on_frame
             pp, pc = mp.Pipe()
-            probe = mp.Process(target=_probe, args=(pc, str(models), kind, 12.0), daemon=True)
+            probe = mp.Process(target=_probe, args=(pc, str(cfgp), str(models), 12.0), daemon=True)
             probe.start()
             pp.recv()
             sinks = []
@@ -223,7 +254,7 @@ def bench_loop(seconds: float, kinds=None) -> None:
                 runner_mod.Runner.run = orig
                 core_cls.on_frame = orig_on_frame
                 pp.send("stop")
-                pwall, pcpu = (np.array(v) for v in pp.recv())
+                pwall, pcpu, pscore = (np.array(v) for v in pp.recv())
                 probe.join(5)
             lat, age, th = captured["lat"], captured["age"], captured["threads"]
             label = "hist+rerun" if view else kind
@@ -233,7 +264,8 @@ def bench_loop(seconds: float, kinds=None) -> None:
                 f"{np.median(age):7.2f}ms {np.percentile(age, 99):7.2f}ms {100 * captured['cpu']:6.2f} "
                 f"{100 * th['main']:6.2f} {100 * th['readers']:9.2f} {100 * th['other']:7.2f} | "
                 f"{np.median(pwall):7.2f}ms {np.percentile(pwall, 99):7.2f}ms {np.percentile(pcpu, 99):11.2f}ms "
-                f"{np.percentile(lat, 99) / np.percentile(pwall, 99):8.2f}x",
+                f"{np.percentile(lat, 99) / np.percentile(pwall, 99):8.2f}x "
+                f"{np.percentile(pscore, 99):9.2f}ms",
                 flush=True,
             )
     finally:
@@ -241,9 +273,10 @@ def bench_loop(seconds: float, kinds=None) -> None:
         proc.join(5)
     print(
         "  targets: p99 < 5 ms, < 5% of one core (CPU includes the three reader threads and logging);"
-        "\n  p99 ratio: the loop's processing p99 over the probe's (the same frames scored alone"
-        " in one thread, at the same time), target <= 1.2x; the loop also runs the policy and"
-        " logs, which the probe does not"
+        "\n  p99 ratio: the loop's processing p99 over the probe's (the same processing of the"
+        " same frames, Core.on_frame with the session's config and models, alone in one"
+        " thread of another process, at the same time), target <= 1.2x; scoring p99: the"
+        " probe's detect calls within it"
     )
 
 
