@@ -153,6 +153,15 @@ _STEER_CX = np.stack([_arc_centres(kk)[0] for kk in _STEER_KK])
 _STEER_CY = np.stack([_arc_centres(kk)[1] for kk in _STEER_KK])
 
 
+def in_path(gap_m: float) -> str:
+    """The reason text for the nearest point in the path, ``gap_m`` from the footprint's
+    front edge (margins included: a missing return counts ``missing_margin_m`` nearer,
+    so a cliff just ahead can have a gap below zero)."""
+    if gap_m < 0:
+        return f"in the path at the front edge ({gap_m:+.2f} m with the margins)"
+    return f"in the path {gap_m:.2f} m ahead"
+
+
 def _keep(x: np.ndarray, y: np.ndarray, kinds: list[str], mask: np.ndarray):
     """The points (robot frame, their kinds) where ``mask``."""
     return x[mask], y[mask], [k for k, m in zip(kinds, mask, strict=True) if m]
@@ -846,15 +855,15 @@ class Policy:
                     0.0,
                     0.0,
                     "avoiding",
-                    f"boxed in: in the path {float(gaps.min()):.2f} m ahead after a whole "
-                    "turn, with no way back: stopped",
+                    f"boxed in: {in_path(float(gaps.min()))} after a whole turn, with no "
+                    "way back: stopped",
                 )
             side = "left" if self._turn > 0 else "right"
             return Command(
                 0.0,
                 self._turn * cfg.turn_radps,
                 "avoiding",
-                f"in the path {float(gaps.min()):.2f} m ahead: turning {side} in place",
+                f"{in_path(float(gaps.min()))}: turning {side} in place",
             )
         if self._turn_since is not None and self._off_heading() > math.pi / 2:
             self._heading = self.pose[2]  # turned far from it: that way is blocked
@@ -865,7 +874,7 @@ class Policy:
         if gaps.size:
             room = float(gaps.min()) - cfg.stop_gap_m
             v = min(v, max(min(cfg.slow_mps, v), room / cfg.approach_s))
-            ahead = f"in the path {float(gaps.min()):.2f} m ahead"
+            ahead = in_path(float(gaps.min()))
             why = f"approaching: {ahead}"
             if cfg.steer_around:
                 if beside:  # something beside the path as well: slow, steering or not

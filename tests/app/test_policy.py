@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from drivers.tmf8820.zones import zone_centres_deg
 from robot_app.config import PolicyConfig
 from robot_app.detection.locate import MISSING, OBJECT, Located
-from robot_app.policy import CENTRE, LEFT, RIGHT, Mount, Policy, max_cruise_mps
+from robot_app.policy import CENTRE, LEFT, RIGHT, Mount, Policy, in_path, max_cruise_mps
 from robot_app.records import Detection
 
 MOUNTS = [
@@ -776,3 +776,12 @@ def test_the_arc_test_decides_points_at_their_need_as_hypot_does(seed):
         d = np.hypot(x[:, None, None] - pol._STEER_CX[None], y[:, None, None] - pol._STEER_CY[None])
         want = ~np.any(d.min(axis=2) < need[:, None], axis=0)
         assert np.array_equal(got, want)
+
+
+def test_the_reason_for_a_point_within_the_margins_does_not_say_it_is_ahead():
+    # a cliff just ahead counts missing_margin_m nearer: its gap can be below zero, and
+    # "in the path -0.08 m ahead" read as a point behind the robot
+    assert in_path(0.31) == "in the path 0.31 m ahead"
+    assert in_path(0.0) == "in the path 0.00 m ahead"
+    text = in_path(-0.08)
+    assert "-0.08 m ahead" not in text and "front edge" in text and "-0.08" in text
