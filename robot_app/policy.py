@@ -155,11 +155,12 @@ _STEER_CY = np.stack([_arc_centres(kk)[1] for kk in _STEER_KK])
 
 def in_path(gap_m: float) -> str:
     """The reason text for the nearest point in the path, ``gap_m`` from the footprint's
-    front edge (margins included: a missing return counts ``missing_margin_m`` nearer,
-    so a cliff just ahead can have a gap below zero)."""
-    if gap_m < 0:
-        return f"in the path at the front edge ({gap_m:+.2f} m with the margins)"
-    return f"in the path {gap_m:.2f} m ahead"
+    front edge. A gap below zero is a point the map keeps behind the front edge, in the
+    lane of the robot's width (seen before the robot drove or turned up to it), or a
+    missing return just ahead, which counts ``missing_margin_m`` nearer."""
+    if gap_m <= -0.005:
+        return f"in the path {-gap_m:.2f} m behind the front edge"
+    return f"in the path {max(gap_m, 0.0):.2f} m ahead"
 
 
 def _keep(x: np.ndarray, y: np.ndarray, kinds: list[str], mask: np.ndarray):

@@ -778,10 +778,11 @@ def test_the_arc_test_decides_points_at_their_need_as_hypot_does(seed):
         assert np.array_equal(got, want)
 
 
-def test_the_reason_for_a_point_within_the_margins_does_not_say_it_is_ahead():
-    # a cliff just ahead counts missing_margin_m nearer: its gap can be below zero, and
-    # "in the path -0.08 m ahead" read as a point behind the robot
+def test_the_reason_for_a_point_behind_the_front_edge_does_not_say_it_is_ahead():
+    # a point the map keeps in the lane behind the front edge (or a missing return just
+    # ahead, counted missing_margin_m nearer) has a gap below zero: "in the path -0.29 m
+    # ahead" was the text before
     assert in_path(0.31) == "in the path 0.31 m ahead"
     assert in_path(0.0) == "in the path 0.00 m ahead"
-    text = in_path(-0.08)
-    assert "-0.08 m ahead" not in text and "front edge" in text and "-0.08" in text
+    assert in_path(-0.004) == "in the path 0.00 m ahead"  # not "-0.00"
+    assert in_path(-0.29) == "in the path 0.29 m behind the front edge"

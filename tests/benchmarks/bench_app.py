@@ -11,13 +11,19 @@ headless simulator's speed, and a one-hour simulated soak.
    Beside each loop row, in the same seconds: a probe process that does the loop's
    processing of the frames the fakes send, in their order, at the same 12 Hz: a ``Core``
    built as ``run_robot`` builds it from the session's config and models, its
-   ``on_frame`` timed as the runner times it, single-threaded, with no I/O and no threads
-   (the machine's own tail for the same work; ``p99 ratio`` is the loop's processing p99
-   over the probe's; ``scoring p99`` is the probe's ``detect`` calls alone). Until the
-   fifteenth session (2026-12-25) the probe ran only the scoring, without the policy and
-   the floor checks that the loop's processing also does; before the thirteenth it
-   scored one fixed frame per sensor, whose ambient level was remembered after the
-   first call. ``thread CPU p99`` is the loop's
+   ``on_frame`` timed as the runner times it (without the null base's ~3 us),
+   single-threaded, with no I/O and no threads, asleep between frames (the
+   machine's own tail for the same work; ``p99 ratio`` is the loop's processing p99 over
+   the probe's; ``scoring p99`` is the probe's ``detect`` calls alone). That work is the
+   scoring, the policy, the staleness check and the ramp: with saved models the robot
+   learns no new floors (``Core`` gets no calibration frames to fit a floor geometry on),
+   so no floor checks. Woken from sleep, the same work takes ~0.2 ms longer in the median
+   than on an awake CPU (a reviewer's measurement, 2026-12-25), and the loop's main
+   thread is woken by a reader thread that has just run: the ratio may understate the
+   loop's tail. Kept awake instead (spinning the last 2 ms before each frame), the
+   probe's p99 rose to 2.6-4.2 ms on 2 cores (three runs): worse. Until the fifteenth
+   session (2026-12-25) the probe ran only the scoring; before the thirteenth it scored
+   one fixed frame per sensor, whose ambient level was remembered after the first call. ``thread CPU p99`` is the loop's
    own CPU time inside processing: on this VM a descheduled vCPU shows up there too (a
    2 us numpy call has been seen to cost 136 ms of thread CPU), so a tail the probe
    shares is the machine's, not the loop's. ``main %``, ``readers %`` and ``other %``
