@@ -156,17 +156,22 @@ class FloorGeometry:
         """``h (zones, bins)`` one frame -> why it is not a plane where the floor is, per
         zone (empty: plane-like). ``within_window``: a return need only reach the end of
         the detection window, not as far past it as the floor's (a new floor's test)."""
-        return self.checks(h)[1 if within_window else 0]
+        return self._reasons(self._features(h), self._ends(within_window))
 
     def checks(self, h: np.ndarray) -> tuple[list[str], list[str]]:
         """``check(h)`` and ``check(h, within_window=True)``, the frame's features found
         once."""
-        h = np.asarray(h)[None]
-        feats = tuple(v[0] for v in _zone_features(h, self.stops, self.early_before))
+        feats = self._features(h)
         strict = self._reasons(feats, self._ends(False))
         if not np.any(self.window_last < self.trail_mean):
             return strict, strict
         return strict, self._reasons(feats, self._ends(True))
+
+    def _features(self, h: np.ndarray) -> tuple[np.ndarray, ...]:
+        """One frame's zone features (``_zone_features``): lead, trail, trail5, total,
+        early."""
+        h = np.asarray(h)[None]
+        return tuple(v[0] for v in _zone_features(h, self.stops, self.early_before))
 
     def _reasons(self, feats, ends: np.ndarray) -> list[str]:
         """The reasons of ``check`` from a frame's zone features."""

@@ -105,6 +105,31 @@ def open_hardware(cfg: AppConfig, stack: contextlib.ExitStack) -> tuple[DriveBas
     return base, sensors
 
 
+def build_core(
+    cfg: AppConfig,
+    detectors: dict | None,
+    *,
+    calibrate_only: bool = False,
+    extra_calibration: dict | None = None,
+) -> tuple[Core, float]:
+    """The robot's ``Core`` (its policy from the config's mounts and base) and the cruise
+    speed: what ``run_robot`` drives with, and what ``bench_app``'s probe times."""
+    mounts = mounts_for(list(cfg.sensors))
+    policy, cruise = build_policy(
+        cfg, mounts, frame_period_s=cfg.policy.frame_period_s, decel_mps2=cfg.base.max_decel_mps2
+    )
+    core = Core(
+        cfg,
+        policy,
+        [s.name for s in cfg.sensors],
+        {s.name: s.range_m for s in cfg.sensors},
+        detectors=detectors,
+        calibrate_only=calibrate_only,
+        extra_calibration=extra_calibration,
+    )
+    return core, cruise
+
+
 def run_robot(
     cfg: AppConfig,
     *,
@@ -151,18 +176,8 @@ def run_robot(
                 f"{append}: holds calibration frames of sensors {unknown} that the config "
                 f"{cfg.source} does not have ({names})"
             )
-    mounts = mounts_for(list(cfg.sensors))
-    policy, cruise = build_policy(
-        cfg, mounts, frame_period_s=cfg.policy.frame_period_s, decel_mps2=cfg.base.max_decel_mps2
-    )
-    core = Core(
-        cfg,
-        policy,
-        names,
-        ranges,
-        detectors=detectors,
-        calibrate_only=calibrate_only,
-        extra_calibration=extra,
+    core, cruise = build_core(
+        cfg, detectors, calibrate_only=calibrate_only, extra_calibration=extra
     )
     mode = "calibrate" if calibrate_only else "robot"
     clock = MonotonicClock()

@@ -79,8 +79,7 @@ def _probe(conn, cfg_path: str, models_dir: str, hz: float) -> None:
 
     from robot_app.calibration import load_models
     from robot_app.config import load_config
-    from robot_app.core import Core
-    from robot_app.session import build_policy, mounts_for
+    from robot_app.robot_run import build_core
 
     cfg = load_config(Path(cfg_path))
     names = [s.name for s in cfg.sensors]
@@ -96,13 +95,7 @@ def _probe(conn, cfg_path: str, models_dir: str, hz: float) -> None:
             return out
 
         det.detect = detect
-    policy, _ = build_policy(
-        cfg,
-        mounts_for(list(cfg.sensors)),
-        frame_period_s=cfg.policy.frame_period_s,
-        decel_mps2=cfg.base.max_decel_mps2,
-    )
-    core = Core(cfg, policy, names, ranges, detectors=dets)
+    core, _ = build_core(cfg, dets)
     work = [frame for _, frame in _sent_frames()]
     wall, cpu = [], []
     conn.send("ready")
